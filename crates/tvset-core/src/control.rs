@@ -1,0 +1,361 @@
+//! The universal formula of eq 11 and the double-integrator formation controller (eqs 23–33).
+//!
+//! For an agent `η̇ = f(t,η) + G(t,η) u` with a Lyapunov function `V(t, η)` and the
+//! comparison function `w(V) = −γ V` (eq 33), Theorem 2.2 gives
+//!
+//! ```text
+//! ρ = V′ f,   σ = Gᵀ V′ᵀ,   μ = ρ − w(V) + ∂V/∂t + σᵀ u_e,   λ = μ² + (σᵀσ)²,
+//! u = u_e − (c0 + (μ + √λ)/(σᵀσ)) σ   if σ ≠ 0,   u = u_e   if σ = 0.        (eq 11)
+//! ```
+//!
+//! Along closed-loop solutions, wherever `σ ≠ 0`, `V̇ = −γ V − c0 |σ|² − √λ ≤ −γ V`.
+//!
+//! **Numerics.** For `μ < 0` the sum `μ + √λ` cancels catastrophically; [`universal_gain`]
+//! evaluates `(μ + √λ)/|σ|²` as `|σ|²/(√λ − μ)` there, which is also exactly 0 at `σ = 0`.
+//! `√λ` is `hypot(μ, |σ|²)` outside the range where `μ² + |σ|⁴` cannot overflow or underflow.
+
+use nalgebra::{SMatrix, SVector, Vector2, Vector4};
+
+use crate::error::{finite, positive, Error, Result};
+
+/// The gain `(μ + √λ)/|σ|²`, `λ = μ² + |σ|⁴`, of eq 11, with `s = |σ|² ≥ 0`.
+///
+/// Finite and continuous in `(μ, s)` on `s > 0`; for `μ ≤ 0` it extends continuously to
+/// `s = 0` with value 0. At `s = 0` (where eq 11 uses `u = u_e` and the gain multiplies a zero
+/// `σ`) it returns 0.
+#[inline]
+pub fn universal_gain(mu: f64, s: f64) -> f64 {
+    let root = sqrt_lambda(mu, s);
+    if mu >= 0.0 {
+        if s == 0.0 {
+            0.0
+        } else {
+            (mu + root) / s
+        }
+    } else {
+        s / (root - mu)
+    }
+}
+
+/// `√λ = √(μ² + s²)`: plain `sqrt` where the squares are safe, `hypot` outside.
+#[inline]
+pub fn sqrt_lambda(mu: f64, s: f64) -> f64 {
+    const LO: f64 = 1e-150;
+    const HI: f64 = 1e150;
+    let am = mu.abs();
+    if s < HI && am < HI && (s > LO || am > LO) {
+        (mu * mu + s * s).sqrt()
+    } else {
+        mu.hypot(s)
+    }
+}
+
+/// The intermediate quantities of eq 11 at one state, for analysis and tests.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlTerms<const M: usize> {
+    /// `V(t, η)`.
+    pub v: f64,
+    /// `σ = Gᵀ V′ᵀ`.
+    pub sigma: SVector<f64, M>,
+    /// `μ = ρ + γ V + ∂V/∂t + σᵀ u_e`.
+    pub mu: f64,
+    /// `√λ = √(μ² + |σ|⁴)`.
+    pub sqrt_lambda: f64,
+    /// The control `u` of eq 11.
+    pub u: SVector<f64, M>,
+}
+
+impl<const M: usize> ControlTerms<M> {
+    /// The closed-loop derivative `V̇ = −γ V − c0 |σ|² − √λ` that eq 11 guarantees where `σ ≠ 0`.
+    pub fn guaranteed_vdot(&self, gamma: f64, c0: f64) -> f64 {
+        if self.sigma.norm_squared() == 0.0 {
+            return self.mu - gamma * self.v;
+        }
+        -gamma * self.v - c0 * self.sigma.norm_squared() - self.sqrt_lambda
+    }
+}
+
+/// A control-affine agent `η̇ = f(t, η) + G(t, η) u` with its Lyapunov function `V(t, η)` and the
+/// feed-forward `u_e(t)` of eq 7, everything written into caller-provided outputs.
+pub trait ControlAffineAgent<const N: usize, const M: usize> {
+    /// The drift `f(t, η)` (eq 6).
+    fn drift(&self, t: f64, x: &SVector<f64, N>, out: &mut SVector<f64, N>);
+    /// The input matrix `G(t, η)` (eq 6).
+    fn input_matrix(&self, t: f64, x: &SVector<f64, N>, out: &mut SMatrix<f64, N, M>);
+    /// `V(t, η) ≥ 0`, zero exactly on the target set.
+    fn lyapunov(&self, t: f64, x: &SVector<f64, N>) -> f64;
+    /// The gradient `V′ᵀ = ∂V/∂η`.
+    fn lyapunov_gradient(&self, t: f64, x: &SVector<f64, N>, out: &mut SVector<f64, N>);
+    /// The partial time derivative `∂V/∂t`.
+    fn lyapunov_time_derivative(&self, t: f64, x: &SVector<f64, N>) -> f64;
+    /// The feed-forward `u_e(t)` of eq 7 (the input that keeps the agent on its target set).
+    fn feedforward(&self, t: f64, out: &mut SVector<f64, M>);
+}
+
+/// The universal formula of eq 11 for any [`ControlAffineAgent`], with `w(V) = −γ V`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UniversalController {
+    gamma: f64,
+    c0: f64,
+}
+
+impl UniversalController {
+    /// `gamma > 0` is the decay rate of the comparison system `ż = −γ z` (eqs 10, 33) and
+    /// `c0 > 0` the extra gain of eq 11.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] or [`Error::NonFinite`] for `gamma` or `c0` not finite and > 0.
+    pub fn new(gamma: f64, c0: f64) -> Result<Self> {
+        positive("gamma", gamma)?;
+        positive("c0", c0)?;
+        Ok(UniversalController { gamma, c0 })
+    }
+    /// The decay rate `γ`.
+    pub fn gamma(&self) -> f64 {
+        self.gamma
+    }
+    /// The gain `c0`.
+    pub fn c0(&self) -> f64 {
+        self.c0
+    }
+
+    /// Evaluates eq 11 at `(t, x)`, writing `u` into `out`; no heap allocation.
+    #[inline]
+    pub fn control<A, const N: usize, const M: usize>(
+        &self,
+        agent: &A,
+        t: f64,
+        x: &SVector<f64, N>,
+        out: &mut SVector<f64, M>,
+    ) where
+        A: ControlAffineAgent<N, M> + ?Sized,
+    {
+        *out = self.terms(agent, t, x).u;
+    }
+
+    /// Evaluates eq 11 and returns every intermediate quantity.
+    pub fn terms<A, const N: usize, const M: usize>(&self, agent: &A, t: f64, x: &SVector<f64, N>) -> ControlTerms<M>
+    where
+        A: ControlAffineAgent<N, M> + ?Sized,
+    {
+        let mut f = SVector::<f64, N>::zeros();
+        let mut g = SMatrix::<f64, N, M>::zeros();
+        let mut dv = SVector::<f64, N>::zeros();
+        let mut ue = SVector::<f64, M>::zeros();
+        agent.drift(t, x, &mut f);
+        agent.input_matrix(t, x, &mut g);
+        agent.lyapunov_gradient(t, x, &mut dv);
+        agent.feedforward(t, &mut ue);
+        let v = agent.lyapunov(t, x);
+        let rho = dv.dot(&f);
+        let sigma = g.transpose() * dv;
+        let mu = rho + self.gamma * v + agent.lyapunov_time_derivative(t, x) + sigma.dot(&ue);
+        let s = sigma.norm_squared();
+        let u = if s == 0.0 { ue } else { ue - (self.c0 + universal_gain(mu, s)) * sigma };
+        ControlTerms { v, sigma, mu, sqrt_lambda: sqrt_lambda(mu, s), u }
+    }
+}
+
+/// The quadratic form of eq 31: `V = eᵀ P e = ex² + ey² + evx² + evy² + ex·evx + ey·evy`
+/// for the error `e = η − p` (eq 30).
+///
+/// `P` is not symmetric; the form is bounded by the eigenvalues 0.5 and 1.5 of its symmetric
+/// part (not by "λ_min(P) = λ_max(P) = 1" as the paper says), so eq 12 still holds with
+/// `α = 1/2`, `β = 2`.
+#[inline]
+pub fn formation_lyapunov(e: &Vector4<f64>) -> f64 {
+    e[0] * e[0] + e[1] * e[1] + e[2] * e[2] + e[3] * e[3] + e[0] * e[2] + e[1] * e[3]
+}
+
+/// The gradient `(P + Pᵀ) e = [2ex + evx, 2ey + evy, ex + 2evx, ey + 2evy]` of eq 30.
+#[inline]
+pub fn formation_lyapunov_gradient(e: &Vector4<f64>) -> Vector4<f64> {
+    Vector4::new(2.0 * e[0] + e[2], 2.0 * e[1] + e[3], e[0] + 2.0 * e[2], e[1] + 2.0 * e[3])
+}
+
+/// The distributed formation controller for planar double integrators (eqs 23–33): eq 11 with
+/// `f = A η`, `G = B` (eq 26), `V = (η − p)ᵀ P (η − p)` (eqs 30–31), `w(V) = −γ V` (eq 33) and
+/// `∂V/∂t = −V′ ṗ`.
+///
+/// The target `p` (eq 28, or eq 37 while avoiding an obstacle), its rate `ṗ` and the
+/// feed-forward `u_e` are supplied separately. For a consistent reference (position part of
+/// `ṗ` equal to the velocity part of `p`, `u_e` equal to the acceleration part of `ṗ`) this is
+/// exactly `σ = [ex + 2evx, ey + 2evy]`, `μ = (2ex + evx) evx + (2ey + evy) evy + γ V`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FormationController {
+    gamma: f64,
+    c0: f64,
+}
+
+impl FormationController {
+    /// `gamma ∈ (0, 1]` (eq 32 holds only there) and `c0 > 0`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] / [`Error::NonFinite`] naming `gamma` or `c0`.
+    pub fn new(gamma: f64, c0: f64) -> Result<Self> {
+        finite("gamma", gamma)?;
+        if !(gamma > 0.0 && gamma <= 1.0) {
+            return Err(Error::invalid("gamma", gamma, "a decay rate in (0, 1] (eq 32 holds only there)"));
+        }
+        positive("c0", c0)?;
+        Ok(FormationController { gamma, c0 })
+    }
+    /// The decay rate `γ`.
+    pub fn gamma(&self) -> f64 {
+        self.gamma
+    }
+    /// The gain `c0`.
+    pub fn c0(&self) -> f64 {
+        self.c0
+    }
+
+    /// The control `u` of eq 11 for the state `η = [x, y, ẋ, ẏ]` tracking the target `p` with
+    /// rate `ṗ` and feed-forward `u_e`. No heap allocation; a few nanoseconds.
+    #[inline]
+    pub fn control(
+        &self,
+        state: &Vector4<f64>,
+        target: &Vector4<f64>,
+        target_rate: &Vector4<f64>,
+        feedforward: &Vector2<f64>,
+    ) -> Vector2<f64> {
+        let (sigma, mu) = self.sigma_mu(state, target, target_rate, feedforward);
+        let s = sigma.norm_squared();
+        if s == 0.0 {
+            return *feedforward;
+        }
+        feedforward - (self.c0 + universal_gain(mu, s)) * sigma
+    }
+
+    #[inline]
+    fn sigma_mu(
+        &self,
+        state: &Vector4<f64>,
+        target: &Vector4<f64>,
+        target_rate: &Vector4<f64>,
+        feedforward: &Vector2<f64>,
+    ) -> (Vector2<f64>, f64) {
+        let e = state - target;
+        let v = formation_lyapunov(&e);
+        let gx = 2.0 * e[0] + e[2];
+        let gy = 2.0 * e[1] + e[3];
+        let sigma = Vector2::new(e[0] + 2.0 * e[2], e[1] + 2.0 * e[3]);
+        // μ = V′(Aη − ṗ) + σᵀ u_e + γV, with V′ = [g_pos, σ]:
+        //   = g_pos·(v − ṗ_pos) + σ·(u_e − ṗ_vel) + γV.
+        let mu = gx * (state[2] - target_rate[0])
+            + gy * (state[3] - target_rate[1])
+            + sigma.x * (feedforward.x - target_rate[2])
+            + sigma.y * (feedforward.y - target_rate[3])
+            + self.gamma * v;
+        (sigma, mu)
+    }
+
+    /// Every intermediate quantity of eq 11 at one state (for analysis and tests).
+    pub fn terms(
+        &self,
+        state: &Vector4<f64>,
+        target: &Vector4<f64>,
+        target_rate: &Vector4<f64>,
+        feedforward: &Vector2<f64>,
+    ) -> ControlTerms<2> {
+        let (sigma, mu) = self.sigma_mu(state, target, target_rate, feedforward);
+        let s = sigma.norm_squared();
+        ControlTerms {
+            v: formation_lyapunov(&(state - target)),
+            sigma,
+            mu,
+            sqrt_lambda: sqrt_lambda(mu, s),
+            u: self.control(state, target, target_rate, feedforward),
+        }
+    }
+
+    /// The closed-loop `V̇ = V′ (η̇ − ṗ)` with `η̇ = [ẋ, ẏ, u]`, computed directly (independent
+    /// of eq 11's guarantee; tests compare the two).
+    pub fn closed_loop_vdot(
+        &self,
+        state: &Vector4<f64>,
+        target: &Vector4<f64>,
+        target_rate: &Vector4<f64>,
+        u: &Vector2<f64>,
+    ) -> f64 {
+        let g = formation_lyapunov_gradient(&(state - target));
+        let eta_dot = Vector4::new(state[2], state[3], u.x, u.y);
+        g.dot(&(eta_dot - target_rate))
+    }
+}
+
+/// A double integrator (eqs 23–26) tracking a target, as a generic [`ControlAffineAgent`]:
+/// the reference against which [`FormationController`]'s fast path is tested.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DoubleIntegratorAgent {
+    /// The target `p` (eq 28).
+    pub target: Vector4<f64>,
+    /// Its rate `ṗ`.
+    pub target_rate: Vector4<f64>,
+    /// The feed-forward `u_e`.
+    pub feedforward: Vector2<f64>,
+}
+
+impl ControlAffineAgent<4, 2> for DoubleIntegratorAgent {
+    fn drift(&self, _t: f64, x: &Vector4<f64>, out: &mut Vector4<f64>) {
+        *out = Vector4::new(x[2], x[3], 0.0, 0.0);
+    }
+    fn input_matrix(&self, _t: f64, _x: &Vector4<f64>, out: &mut SMatrix<f64, 4, 2>) {
+        *out = SMatrix::<f64, 4, 2>::new(0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0);
+    }
+    fn lyapunov(&self, _t: f64, x: &Vector4<f64>) -> f64 {
+        formation_lyapunov(&(x - self.target))
+    }
+    fn lyapunov_gradient(&self, _t: f64, x: &Vector4<f64>, out: &mut Vector4<f64>) {
+        *out = formation_lyapunov_gradient(&(x - self.target));
+    }
+    fn lyapunov_time_derivative(&self, _t: f64, x: &Vector4<f64>) -> f64 {
+        -formation_lyapunov_gradient(&(x - self.target)).dot(&self.target_rate)
+    }
+    fn feedforward(&self, _t: f64, out: &mut Vector2<f64>) {
+        *out = self.feedforward;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gamma_domain() {
+        assert!(FormationController::new(1.0, 0.2).is_ok());
+        let e = FormationController::new(1.5, 0.2).unwrap_err().to_string();
+        assert!(e.contains("gamma") && e.contains("1.5"), "{e}");
+        assert!(FormationController::new(0.0, 0.2).is_err());
+        assert!(FormationController::new(0.2, 0.0).is_err());
+        assert!(FormationController::new(0.2, f64::NAN).is_err());
+        assert!(UniversalController::new(3.0, 0.1).is_ok());
+    }
+
+    #[test]
+    fn gain_branches_agree_at_zero_mu() {
+        for s in [1e-300, 1e-20, 1.0, 1e20, 1e300] {
+            let a = universal_gain(0.0, s);
+            let b = universal_gain(-1e-12 * s, s);
+            assert!((a - 1.0).abs() < 1e-15 && (b - 1.0).abs() < 1e-11, "{s}: {a} {b}");
+        }
+        assert_eq!(universal_gain(-1.0, 0.0), 0.0);
+        assert_eq!(universal_gain(0.0, 0.0), 0.0);
+    }
+
+    #[test]
+    fn fast_path_matches_generic_formula() {
+        let c = FormationController::new(0.2, 0.3).unwrap();
+        let u = UniversalController::new(0.2, 0.3).unwrap();
+        let agent = DoubleIntegratorAgent {
+            target: Vector4::new(1.0, -2.0, 0.5, 0.1),
+            target_rate: Vector4::new(0.5, 0.1, -0.2, 0.3),
+            feedforward: Vector2::new(-0.2, 0.3),
+        };
+        let x = Vector4::new(-3.0, 2.0, 1.0, -1.0);
+        let mut out = Vector2::zeros();
+        u.control(&agent, 0.0, &x, &mut out);
+        let fast = c.control(&x, &agent.target, &agent.target_rate, &agent.feedforward);
+        assert!((out - fast).norm() < 1e-12 * fast.norm().max(1.0), "{out} vs {fast}");
+    }
+}

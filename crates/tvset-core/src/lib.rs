@@ -1,0 +1,47 @@
+//! # tvset-core
+//!
+//! Multi-vehicle formation control with obstacle avoidance via stabilization of time-varying
+//! sets, after Ghorbanian, Nersesov & Ashrafiuon, *Obstacle Avoidance in Multi-Vehicle
+//! Coordinated Motion via Stabilization of Time-Varying Sets*. Equation numbers in the
+//! documentation are the paper's; where the paper is wrong (eq 18's sign, the eigenvalue claim
+//! after eq 31, the safety region after eq 34) the documentation says so.
+//!
+//! * [`ellipse`]: the level function `l` of eq 14 and the segment–interior ("line-drawing") test.
+//! * [`limit_cycle`]: the planar field of eqs 16/20 whose stable limit cycle is the ellipse.
+//! * [`quintic`]: the quintic transition curves of eq 35.
+//! * [`control`]: the universal formula of eq 11 and the double-integrator formation controller
+//!   of eqs 27–33.
+//! * [`path`]: the leader's nominal path.
+//!
+//! ```
+//! use nalgebra::{Vector2, Vector4};
+//! use tvset_core::control::FormationController;
+//! use tvset_core::ellipse::Ellipse;
+//! use tvset_core::limit_cycle::LimitCycle;
+//!
+//! // The controller of eq 11 for a double integrator (eqs 30–33), gamma = c0 = 0.2.
+//! let ctrl = FormationController::new(0.2, 0.2)?;
+//! let state = Vector4::new(-20.0, -2.0, -1.0, -2.0);
+//! let target = Vector4::new(-5.0, 7.0, 1.0, 0.6);
+//! let target_rate = Vector4::new(1.0, 0.6, 0.0, 0.0);
+//! let u = ctrl.control(&state, &target, &target_rate, &Vector2::zeros());
+//! assert!(u.iter().all(|c| c.is_finite()));
+//!
+//! // The limit cycle around the paper's first obstacle (eqs 14, 16, 20).
+//! let cycle = LimitCycle::new(Ellipse::new(Vector2::new(-15.0, 0.0), 2.0, 4.0, -0.8)?, -0.75)?;
+//! let p = Vector2::new(-10.0, 3.0);
+//! let (f, j) = cycle.field_and_jacobian(&p);
+//! assert!(f.norm() > 0.0 && j.determinant().is_finite());
+//! # Ok::<(), tvset_core::Error>(())
+//! ```
+#![warn(missing_docs)]
+
+pub mod control;
+pub mod ellipse;
+pub mod error;
+pub mod kinematics;
+pub mod limit_cycle;
+pub mod path;
+pub mod quintic;
+
+pub use error::{Error, Result, VehicleId};
