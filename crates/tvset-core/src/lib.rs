@@ -38,6 +38,7 @@
 
 pub mod control;
 pub mod ellipse;
+pub mod enclosing;
 pub mod error;
 pub mod kinematics;
 pub mod limit_cycle;

@@ -1,0 +1,1 @@
+//! Enclosing ellipses fitted to obstacles (minimum-area ellipses, inflation, merging).
