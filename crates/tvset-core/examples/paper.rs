@@ -1,21 +1,38 @@
-//! The paper's scenario (placeholder until the simulator lands): evaluates the controller at
-//! the initial states of the paper's two followers.
-use nalgebra::{Vector2, Vector4};
-use tvset_core::control::FormationController;
-use tvset_core::path::{Path, Sinusoid};
+//! The paper's scenario end to end: `cargo run --release --example paper [-- paper|guarded]`.
+//!
+//! Prints the event log and the metrics of the `paper` preset over t ∈ [0, 80] at dt = 0.01.
+use tvset_core::scenario::Scenario;
+use tvset_core::sim::{simulate, SimOptions};
+use tvset_core::supervisor::Policy;
 
-fn main() -> Result<(), tvset_core::Error> {
-    let ctrl = FormationController::new(0.2, 0.2)?;
-    let leader = Sinusoid::paper().sample(0.0);
-    for (eta, off) in [
-        (Vector4::new(-20.0, -2.0, -1.0, -2.0), Vector2::new(-5.0, 7.0)),
-        (Vector4::new(-1.0, -10.0, 3.0, -2.0), Vector2::new(-12.0, 0.0)),
-    ] {
-        let p = leader.pos + off;
-        let target = Vector4::new(p.x, p.y, leader.vel.x, leader.vel.y);
-        let rate = Vector4::new(leader.vel.x, leader.vel.y, leader.acc.x, leader.acc.y);
-        let u = ctrl.control(&eta, &target, &rate, &leader.acc);
-        println!("u(0) = [{:.6}, {:.6}]", u.x, u.y);
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let policy = match std::env::args().nth(1) {
+        Some(p) => Policy::parse(&p)?,
+        None => Policy::Guarded,
+    };
+    let scenario = Scenario::paper();
+    let opts = SimOptions { t_end: 80.0, dt: 0.01, record_every: 10, policy: Some(policy), ..Default::default() };
+    let start = std::time::Instant::now();
+    let r = simulate(&scenario, &opts)?;
+    let elapsed = start.elapsed();
+    println!(
+        "paper preset, policy = {}, t in [0, 80], dt = 0.01 ({:.2} ms)",
+        policy.as_str(),
+        elapsed.as_secs_f64() * 1e3
+    );
+    println!("\nevents:");
+    for e in &r.events {
+        println!("  t = {:7.2}  {:<11}  {:<14} obstacle {}", e.t, e.vehicle.to_string(), e.kind.as_str(), e.obstacle);
     }
+    println!("\nminimum level l per vehicle (rows) and obstacle (columns):");
+    for v in 0..=r.q {
+        let name = if v == 0 { "leader".to_string() } else { format!("follower {}", v - 1) };
+        let row: Vec<String> = (0..r.m).map(|j| format!("{:>10.4}", r.metrics.min_level[v * r.m + j])).collect();
+        println!("  {name:<11} {}", row.join(" "));
+    }
+    println!("\nswitches: {:?}   blocked: {:?}", r.metrics.switches, r.metrics.blocked);
+    println!("peak |u|: {:?}", r.metrics.peak_control);
+    println!("integral |u|^2 dt: {:?}", r.metrics.control_energy);
+    println!("final formation error: {:.3e}", r.metrics.final_formation_error);
     Ok(())
 }

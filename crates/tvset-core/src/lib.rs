@@ -42,7 +42,11 @@ pub mod enclosing;
 pub mod error;
 pub mod kinematics;
 pub mod limit_cycle;
+pub mod obstacle;
 pub mod path;
 pub mod quintic;
+pub mod scenario;
+pub mod sim;
+pub mod supervisor;
 
 pub use error::{Error, Result, VehicleId};

@@ -1,0 +1,255 @@
+//! Obstacles and the shared obstacle field.
+//!
+//! An [`Obstacle`] is an avoidance ellipse (eq 14) together with the limit-cycle field that
+//! circulates around it (eqs 16/20). The [`ObstacleField`] holds every obstacle of a scenario;
+//! every vehicle sees every obstacle. Avoidance ellipses must not overlap: the supervisor's
+//! guarantees rely on a vehicle circulating around one ellipse being outside all others.
+
+use nalgebra::Vector2;
+
+use crate::ellipse::Ellipse;
+use crate::error::{Error, Result};
+use crate::limit_cycle::LimitCycle;
+
+/// One obstacle: its avoidance ellipse and the limit cycle around it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Obstacle {
+    cycle: LimitCycle,
+}
+
+impl Obstacle {
+    /// An obstacle enclosed by `ellipse`, bypassed at angular rate `omega`
+    /// (`> 0` counter-clockwise).
+    ///
+    /// # Errors
+    /// As [`LimitCycle::new`].
+    pub fn new(ellipse: Ellipse, omega: f64) -> Result<Self> {
+        Ok(Obstacle { cycle: LimitCycle::new(ellipse, omega)? })
+    }
+    /// The avoidance ellipse.
+    #[inline]
+    pub fn ellipse(&self) -> &Ellipse {
+        self.cycle.ellipse()
+    }
+    /// The limit cycle around the obstacle.
+    #[inline]
+    pub fn cycle(&self) -> &LimitCycle {
+        &self.cycle
+    }
+    /// The same obstacle circulated at `omega` instead.
+    ///
+    /// # Errors
+    /// As [`LimitCycle::new`].
+    pub fn with_omega(&self, omega: f64) -> Result<Self> {
+        Obstacle::new(*self.ellipse(), omega)
+    }
+}
+
+/// Every obstacle of a scenario, with a broad phase for proximity queries.
+///
+/// The broad phase is a uniform grid over the obstacles' *safety regions* (the level sets
+/// `l = k` of the avoidance ellipses, radius `max(a, b)·√(1 + k)` around each centre): a
+/// query at a point visits only the obstacles whose safety region's bounding box covers the
+/// point's cell, so its cost does not grow with the number of obstacles far away.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObstacleField {
+    obstacles: Vec<Obstacle>,
+    /// Radius around each centre inside which the safety region lies.
+    reach: Vec<f64>,
+    pad: f64,
+    grid: Grid,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Grid {
+    origin: Vector2<f64>,
+    cell: f64,
+    nx: usize,
+    ny: usize,
+    /// `starts[c]..starts[c+1]` indexes `items` for cell `c`.
+    starts: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl Grid {
+    fn empty() -> Self {
+        Grid { origin: Vector2::zeros(), cell: 1.0, nx: 0, ny: 0, starts: vec![0], items: Vec::new() }
+    }
+
+    fn build(centers: &[Vector2<f64>], reach: &[f64]) -> Self {
+        if centers.is_empty() {
+            return Grid::empty();
+        }
+        let mut lo = Vector2::new(f64::INFINITY, f64::INFINITY);
+        let mut hi = Vector2::new(f64::NEG_INFINITY, f64::NEG_INFINITY);
+        let mut mean_reach = 0.0;
+        for (c, &r) in centers.iter().zip(reach) {
+            lo = lo.inf(&(c - Vector2::repeat(r)));
+            hi = hi.sup(&(c + Vector2::repeat(r)));
+            mean_reach += r;
+        }
+        mean_reach /= reach.len() as f64;
+        let span = hi - lo;
+        // Cells about twice the typical reach, at most ~4 cells per obstacle.
+        let max_cells = (4 * centers.len()).max(1) as f64;
+        let mut cell = (2.0 * mean_reach).max(1e-9);
+        while (span.x / cell).ceil() * (span.y / cell).ceil() > max_cells {
+            cell *= 1.5;
+        }
+        let nx = ((span.x / cell).ceil() as usize).max(1);
+        let ny = ((span.y / cell).ceil() as usize).max(1);
+        let mut counts = vec![0u32; nx * ny + 1];
+        let range = |c: &Vector2<f64>, r: f64| {
+            let x0 = (((c.x - r - lo.x) / cell).floor().max(0.0) as usize).min(nx - 1);
+            let x1 = (((c.x + r - lo.x) / cell).floor().max(0.0) as usize).min(nx - 1);
+            let y0 = (((c.y - r - lo.y) / cell).floor().max(0.0) as usize).min(ny - 1);
+            let y1 = (((c.y + r - lo.y) / cell).floor().max(0.0) as usize).min(ny - 1);
+            (x0, x1, y0, y1)
+        };
+        for (c, &r) in centers.iter().zip(reach) {
+            let (x0, x1, y0, y1) = range(c, r);
+            for iy in y0..=y1 {
+                for ix in x0..=x1 {
+                    counts[iy * nx + ix + 1] += 1;
+                }
+            }
+        }
+        for i in 1..counts.len() {
+            counts[i] += counts[i - 1];
+        }
+        let starts = counts.clone();
+        let mut fill = counts;
+        let mut items = vec![0u32; *starts.last().unwrap_or(&0) as usize];
+        for (j, (c, &r)) in centers.iter().zip(reach).enumerate() {
+            let (x0, x1, y0, y1) = range(c, r);
+            for iy in y0..=y1 {
+                for ix in x0..=x1 {
+                    let k = iy * nx + ix;
+                    items[fill[k] as usize] = j as u32;
+                    fill[k] += 1;
+                }
+            }
+        }
+        Grid { origin: lo, cell, nx, ny, starts, items }
+    }
+
+    #[inline]
+    fn cell_items(&self, p: &Vector2<f64>) -> &[u32] {
+        if self.nx == 0 {
+            return &[];
+        }
+        let fx = (p.x - self.origin.x) / self.cell;
+        let fy = (p.y - self.origin.y) / self.cell;
+        if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64) {
+            return &[];
+        }
+        let k = fy as usize * self.nx + fx as usize;
+        &self.items[self.starts[k] as usize..self.starts[k + 1] as usize]
+    }
+}
+
+impl ObstacleField {
+    /// An empty field.
+    pub fn empty() -> Self {
+        ObstacleField { obstacles: Vec::new(), reach: Vec::new(), pad: f64::INFINITY, grid: Grid::empty() }
+    }
+
+    /// Builds the field for safety level `k` (the supervisor's detection level).
+    ///
+    /// # Errors
+    /// [`Error::OverlappingObstacles`] naming both obstacles when two avoidance ellipses overlap;
+    /// [`Error::InvalidParameter`] for `k <= 0`.
+    pub fn new(obstacles: Vec<Obstacle>, safety_level: f64) -> Result<Self> {
+        crate::error::positive("avoidance.safety_level", safety_level)?;
+        Self::check_overlaps(&obstacles)?;
+        let s = (1.0 + safety_level).sqrt();
+        let reach: Vec<f64> = obstacles.iter().map(|o| o.ellipse().bounding_radius() * s * (1.0 + 1e-9)).collect();
+        let centers: Vec<Vector2<f64>> = obstacles.iter().map(|o| o.ellipse().center()).collect();
+        // Register each obstacle with half its reach of padding, so that short segments (a step,
+        // a sample interval of a plan) can be queried at one end.
+        let pad = reach.iter().copied().fold(f64::INFINITY, f64::min) * 0.5;
+        let padded: Vec<f64> = reach.iter().map(|r| r + pad).collect();
+        let grid = Grid::build(&centers, &padded);
+        Ok(ObstacleField { obstacles, reach, pad, grid })
+    }
+
+    /// Rejects overlapping avoidance ellipses (pairs whose bounding discs meet are tested
+    /// exactly with [`Ellipse::overlaps`]; candidates come from a sort along x).
+    fn check_overlaps(obstacles: &[Obstacle]) -> Result<()> {
+        let mut order: Vec<usize> = (0..obstacles.len()).collect();
+        let key = |i: usize| obstacles[i].ellipse().center().x - obstacles[i].ellipse().bounding_radius();
+        order.sort_by(|&i, &j| key(i).total_cmp(&key(j)));
+        for (n, &i) in order.iter().enumerate() {
+            let ei = obstacles[i].ellipse();
+            let right = ei.center().x + ei.bounding_radius();
+            for &j in &order[n + 1..] {
+                let ej = obstacles[j].ellipse();
+                if ej.center().x - ej.bounding_radius() > right {
+                    break;
+                }
+                if ei.overlaps(ej) {
+                    let (first, second) = if i < j { (i, j) } else { (j, i) };
+                    return Err(Error::OverlappingObstacles { first, second });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The obstacles.
+    #[inline]
+    pub fn obstacles(&self) -> &[Obstacle] {
+        &self.obstacles
+    }
+    /// Number of obstacles.
+    #[inline]
+    pub fn len(&self) -> usize {
+        self.obstacles.len()
+    }
+    /// Whether there are no obstacles.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.obstacles.is_empty()
+    }
+    /// Obstacle `j`.
+    #[inline]
+    pub fn get(&self, j: usize) -> &Obstacle {
+        &self.obstacles[j]
+    }
+
+    /// Calls `f(j, obstacle)` for every obstacle whose safety region comes within `extra` of `p`
+    /// (a superset; it never misses one). No allocation. Queries with `extra` up to the grid's
+    /// padding ([`ObstacleField::pad`]) visit one cell; larger ones visit every obstacle.
+    #[inline]
+    pub fn for_each_near(&self, p: &Vector2<f64>, extra: f64, mut f: impl FnMut(usize, &Obstacle)) {
+        if extra <= self.pad {
+            for &j in self.grid.cell_items(p) {
+                let j = j as usize;
+                let r = self.reach[j] + extra;
+                if (p - self.obstacles[j].ellipse().center()).norm_squared() <= r * r {
+                    f(j, &self.obstacles[j]);
+                }
+            }
+        } else {
+            for (j, o) in self.obstacles.iter().enumerate() {
+                let r = self.reach[j] + extra;
+                if (p - o.ellipse().center()).norm_squared() <= r * r {
+                    f(j, o);
+                }
+            }
+        }
+    }
+
+    /// The distance by which every obstacle's registration in the grid exceeds its safety
+    /// region: queries with `extra <= pad` are answered from one cell.
+    #[inline]
+    pub fn pad(&self) -> f64 {
+        self.pad
+    }
+
+    /// Radius around obstacle `j`'s centre that contains its safety region.
+    #[inline]
+    pub fn reach(&self, j: usize) -> f64 {
+        self.reach[j]
+    }
+}

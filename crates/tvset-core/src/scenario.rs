@@ -1,0 +1,435 @@
+//! Scenario files (JSON and TOML) and the paper's scenario as a preset.
+//!
+//! The schema (unknown fields are rejected; errors name the field's path):
+//!
+//! ```json
+//! {
+//!   "leader": {"path": {"kind": "sinusoid", "speed": 1.0, "amplitude": 2.0, "frequency": 0.3}},
+//!   "followers": [{"offset": [-5, 7], "initial_state": [-20, -2, -1, -2]}],
+//!   "controller": {"gamma": 0.2, "c0": 0.2},
+//!   "obstacles": [{"center": [-15, 0], "a": 2, "b": 4, "phi": -0.8, "omega": -0.75}],
+//!   "avoidance": {"policy": "guarded"},
+//!   "simulation": {"t_end": 80.0, "dt": 0.01, "record_every": 1}
+//! }
+//! ```
+//!
+//! * `leader.path.kind`: `"sinusoid"` (`origin` = `[0, 0]`, `speed` = 1, `amplitude` = 2,
+//!   `frequency` = 0.3 by default: `x = x0 + speed·t`, `y = y0 + amplitude·sin(frequency·t)`),
+//!   `"line"` (`start`, `velocity`), `"waypoints"` (`times`, `points`: a natural cubic spline).
+//! * `controller`: `gamma ∈ (0, 1]` (default 0.2), `c0 > 0` (default 0.2).
+//! * `obstacles[i]`: `center`, `a`, `b` (> 0), `phi` (default 0), `omega` (≠ 0, rad/s,
+//!   `> 0` counter-clockwise).
+//! * `avoidance`: the fields of [`AvoidanceConfig`], each optional.
+//! * `simulation`: `t_end` (default 80), `dt` (default 0.01), `record_every` (default 1).
+//!
+//! ```
+//! use tvset_core::scenario::Scenario;
+//! let s = Scenario::from_json(r#"{"leader": {"path": {"kind": "line", "start": [0, 0], "velocity": [1, 0]}},
+//!                                 "followers": [{"offset": [-2, 0], "initial_state": [0, 1, 0, 0]}]}"#)?;
+//! assert_eq!(s.followers.len(), 1);
+//! let err = Scenario::from_json(r#"{"leader": {"path": {"kind": "line", "start": [0, 0], "velocity": [1, 0]}},
+//!                                   "followers": [{"offset": [-2, 0], "initial_state": [0, 1, 0]}]}"#).unwrap_err();
+//! assert!(err.to_string().contains("followers[0].initial_state"), "{err}");
+//! # Ok::<(), tvset_core::Error>(())
+//! ```
+
+use nalgebra::{Vector2, Vector4};
+use serde::{Deserialize, Serialize};
+
+use crate::control::FormationController;
+use crate::ellipse::Ellipse;
+use crate::error::{Error, Result};
+use crate::obstacle::{Obstacle, ObstacleField};
+use crate::path::{LeaderPath, Line, Sinusoid, Waypoints};
+use crate::sim::{Model, SimOptions};
+use crate::supervisor::AvoidanceConfig;
+
+/// A whole scenario, as read from a file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// An optional name.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// The virtual leader.
+    pub leader: LeaderSpec,
+    /// The followers.
+    pub followers: Vec<FollowerSpec>,
+    /// The formation controller's gains.
+    #[serde(default)]
+    pub controller: ControllerSpec,
+    /// The obstacles (a shared field: every vehicle sees every obstacle).
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleSpec>,
+    /// The supervisor's configuration.
+    #[serde(default)]
+    pub avoidance: AvoidanceConfig,
+    /// Default run options.
+    #[serde(default)]
+    pub simulation: SimulationSpec,
+}
+
+/// The leader.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LeaderSpec {
+    /// Its nominal path.
+    pub path: PathSpec,
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn two() -> f64 {
+    2.0
+}
+fn point_three() -> f64 {
+    0.3
+}
+
+/// A path, tagged by `kind`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PathSpec {
+    /// `x = x0 + speed·t`, `y = y0 + amplitude·sin(frequency·t)`.
+    Sinusoid {
+        /// `(x0, y0)`, default `[0, 0]`.
+        #[serde(default)]
+        origin: [f64; 2],
+        /// Default 1.
+        #[serde(default = "one")]
+        speed: f64,
+        /// Default 2.
+        #[serde(default = "two")]
+        amplitude: f64,
+        /// Default 0.3 rad/s.
+        #[serde(default = "point_three")]
+        frequency: f64,
+    },
+    /// `p = start + velocity·t`.
+    Line {
+        /// Position at `t = 0`.
+        start: [f64; 2],
+        /// Constant velocity.
+        velocity: [f64; 2],
+    },
+    /// Natural cubic spline through timed points.
+    Waypoints {
+        /// Strictly increasing times.
+        times: Vec<f64>,
+        /// One point per time.
+        points: Vec<[f64; 2]>,
+    },
+}
+
+/// A follower.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FollowerSpec {
+    /// Offset `(l_x, l_y)` from the leader (eq 28).
+    pub offset: [f64; 2],
+    /// Initial state `[x, y, ẋ, ẏ]`.
+    pub initial_state: [f64; 4],
+}
+
+/// The formation controller's gains.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerSpec {
+    /// `γ ∈ (0, 1]` (eqs 32–33). Default 0.2.
+    pub gamma: f64,
+    /// `c0 > 0` (eq 11). Default 0.2.
+    pub c0: f64,
+}
+
+impl Default for ControllerSpec {
+    fn default() -> Self {
+        ControllerSpec { gamma: 0.2, c0: 0.2 }
+    }
+}
+
+/// An obstacle: its avoidance ellipse (eq 14) and the rotation of its limit cycle (eq 20).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSpec {
+    /// Centre `(x_c, y_c)`.
+    pub center: [f64; 2],
+    /// Semi-axis along `phi`.
+    pub a: f64,
+    /// The other semi-axis.
+    pub b: f64,
+    /// Orientation, radians. Default 0.
+    #[serde(default)]
+    pub phi: f64,
+    /// Angular rate on the cycle, rad/s (`> 0` counter-clockwise).
+    pub omega: f64,
+}
+
+/// Default run options of a scenario.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimulationSpec {
+    /// End time. Default 80.
+    pub t_end: f64,
+    /// Step. Default 0.01.
+    pub dt: f64,
+    /// Recording stride (0: nothing). Default 1.
+    pub record_every: usize,
+}
+
+impl Default for SimulationSpec {
+    fn default() -> Self {
+        SimulationSpec { t_end: 80.0, dt: 0.01, record_every: 1 }
+    }
+}
+
+impl SimulationSpec {
+    /// These options as [`SimOptions`].
+    pub fn options(&self) -> SimOptions {
+        SimOptions { t_end: self.t_end, dt: self.dt, record_every: self.record_every, ..Default::default() }
+    }
+}
+
+/// Prefixes the parameter name of a validation error with a field path.
+fn at(prefix: &str, e: Error) -> Error {
+    let join = |name: String| if name.is_empty() { prefix.to_string() } else { format!("{prefix}.{name}") };
+    match e {
+        Error::InvalidParameter { name, value, expected } => {
+            Error::Scenario { path: join(name), message: format!("invalid value {value}: expected {expected}") }
+        }
+        Error::NonFinite { name, value } => {
+            Error::Scenario { path: join(name), message: format!("non-finite value {value}") }
+        }
+        other => other,
+    }
+}
+
+impl Scenario {
+    /// The paper's scenario (SPEC §7, the paper's Section IV).
+    ///
+    /// Two followers with offsets `(−5, 7)` and `(−12, 0)`, `c0 = 0.2`, `γ = 1/5`,
+    /// `η10 = [−20, −2, −1, −2]`, `η20 = [−1, −10, 3, −2]`; the leader on `x_L = t`,
+    /// `y_L = 2 sin(0.3 t)`; obstacles `(−15, 0, 2, 4, −0.8, −0.75)`, `(−4, −6, 2, 4, 1.2, −0.32)`,
+    /// `(26, 1.5, 2, 4, −0.8, −0.22)` as `(x_c, y_c, a, b, φ, ω)`.
+    ///
+    /// Choices for what the paper leaves open: the obstacles form one shared field (the paper
+    /// assigns the first two to the followers and the third to the leader; here every vehicle
+    /// sees all three, so the formation also meets the third after the leader); the supervisor
+    /// uses the [`AvoidanceConfig`] defaults (safety level `k = 1`, transitions of 1 s in and 2 s
+    /// out, 6 s look-ahead, blocked after 2 turns); the run covers `t ∈ [0, 80]` at `dt = 0.01`.
+    pub fn paper() -> Self {
+        let obstacle =
+            |x: f64, y: f64, phi: f64, omega: f64| ObstacleSpec { center: [x, y], a: 2.0, b: 4.0, phi, omega };
+        Scenario {
+            name: Some("paper".to_string()),
+            leader: LeaderSpec {
+                path: PathSpec::Sinusoid { origin: [0.0, 0.0], speed: 1.0, amplitude: 2.0, frequency: 0.3 },
+            },
+            followers: vec![
+                FollowerSpec { offset: [-5.0, 7.0], initial_state: [-20.0, -2.0, -1.0, -2.0] },
+                FollowerSpec { offset: [-12.0, 0.0], initial_state: [-1.0, -10.0, 3.0, -2.0] },
+            ],
+            controller: ControllerSpec { gamma: 0.2, c0: 0.2 },
+            obstacles: vec![
+                obstacle(-15.0, 0.0, -0.8, -0.75),
+                obstacle(-4.0, -6.0, 1.2, -0.32),
+                obstacle(26.0, 1.5, -0.8, -0.22),
+            ],
+            avoidance: AvoidanceConfig::default(),
+            simulation: SimulationSpec::default(),
+        }
+    }
+
+    /// Parses JSON.
+    ///
+    /// # Errors
+    /// [`Error::Scenario`] naming the field's path (`followers[0].offset`) or the line and
+    /// column of a syntax error; then the validation errors of [`Scenario::validate`].
+    pub fn from_json(text: &str) -> Result<Self> {
+        let mut de = serde_json::Deserializer::from_str(text);
+        let s: Scenario = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+            let inner = e.inner();
+            let path = e.path().to_string();
+            let path = if path == "." || path.is_empty() { "<root>".to_string() } else { path };
+            Error::Scenario { path, message: inner.to_string() }
+        })?;
+        de.end().map_err(|e| Error::Scenario { path: "<root>".into(), message: e.to_string() })?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Parses TOML.
+    ///
+    /// # Errors
+    /// As [`Scenario::from_json`].
+    pub fn from_toml(text: &str) -> Result<Self> {
+        let de = toml::de::Deserializer::parse(text)
+            .map_err(|e| Error::Scenario { path: "<root>".into(), message: e.to_string().trim().to_string() })?;
+        let s: Scenario = serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = e.path().to_string();
+            let path = if path == "." || path.is_empty() { "<root>".to_string() } else { path };
+            Error::Scenario { path, message: e.inner().message().to_string() }
+        })?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Reads a file: `.toml` as TOML, anything else as JSON.
+    ///
+    /// # Errors
+    /// [`Error::Io`] when the file cannot be read; otherwise as [`Scenario::from_json`].
+    pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Error::Io { path: path.display().to_string(), message: e.to_string() })?;
+        if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
+            Self::from_toml(&text)
+        } else {
+            Self::from_json(&text)
+        }
+    }
+
+    /// Pretty JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a scenario always serialises")
+    }
+
+    /// TOML.
+    ///
+    /// # Errors
+    /// [`Error::Scenario`] if a value cannot be represented in TOML.
+    pub fn to_toml(&self) -> Result<String> {
+        toml::to_string(self).map_err(|e| Error::Scenario { path: "<root>".into(), message: e.to_string() })
+    }
+
+    /// Validates everything that can be checked without simulating (it builds the model).
+    ///
+    /// # Errors
+    /// [`Error::Scenario`] naming the field's path, [`Error::OverlappingObstacles`],
+    /// [`Error::StartsInsideObstacle`].
+    pub fn validate(&self) -> Result<()> {
+        let model = self.model()?;
+        let opts = self.simulation.options();
+        crate::sim::Simulation::check_start(&model).map_err(|e| at("simulation", e))?;
+        crate::error::positive("dt", opts.dt).map_err(|e| at("simulation", e))?;
+        crate::error::finite("t_end", opts.t_end).map_err(|e| at("simulation", e))?;
+        if opts.t_end < 0.0 {
+            return Err(at("simulation", Error::invalid("t_end", opts.t_end, "an end time >= 0")));
+        }
+        Ok(())
+    }
+
+    /// The validated [`Model`].
+    ///
+    /// # Errors
+    /// As [`Scenario::validate`], without the start-position check.
+    pub fn model(&self) -> Result<Model> {
+        let path = match &self.leader.path {
+            PathSpec::Sinusoid { origin, speed, amplitude, frequency } => LeaderPath::Sinusoid(
+                Sinusoid::new(Vector2::from(*origin), *speed, *amplitude, *frequency)
+                    .map_err(|e| at("leader.path", e))?,
+            ),
+            PathSpec::Line { start, velocity } => LeaderPath::Line(
+                Line::new(Vector2::from(*start), Vector2::from(*velocity)).map_err(|e| at("leader.path", e))?,
+            ),
+            PathSpec::Waypoints { times, points } => LeaderPath::Waypoints(
+                Waypoints::new(times.clone(), points.iter().map(|p| Vector2::from(*p)).collect())
+                    .map_err(|e| at("leader.path", e))?,
+            ),
+        };
+        if self.followers.is_empty() {
+            return Err(Error::Scenario {
+                path: "followers".into(),
+                message: "at least one follower is needed".into(),
+            });
+        }
+        let mut offsets = Vec::with_capacity(self.followers.len());
+        let mut states = Vec::with_capacity(self.followers.len());
+        for (i, f) in self.followers.iter().enumerate() {
+            crate::error::finite_all("offset", &f.offset).map_err(|e| at(&format!("followers[{i}]"), e))?;
+            crate::error::finite_all("initial_state", &f.initial_state)
+                .map_err(|e| at(&format!("followers[{i}]"), e))?;
+            offsets.push(Vector2::from(f.offset));
+            states.push(Vector4::from(f.initial_state));
+        }
+        let controller =
+            FormationController::new(self.controller.gamma, self.controller.c0).map_err(|e| at("controller", e))?;
+        self.avoidance.validate().map_err(|e| match e {
+            Error::InvalidParameter { name, value, expected } => {
+                Error::Scenario { path: name, message: format!("invalid value {value}: expected {expected}") }
+            }
+            Error::NonFinite { name, value } => {
+                Error::Scenario { path: name, message: format!("non-finite value {value}") }
+            }
+            other => other,
+        })?;
+        let mut obstacles = Vec::with_capacity(self.obstacles.len());
+        for (j, o) in self.obstacles.iter().enumerate() {
+            let prefix = format!("obstacles[{j}]");
+            crate::error::finite_all("center", &o.center).map_err(|e| at(&prefix, e))?;
+            let e = Ellipse::new(Vector2::from(o.center), o.a, o.b, o.phi).map_err(|e| at(&prefix, e))?;
+            obstacles.push(Obstacle::new(e, o.omega).map_err(|e| at(&prefix, e))?);
+        }
+        let field = ObstacleField::new(obstacles, self.avoidance.safety_level)?;
+        Ok(Model { path, offsets, initial_states: states, controller, obstacles: field, avoidance: self.avoidance })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MIN: &str = r#"{"leader": {"path": {"kind": "sinusoid", "speed": 1.0, "amplitude": 2.0, "frequency": 0.3}},
+        "followers": [{"offset": [-5, 7], "initial_state": [-20, -2, -1, -2]}],
+        "controller": {"gamma": 0.2, "c0": 0.2},
+        "obstacles": [{"center": [-15, 0], "a": 2, "b": 4, "phi": -0.8, "omega": -0.75}],
+        "avoidance": {"policy": "guarded"}}"#;
+
+    #[test]
+    fn issue_schema_parses() {
+        let s = Scenario::from_json(MIN).unwrap();
+        assert_eq!(s.obstacles.len(), 1);
+        assert_eq!(s.avoidance.policy, crate::supervisor::Policy::Guarded);
+    }
+
+    #[test]
+    fn unknown_fields_are_rejected_with_their_path() {
+        let bad = MIN.replace("\"c0\": 0.2", "\"c0\": 0.2, \"c1\": 3");
+        let e = Scenario::from_json(&bad).unwrap_err().to_string();
+        assert!(e.contains("controller") && e.contains("c1"), "{e}");
+        let bad = MIN.replace("\"speed\": 1.0", "\"sped\": 1.0");
+        let e = Scenario::from_json(&bad).unwrap_err().to_string();
+        assert!(e.contains("sped"), "{e}");
+    }
+
+    #[test]
+    fn type_errors_name_the_path() {
+        let bad = MIN.replace("\"a\": 2", "\"a\": \"two\"");
+        let e = Scenario::from_json(&bad).unwrap_err().to_string();
+        assert!(e.contains("obstacles[0].a"), "{e}");
+    }
+
+    #[test]
+    fn validation_errors_name_the_path() {
+        let bad = MIN.replace("\"b\": 4", "\"b\": -4");
+        let e = Scenario::from_json(&bad).unwrap_err().to_string();
+        assert!(e.contains("obstacles[0].b") && e.contains("-4"), "{e}");
+        let bad = MIN.replace("\"gamma\": 0.2", "\"gamma\": 2.0");
+        let e = Scenario::from_json(&bad).unwrap_err().to_string();
+        assert!(e.contains("controller.gamma"), "{e}");
+    }
+
+    #[test]
+    fn json_and_toml_round_trip() {
+        let s = Scenario::paper();
+        assert_eq!(Scenario::from_json(&s.to_json()).unwrap(), s);
+        assert_eq!(Scenario::from_toml(&s.to_toml().unwrap()).unwrap(), s);
+    }
+
+    #[test]
+    fn toml_errors_name_the_path() {
+        let t = Scenario::paper().to_toml().unwrap().replace("omega = -0.75", "omega = \"fast\"");
+        let e = Scenario::from_toml(&t).unwrap_err().to_string();
+        assert!(e.contains("obstacles[0].omega"), "{e}");
+    }
+}

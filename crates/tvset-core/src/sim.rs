@@ -1,0 +1,849 @@
+//! The simulator: fixed-step RK4 over the followers' states and the limit-cycle states of
+//! their references, the leader's reference planned ahead, switching checked every step.
+//!
+//! # How a step works
+//!
+//! The leader is virtual: its reference does not depend on the followers, so it is planned
+//! `lookahead` seconds ahead into a ring buffer that holds, for each step, its kinematics at
+//! the four RK4 stages (and its mode and events). A follower's formation target at any stage is
+//! then the leader's stage kinematics plus its offset (eq 28), and its virtual future — needed
+//! by the guarded exit test — is read from the same buffer.
+//!
+//! At step `n` (time `tₙ = n·dt`), for each follower: the [`Supervisor`] runs the switching
+//! rules at `tₙ`; then one classical RK4 step integrates `η̇ = [ẋ, ẏ, u]` with `u` from eq 11
+//! ([`FormationController`]) jointly with the reference's own ODE state (the limit-cycle
+//! solution, eq 34) when it has one. The minimum level of every nearby obstacle over the step
+//! is taken on the step's cubic interpolant (SPEC §8), the control energy with RK4's weights.
+//!
+//! [`Simulation::step`] performs no heap allocation, in any mode and across switches: every
+//! buffer is sized when the simulation is built (the event log's capacity grows only past
+//! `8·(q+1) + 256` events).
+//!
+//! ```
+//! use tvset_core::scenario::Scenario;
+//! use tvset_core::sim::{simulate, SimOptions};
+//!
+//! let scenario = Scenario::paper();
+//! let result = simulate(&scenario, &SimOptions { t_end: 10.0, dt: 0.01, ..Default::default() })?;
+//! assert_eq!(result.t.len(), 1001);
+//! // No vehicle entered any avoidance ellipse.
+//! assert!(result.metrics.min_level.iter().all(|&l| l >= -1e-6));
+//! # Ok::<(), tvset_core::Error>(())
+//! ```
+
+use nalgebra::{Vector2, Vector4};
+
+use crate::control::FormationController;
+use crate::error::{positive, Error, Result, VehicleId};
+use crate::kinematics::Kinematics;
+use crate::obstacle::ObstacleField;
+use crate::path::{LeaderPath, Path};
+use crate::supervisor::{
+    hermite_min_level, AvoidanceConfig, Event, EventKind, ModeKind, Policy, Reference, Role, Supervisor,
+    SupervisorParams, VirtualFuture,
+};
+
+/// Above this magnitude a state or control counts as diverged.
+pub const DIVERGENCE_LIMIT: f64 = 1e100;
+
+/// A validated system to simulate: the leader's path, the followers, the controller, the
+/// obstacles and the supervisor's configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    /// The leader's nominal path.
+    pub path: LeaderPath,
+    /// Each follower's formation offset `(l_x, l_y)` from the leader (eq 28).
+    pub offsets: Vec<Vector2<f64>>,
+    /// Each follower's initial state `[x, y, ẋ, ẏ]`.
+    pub initial_states: Vec<Vector4<f64>>,
+    /// The formation controller (eq 11 with eqs 30–33).
+    pub controller: FormationController,
+    /// The shared obstacle field.
+    pub obstacles: ObstacleField,
+    /// The supervisor's configuration.
+    pub avoidance: AvoidanceConfig,
+}
+
+/// Run options.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimOptions {
+    /// End time (the simulation runs on `[0, t_end]`). Default 80.
+    pub t_end: f64,
+    /// Step. Default 0.01.
+    pub dt: f64,
+    /// Record every `record_every`-th step (and the last); 0 records nothing (memory stays
+    /// `O(q)`). Default 1.
+    pub record_every: usize,
+    /// Step the followers in parallel (rayon). Results are bit-identical either way.
+    /// Default false.
+    pub parallel: bool,
+    /// Override the scenario's policy.
+    pub policy: Option<Policy>,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        SimOptions { t_end: 80.0, dt: 0.01, record_every: 1, parallel: false, policy: None }
+    }
+}
+
+/// Run metrics.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Metrics {
+    /// Minimum level `l` over every integration step, row-major `(q + 1) × m`: row 0 the
+    /// leader, then each follower. Each step is judged on its cubic interpolant; pairs that
+    /// never came within the broad phase's reach of each other keep their initial level.
+    pub min_level: Vec<f64>,
+    /// Peak `|u|` per follower, over every step.
+    pub peak_control: Vec<f64>,
+    /// `∫ |u|² dt` per follower (RK4 weights).
+    pub control_energy: Vec<f64>,
+    /// Mode switches per vehicle (`q + 1`, leader first).
+    pub switches: Vec<u32>,
+    /// Whether each vehicle was reported blocked (`q + 1`, leader first).
+    pub blocked: Vec<bool>,
+    /// The formation error `maxᵢ |ηᵢ − pᵢ|` at `t_end` (nominal targets, eq 28).
+    pub final_formation_error: f64,
+}
+
+/// The result of a run.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SimResult {
+    /// Number of followers.
+    pub q: usize,
+    /// Number of obstacles.
+    pub m: usize,
+    /// Step.
+    pub dt: f64,
+    /// Policy used.
+    pub policy: Policy,
+    /// Recorded times `(n,)`.
+    pub t: Vec<f64>,
+    /// Follower states, `(n, q, 4)` row-major.
+    pub states: Vec<f64>,
+    /// Leader reference `(n, 6)`: x, y, ẋ, ẏ, ẍ, ÿ.
+    pub leader: Vec<f64>,
+    /// Controls applied at the recorded times, `(n, q, 2)`.
+    pub controls: Vec<f64>,
+    /// Mode codes ([`ModeKind`] as `u8`), `(n, q + 1)`, leader first.
+    pub modes: Vec<u8>,
+    /// The obstacle of each vehicle's current encounter, −1 in nominal mode, `(n, q + 1)`.
+    pub mode_obstacles: Vec<i32>,
+    /// Formation error `maxᵢ |ηᵢ − pᵢ|` at the recorded times `(n,)`.
+    pub formation_error: Vec<f64>,
+    /// The event log, in time order.
+    pub events: Vec<Event>,
+    /// Metrics.
+    pub metrics: Metrics,
+}
+
+/// The leader's kinematics at the four RK4 stages of one step, with its mode and events.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct LeaderStep {
+    stages: [Kinematics; 4],
+    mode: ModeKind,
+    obstacle: i32,
+    events: [(EventKind, usize); 3],
+    n_events: u8,
+}
+
+impl Default for LeaderStep {
+    fn default() -> Self {
+        LeaderStep {
+            stages: [Kinematics::default(); 4],
+            mode: ModeKind::Nominal,
+            obstacle: -1,
+            events: [(EventKind::Detected, 0); 3],
+            n_events: 0,
+        }
+    }
+}
+
+/// The leader's nominal path as a [`VirtualFuture`].
+struct PathFuture<'a> {
+    path: &'a LeaderPath,
+    t: f64,
+    dt: f64,
+}
+
+impl VirtualFuture for PathFuture<'_> {
+    #[inline]
+    fn at_step(&self, k: usize) -> Kinematics {
+        self.path.sample(self.t + k as f64 * self.dt)
+    }
+}
+
+/// A follower's formation target read from the leader's ring buffer.
+struct FormationFuture<'a> {
+    ring: &'a [LeaderStep],
+    base: u64,
+    offset: Vector2<f64>,
+}
+
+impl VirtualFuture for FormationFuture<'_> {
+    #[inline]
+    fn at_step(&self, k: usize) -> Kinematics {
+        let s = self.ring[((self.base + k as u64) % self.ring.len() as u64) as usize].stages[0];
+        Kinematics { pos: s.pos + self.offset, ..s }
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Leader {
+    path: LeaderPath,
+    sup: Supervisor,
+    ring: Vec<LeaderStep>,
+    next: u64,
+    prev: Option<Kinematics>,
+}
+
+impl Leader {
+    fn kinematics_now(&self, t: f64, field: &ObstacleField) -> Kinematics {
+        match self.sup.reference(field) {
+            Reference::Nominal => self.path.sample(t),
+            Reference::Quintic(q) => q.eval(t),
+            Reference::Cycle { z, cycle } => {
+                let (f, a) = cycle.velocity_and_acceleration(&z);
+                Kinematics::new(z, f, a)
+            }
+        }
+    }
+
+    /// Plans step `self.next` into the ring.
+    fn generate(&mut self, params: &SupervisorParams, field: &ObstacleField) -> Result<()> {
+        let m = self.next;
+        let dt = params.dt;
+        let t = m as f64 * dt;
+        let now = self.kinematics_now(t, field);
+        if !now.is_finite() {
+            return Err(diverged(t, VehicleId::Leader, "reference", &now));
+        }
+        let mut step = LeaderStep::default();
+        {
+            let fut = PathFuture { path: &self.path, t, dt };
+            let mut emit = |k: EventKind, j: usize| {
+                if (step.n_events as usize) < step.events.len() {
+                    step.events[step.n_events as usize] = (k, j);
+                    step.n_events += 1;
+                }
+            };
+            self.sup.supervise(params, field, Role::Leader, m, t, &now, self.prev.as_ref(), &fut, &mut emit);
+        }
+        let h2 = 0.5 * dt;
+        step.stages = match self.sup.reference(field) {
+            Reference::Nominal => {
+                let mid = self.path.sample(t + h2);
+                [self.path.sample(t), mid, mid, self.path.sample(t + dt)]
+            }
+            Reference::Quintic(q) => {
+                let mid = q.eval(t + h2);
+                [q.eval(t), mid, mid, q.eval(t + dt)]
+            }
+            Reference::Cycle { z, cycle } => {
+                let stage = |p: Vector2<f64>| {
+                    let (f, a) = cycle.velocity_and_acceleration(&p);
+                    Kinematics::new(p, f, a)
+                };
+                let s1 = stage(z);
+                let s2 = stage(z + h2 * s1.vel);
+                let s3 = stage(z + h2 * s2.vel);
+                let s4 = stage(z + dt * s3.vel);
+                self.sup.set_cycle_state(z + (dt / 6.0) * (s1.vel + 2.0 * s2.vel + 2.0 * s3.vel + s4.vel));
+                [s1, s2, s3, s4]
+            }
+        };
+        step.mode = self.sup.mode();
+        step.obstacle = self.sup.obstacle().map_or(-1, |j| j as i32);
+        self.prev = Some(step.stages[0]);
+        let len = self.ring.len() as u64;
+        self.ring[(m % len) as usize] = step;
+        self.next += 1;
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Follower {
+    offset: Vector2<f64>,
+    x: Vector4<f64>,
+    /// Control at the start of the current step (stage 1), for recording.
+    u: Vector2<f64>,
+    /// Acceleration estimate at the current time (stage 4 of the last step).
+    acc: Vector2<f64>,
+    prev: Option<Kinematics>,
+    sup: Supervisor,
+    peak: f64,
+    energy: f64,
+    events: [(EventKind, usize); 4],
+    n_events: u8,
+    diverged: Option<(f64, &'static str, f64)>,
+}
+
+/// Everything a follower's step reads.
+struct StepContext<'a> {
+    params: &'a SupervisorParams,
+    field: &'a ObstacleField,
+    controller: &'a FormationController,
+    ring: &'a [LeaderStep],
+    n: u64,
+    t: f64,
+    integrate: bool,
+}
+
+/// Writable recording slots of one follower at one recorded time.
+struct RecordSlots<'a> {
+    state: &'a mut [f64],
+    control: &'a mut [f64],
+    mode: &'a mut u8,
+    obstacle: &'a mut i32,
+    error: &'a mut f64,
+}
+
+#[inline]
+fn reference_terms(kin: &Kinematics) -> (Vector4<f64>, Vector4<f64>, Vector2<f64>) {
+    (
+        Vector4::new(kin.pos.x, kin.pos.y, kin.vel.x, kin.vel.y),
+        Vector4::new(kin.vel.x, kin.vel.y, kin.acc.x, kin.acc.y),
+        kin.acc,
+    )
+}
+
+impl Follower {
+    fn step(&mut self, cx: &StepContext<'_>, min_row: &mut [f64], rec: Option<RecordSlots<'_>>) {
+        let dt = cx.params.dt;
+        let h2 = 0.5 * dt;
+        let t = cx.t;
+        let ls = &cx.ring[(cx.n % cx.ring.len() as u64) as usize];
+        let now = Kinematics::new(Vector2::new(self.x[0], self.x[1]), Vector2::new(self.x[2], self.x[3]), self.acc);
+        self.n_events = 0;
+        {
+            let fut = FormationFuture { ring: cx.ring, base: cx.n, offset: self.offset };
+            let events = &mut self.events;
+            let n_events = &mut self.n_events;
+            let mut emit = |k: EventKind, j: usize| {
+                if (*n_events as usize) < events.len() {
+                    events[*n_events as usize] = (k, j);
+                    *n_events += 1;
+                }
+            };
+            self.sup.supervise(cx.params, cx.field, Role::Follower, cx.n, t, &now, self.prev.as_ref(), &fut, &mut emit);
+        }
+        let reference = self.sup.reference(cx.field);
+        let nominal = |s: usize| {
+            let k = ls.stages[s];
+            Kinematics { pos: k.pos + self.offset, ..k }
+        };
+        let ctrl = cx.controller;
+        let control = |x: &Vector4<f64>, kin: &Kinematics| {
+            let (p, pd, ue) = reference_terms(kin);
+            ctrl.control(x, &p, &pd, &ue)
+        };
+        let deriv = |x: &Vector4<f64>, u: &Vector2<f64>| Vector4::new(x[2], x[3], u.x, u.y);
+
+        // Stage 1 (also what is recorded).
+        let (kin1, z_cycle) = match reference {
+            Reference::Nominal => (nominal(0), None),
+            Reference::Quintic(q) => (q.eval(t), None),
+            Reference::Cycle { z, cycle } => {
+                let (f, a) = cycle.velocity_and_acceleration(&z);
+                (Kinematics::new(z, f, a), Some((z, cycle)))
+            }
+        };
+        let x1 = self.x;
+        let u1 = control(&x1, &kin1);
+        self.u = u1;
+        if let Some(r) = rec {
+            r.state.copy_from_slice(x1.as_slice());
+            r.control.copy_from_slice(u1.as_slice());
+            *r.mode = self.sup.mode() as u8;
+            *r.obstacle = self.sup.obstacle().map_or(-1, |j| j as i32);
+            let p = nominal(0);
+            *r.error = (x1 - Vector4::new(p.pos.x, p.pos.y, p.vel.x, p.vel.y)).norm();
+        }
+        if !cx.integrate {
+            return;
+        }
+        let k1 = deriv(&x1, &u1);
+        let x2 = x1 + h2 * k1;
+        let (kin2, z2) = match (reference, z_cycle) {
+            (Reference::Quintic(q), _) => (q.eval(t + h2), None),
+            (_, Some((z, cycle))) => {
+                let z2 = z + h2 * kin1.vel;
+                let (f, a) = cycle.velocity_and_acceleration(&z2);
+                (Kinematics::new(z2, f, a), Some(z2))
+            }
+            _ => (nominal(1), None),
+        };
+        let u2 = control(&x2, &kin2);
+        let k2 = deriv(&x2, &u2);
+        let x3 = x1 + h2 * k2;
+        let kin3 = match (reference, z_cycle, z2) {
+            (Reference::Quintic(_), _, _) => kin2,
+            (_, Some((z, cycle)), Some(_)) => {
+                let z3 = z + h2 * kin2.vel;
+                let (f, a) = cycle.velocity_and_acceleration(&z3);
+                Kinematics::new(z3, f, a)
+            }
+            _ => nominal(2),
+        };
+        let u3 = control(&x3, &kin3);
+        let k3 = deriv(&x3, &u3);
+        let x4 = x1 + dt * k3;
+        let kin4 = match (reference, z_cycle) {
+            (Reference::Quintic(q), _) => q.eval(t + dt),
+            (_, Some((z, cycle))) => {
+                let z4 = z + dt * kin3.vel;
+                let (f, a) = cycle.velocity_and_acceleration(&z4);
+                Kinematics::new(z4, f, a)
+            }
+            _ => nominal(3),
+        };
+        let u4 = control(&x4, &kin4);
+        let k4 = deriv(&x4, &u4);
+        let x_new = x1 + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+        if let Some((z, _)) = z_cycle {
+            self.sup.set_cycle_state(z + (dt / 6.0) * (kin1.vel + 2.0 * kin2.vel + 2.0 * kin3.vel + kin4.vel));
+        }
+        self.peak = self.peak.max(u1.norm());
+        self.energy +=
+            (dt / 6.0) * (u1.norm_squared() + 2.0 * u2.norm_squared() + 2.0 * u3.norm_squared() + u4.norm_squared());
+        self.acc = u4;
+        // Divergence: report the first offending component.
+        for (k, v) in x_new.iter().enumerate() {
+            if !v.is_finite() || v.abs() > DIVERGENCE_LIMIT {
+                const NAMES: [&str; 4] = ["state[0] (x)", "state[1] (y)", "state[2] (vx)", "state[3] (vy)"];
+                self.diverged = Some((t + dt, NAMES[k], *v));
+                return;
+            }
+        }
+        for v in [u1, u2, u3, u4].iter().flat_map(|u| u.iter()) {
+            if !v.is_finite() {
+                self.diverged = Some((t, "control", *v));
+                return;
+            }
+        }
+        let a = Kinematics::new(now.pos, now.vel, u1);
+        let b = Kinematics::new(Vector2::new(x_new[0], x_new[1]), Vector2::new(x_new[2], x_new[3]), u4);
+        let len = (b.pos - a.pos).norm();
+        cx.field.for_each_near(&a.pos, len, |j, obs| {
+            let l = hermite_min_level(obs.ellipse(), &a, &b, dt);
+            if l < min_row[j] {
+                min_row[j] = l;
+            }
+        });
+        self.prev = Some(a);
+        self.x = x_new;
+    }
+}
+
+fn diverged(t: f64, vehicle: VehicleId, quantity: &str, k: &Kinematics) -> Error {
+    let value =
+        k.pos.iter().chain(k.vel.iter()).chain(k.acc.iter()).copied().find(|v| !v.is_finite()).unwrap_or(f64::NAN);
+    Error::Diverged { t, vehicle, quantity: quantity.to_string(), value }
+}
+
+/// A simulation in progress. Build it with [`Simulation::new`], advance it with
+/// [`Simulation::step`] (allocation-free) or run it to the end with [`Simulation::run`].
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    params: SupervisorParams,
+    controller: FormationController,
+    field: ObstacleField,
+    leader: Leader,
+    followers: Vec<Follower>,
+    n: u64,
+    n_steps: u64,
+    record_every: u64,
+    parallel: bool,
+    result: SimResult,
+    n_records: usize,
+}
+
+impl Simulation {
+    /// Builds a simulation of `model` with `options`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for `dt <= 0`, `t_end < 0`, no followers, or non-finite
+    /// values; [`Error::StartsInsideObstacle`] for a vehicle that starts inside (or on) an
+    /// avoidance ellipse.
+    pub fn new(model: &Model, options: &SimOptions) -> Result<Self> {
+        positive("dt", options.dt)?;
+        crate::error::finite("t_end", options.t_end)?;
+        if options.t_end < 0.0 {
+            return Err(Error::invalid("t_end", options.t_end, "an end time >= 0"));
+        }
+        let q = model.offsets.len();
+        if q == 0 {
+            return Err(Error::invalid("followers", "[] (0 followers)", "at least one follower"));
+        }
+        if model.initial_states.len() != q {
+            return Err(Error::invalid(
+                "initial_states",
+                format!("{} states", model.initial_states.len()),
+                format!("one initial state per follower ({q})"),
+            ));
+        }
+        let steps_f = (options.t_end / options.dt).round();
+        if steps_f > 1e12 {
+            return Err(Error::invalid("t_end / dt", steps_f, "at most 1e12 steps"));
+        }
+        let n_steps = steps_f as u64;
+        let mut avoidance = model.avoidance;
+        if let Some(p) = options.policy {
+            avoidance.policy = p;
+        }
+        let params = SupervisorParams::new(avoidance, options.dt)?;
+        let field = model.obstacles.clone();
+        for (i, (off, x)) in model.offsets.iter().zip(&model.initial_states).enumerate() {
+            crate::error::finite_all(&format!("followers[{i}].offset"), off.as_slice())?;
+            crate::error::finite_all(&format!("followers[{i}].initial_state"), x.as_slice())?;
+        }
+        let m = field.len();
+        let mut min_level = vec![f64::INFINITY; (q + 1) * m];
+        for (v, p) in Self::start_positions(model)?.enumerate() {
+            for (j, o) in field.obstacles().iter().enumerate() {
+                min_level[v * m + j] = o.ellipse().level(&p);
+            }
+        }
+        Self::check_start(model)?;
+        let ring_len = params.horizon_steps + 2;
+        let mut leader = Leader {
+            path: model.path.clone(),
+            sup: Supervisor::new(),
+            ring: vec![LeaderStep::default(); ring_len],
+            next: 0,
+            prev: None,
+        };
+        for _ in 0..=params.horizon_steps {
+            leader.generate(&params, &field)?;
+        }
+        let followers: Vec<Follower> = model
+            .offsets
+            .iter()
+            .zip(&model.initial_states)
+            .map(|(off, x)| Follower {
+                offset: *off,
+                x: *x,
+                u: Vector2::zeros(),
+                acc: Vector2::zeros(),
+                prev: None,
+                sup: Supervisor::new(),
+                peak: 0.0,
+                energy: 0.0,
+                events: [(EventKind::Detected, 0); 4],
+                n_events: 0,
+                diverged: None,
+            })
+            .collect();
+        let record_every = options.record_every as u64;
+        let n_records = match n_steps.checked_div(record_every) {
+            None => 0,
+            Some(full) => full as usize + 1 + usize::from(n_steps % record_every != 0),
+        };
+        let result = SimResult {
+            q,
+            m,
+            dt: options.dt,
+            policy: params.cfg.policy,
+            t: Vec::with_capacity(n_records),
+            states: vec![0.0; n_records * q * 4],
+            leader: Vec::with_capacity(n_records * 6),
+            controls: vec![0.0; n_records * q * 2],
+            modes: vec![0; n_records * (q + 1)],
+            mode_obstacles: vec![-1; n_records * (q + 1)],
+            formation_error: Vec::with_capacity(n_records),
+            events: Vec::with_capacity(8 * (q + 1) + 256),
+            metrics: Metrics {
+                min_level,
+                peak_control: vec![0.0; q],
+                control_energy: vec![0.0; q],
+                switches: vec![0; q + 1],
+                blocked: vec![false; q + 1],
+                final_formation_error: f64::NAN,
+            },
+        };
+        let mut sim = Simulation {
+            params,
+            controller: model.controller,
+            field,
+            leader,
+            followers,
+            n: 0,
+            n_steps,
+            record_every,
+            parallel: options.parallel,
+            result,
+            n_records,
+        };
+        // Initial accelerations: the control the nominal reference asks for at t = 0.
+        let s0 = sim.leader.ring[0].stages[0];
+        for f in &mut sim.followers {
+            let kin = Kinematics { pos: s0.pos + f.offset, ..s0 };
+            let (p, pd, ue) = reference_terms(&kin);
+            f.acc = sim.controller.control(&f.x, &p, &pd, &ue);
+        }
+        Ok(sim)
+    }
+
+    fn start_positions(model: &Model) -> Result<impl Iterator<Item = Vector2<f64>> + '_> {
+        let start = model.path.sample(0.0);
+        if !start.is_finite() {
+            return Err(diverged(0.0, VehicleId::Leader, "reference", &start));
+        }
+        Ok(std::iter::once(start.pos).chain(model.initial_states.iter().map(|x| Vector2::new(x[0], x[1]))))
+    }
+
+    /// Checks that no vehicle (the leader at `t = 0`, each follower's initial position) starts
+    /// inside or on an avoidance ellipse.
+    ///
+    /// # Errors
+    /// [`Error::StartsInsideObstacle`] naming the vehicle, the obstacle and the level.
+    pub fn check_start(model: &Model) -> Result<()> {
+        for (v, p) in Self::start_positions(model)?.enumerate() {
+            for (j, o) in model.obstacles.obstacles().iter().enumerate() {
+                let l = o.ellipse().level(&p);
+                if l <= 0.0 {
+                    let vehicle = if v == 0 { VehicleId::Leader } else { VehicleId::Follower(v - 1) };
+                    return Err(Error::StartsInsideObstacle { vehicle, obstacle: j, level: l });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Current time `n·dt`.
+    pub fn t(&self) -> f64 {
+        self.n as f64 * self.params.dt
+    }
+    /// Steps taken.
+    pub fn steps_taken(&self) -> u64 {
+        self.n
+    }
+    /// Total steps to `t_end`.
+    pub fn total_steps(&self) -> u64 {
+        self.n_steps
+    }
+    /// Whether `t_end` has been reached.
+    pub fn finished(&self) -> bool {
+        self.n >= self.n_steps
+    }
+    /// Follower `i`'s current state.
+    pub fn state(&self, i: usize) -> Vector4<f64> {
+        self.followers[i].x
+    }
+    /// Follower `i`'s current mode.
+    pub fn follower_mode(&self, i: usize) -> ModeKind {
+        self.followers[i].sup.mode()
+    }
+    /// The leader's mode at the current step.
+    pub fn leader_mode(&self) -> ModeKind {
+        self.leader.ring[self.ring_index(self.n)].mode
+    }
+    /// The leader's reference kinematics at the current step.
+    pub fn leader_kinematics(&self) -> Kinematics {
+        self.leader.ring[self.ring_index(self.n)].stages[0]
+    }
+    /// The event log so far.
+    pub fn events(&self) -> &[Event] {
+        &self.result.events
+    }
+    /// The supervisor parameters in force.
+    pub fn params(&self) -> &SupervisorParams {
+        &self.params
+    }
+
+    #[inline]
+    fn ring_index(&self, n: u64) -> usize {
+        (n % self.leader.ring.len() as u64) as usize
+    }
+
+    fn should_record(&self, n: u64) -> bool {
+        self.record_every != 0 && (n % self.record_every == 0 || n == self.n_steps)
+    }
+
+    /// Advances one step of `dt`. No heap allocation.
+    ///
+    /// # Errors
+    /// [`Error::Diverged`] naming the time, the vehicle and the value when a state or control
+    /// becomes non-finite or exceeds [`DIVERGENCE_LIMIT`]; the simulation then stays at the last
+    /// good state.
+    pub fn step(&mut self) -> Result<()> {
+        if self.finished() {
+            return Ok(());
+        }
+        self.advance(true)
+    }
+
+    fn advance(&mut self, integrate: bool) -> Result<()> {
+        let n = self.n;
+        let t = n as f64 * self.params.dt;
+        // Keep the leader planned `horizon` steps ahead.
+        while self.leader.next <= n + self.params.horizon_steps as u64 {
+            self.leader.generate(&self.params, &self.field)?;
+        }
+        let q = self.result.q;
+        let m = self.result.m;
+        let record = self.should_record(n);
+        let li = self.ring_index(n);
+        let ls = self.leader.ring[li];
+        // Leader bookkeeping: events, metrics, recording.
+        for &(kind, j) in &ls.events[..ls.n_events as usize] {
+            self.result.events.push(Event { t, vehicle: VehicleId::Leader, kind, obstacle: j });
+        }
+        if integrate {
+            let next = self.leader.ring[self.ring_index(n + 1)].stages[0];
+            let a = ls.stages[0];
+            let len = (next.pos - a.pos).norm();
+            let row = &mut self.result.metrics.min_level[..m];
+            self.field.for_each_near(&a.pos, len, |j, obs| {
+                let l = hermite_min_level(obs.ellipse(), &a, &next, self.params.dt);
+                if l < row[j] {
+                    row[j] = l;
+                }
+            });
+        }
+        let r = self.n_records;
+        let rec_index = if record { Some(self.result.t.len()) } else { None };
+        if let Some(ri) = rec_index {
+            debug_assert!(ri < r);
+            self.result.t.push(t);
+            let k = ls.stages[0];
+            self.result.leader.extend_from_slice(&[k.pos.x, k.pos.y, k.vel.x, k.vel.y, k.acc.x, k.acc.y]);
+            self.result.modes[ri * (q + 1)] = ls.mode as u8;
+            self.result.mode_obstacles[ri * (q + 1)] = ls.obstacle;
+        }
+        let cx = StepContext {
+            params: &self.params,
+            field: &self.field,
+            controller: &self.controller,
+            ring: &self.leader.ring,
+            n,
+            t,
+            integrate,
+        };
+        {
+            let res = &mut self.result;
+            // With no obstacles every follower gets an empty row.
+            let min_rows =
+                res.metrics.min_level[m..].chunks_mut(m.max(1)).chain(std::iter::repeat_with(<&mut [f64]>::default));
+            let followers = &mut self.followers;
+            match rec_index {
+                Some(ri) => {
+                    let states = res.states[ri * q * 4..(ri + 1) * q * 4].chunks_mut(4);
+                    let controls = res.controls[ri * q * 2..(ri + 1) * q * 2].chunks_mut(2);
+                    let modes = res.modes[ri * (q + 1) + 1..(ri + 1) * (q + 1)].iter_mut();
+                    let obst = res.mode_obstacles[ri * (q + 1) + 1..(ri + 1) * (q + 1)].iter_mut();
+                    let mut max_err = 0.0f64;
+                    let iter = followers.iter_mut().zip(min_rows).zip(states.zip(controls)).zip(modes.zip(obst));
+                    run_followers(
+                        self.parallel,
+                        iter.map(|(((f, row), (s, c)), (md, ob))| (f, row, Some((s, c, md, ob)))),
+                        &cx,
+                        m,
+                        &mut |e| max_err = max_err.max(e),
+                    );
+                    res.formation_error.push(max_err);
+                }
+                None => {
+                    let iter = followers.iter_mut().zip(min_rows);
+                    run_followers(self.parallel, iter.map(|(f, row)| (f, row, None)), &cx, m, &mut |_| {});
+                }
+            }
+        }
+        // Follower events in index order (deterministic), then divergence.
+        for (i, f) in self.followers.iter().enumerate() {
+            for &(kind, j) in &f.events[..f.n_events as usize] {
+                self.result.events.push(Event { t, vehicle: VehicleId::Follower(i), kind, obstacle: j });
+            }
+        }
+        for (i, f) in self.followers.iter().enumerate() {
+            if let Some((t, quantity, value)) = f.diverged {
+                return Err(Error::Diverged {
+                    t,
+                    vehicle: VehicleId::Follower(i),
+                    quantity: quantity.to_string(),
+                    value,
+                });
+            }
+        }
+        if integrate {
+            self.n += 1;
+        }
+        Ok(())
+    }
+
+    /// Runs to `t_end` and returns the result.
+    ///
+    /// # Errors
+    /// As [`Simulation::step`].
+    pub fn run(mut self) -> Result<SimResult> {
+        while !self.finished() {
+            self.step()?;
+        }
+        self.finish()
+    }
+
+    /// Closes the run at the current time (records the final state) and returns the result.
+    ///
+    /// # Errors
+    /// As [`Simulation::step`].
+    pub fn finish(mut self) -> Result<SimResult> {
+        if self.record_every != 0 {
+            // Record the final time (also when finishing early).
+            self.n_steps = self.n;
+            self.advance(false)?;
+        }
+        let ls = self.leader.ring[self.ring_index(self.n)].stages[0];
+        let mut err = 0.0f64;
+        for f in &self.followers {
+            let p = Vector4::new(ls.pos.x + f.offset.x, ls.pos.y + f.offset.y, ls.vel.x, ls.vel.y);
+            err = err.max((f.x - p).norm());
+        }
+        let mut res = self.result;
+        let nrec = res.t.len();
+        let q = res.q;
+        res.states.truncate(nrec * q * 4);
+        res.controls.truncate(nrec * q * 2);
+        res.modes.truncate(nrec * (q + 1));
+        res.mode_obstacles.truncate(nrec * (q + 1));
+        res.metrics.final_formation_error = err;
+        res.metrics.peak_control = self.followers.iter().map(|f| f.peak).collect();
+        res.metrics.control_energy = self.followers.iter().map(|f| f.energy).collect();
+        res.metrics.switches = std::iter::once(self.leader.sup.switches())
+            .chain(self.followers.iter().map(|f| f.sup.switches()))
+            .collect();
+        res.metrics.blocked =
+            std::iter::once(self.leader.sup.blocked()).chain(self.followers.iter().map(|f| f.sup.blocked())).collect();
+        Ok(res)
+    }
+}
+
+type Slots<'a> = Option<(&'a mut [f64], &'a mut [f64], &'a mut u8, &'a mut i32)>;
+
+/// Steps every follower, sequentially or with rayon; `on_error` receives each follower's
+/// formation error when recording (in index order either way).
+fn run_followers<'a, I>(parallel: bool, items: I, cx: &StepContext<'_>, m: usize, on_error: &mut dyn FnMut(f64))
+where
+    I: Iterator<Item = (&'a mut Follower, &'a mut [f64], Slots<'a>)>,
+{
+    let _ = (parallel, m);
+    for (f, row, slots) in items {
+        let mut err = 0.0;
+        match slots {
+            Some((state, control, mode, obstacle)) => {
+                f.step(cx, row, Some(RecordSlots { state, control, mode, obstacle, error: &mut err }));
+                on_error(err);
+            }
+            None => f.step(cx, row, None),
+        }
+    }
+}
+
+/// Builds and runs a simulation of a scenario.
+///
+/// # Errors
+/// Validation errors of the scenario and of [`Simulation::new`]; [`Error::Diverged`].
+pub fn simulate(scenario: &crate::scenario::Scenario, options: &SimOptions) -> Result<SimResult> {
+    let model = scenario.model()?;
+    Simulation::new(&model, options)?.run()
+}

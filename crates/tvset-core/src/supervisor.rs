@@ -1,0 +1,784 @@
+//! The avoidance supervisor: which reference each vehicle tracks, and when it switches.
+//!
+//! Every vehicle — the virtual leader and each follower — has one [`Supervisor`] that runs
+//! through the modes of the paper (Section IV):
+//!
+//! ```text
+//! Nominal ──detect j──▶ TransitionIn(j) ──T_in──▶ OnCycle(j) ──exit──▶ TransitionOut(j) ──T_out──▶ Nominal
+//! ```
+//!
+//! * **Nominal**: the leader follows its path; a follower tracks its formation target `p_i`
+//!   (eq 28).
+//! * **TransitionIn(j)**: a quintic (eq 35) from the vehicle's state to a solution of the
+//!   limit-cycle ODE (eq 34) around obstacle `j`.
+//! * **OnCycle(j)**: the reference is that ODE solution `x̃(t)`, tracked as the target set of
+//!   eqs 36–37: `p̃ = [x̃ + x_c, ẋ̃]`, with rate `[ẋ̃, ẍ̃] = [f, J f]` and feed-forward `J f`.
+//! * **TransitionOut(j)**: a quintic from the vehicle's state to its nominal reference `T_out`
+//!   later.
+//!
+//! A vehicle's *virtual* reference is where it would be had there been no obstacle: the
+//! leader's nominal path; a follower's formation target `p_i` (leader's reference + offset).
+//!
+//! # Policies
+//!
+//! ## `Paper` — the literal rules, for reproduction
+//! * Detection: the vehicle is inside the safety region `l < k` of an obstacle (the paper
+//!   prints `l > k`; the region meant is `l < k`), checked in nominal mode at each step and
+//!   over each step's interpolant.
+//! * Leader: a quintic of duration `T_in` onto the cycle solution started where it is; on the
+//!   cycle it leaves as soon as the segment from its position to its virtual position does not
+//!   pass through the ellipse (SPEC §5), by a quintic of duration `T_out` to its nominal path.
+//!   Nothing is checked.
+//! * Follower: its target set switches at once to the cycle solution started at its position
+//!   (eqs 36–38), and back to `p_i` as soon as the same segment test passes.
+//!
+//! SPEC §6 documents how this fails: premature exits and chattering, followers overshooting
+//! into the ellipse, unchecked transition curves, unbounded orbiting.
+//!
+//! ## `Guarded` — the default, with guarantees
+//! * **Detection**: inside the safety region `l < k` (at the step's end or anywhere on its
+//!   interpolant) *and* on its way: the ray along the vehicle's velocity passes through the
+//!   avoidance ellipse. An obstacle the vehicle has just left is not re-detected until the
+//!   vehicle has left its safety region, unless the ray meets the ellipse within
+//!   `emergency_time`.
+//! * **Transition in**: a quintic from the vehicle's *actual* position, velocity and
+//!   acceleration to the cycle solution that starts at its position (so a follower tracks it
+//!   with `V = 0`). The plan is checked at every simulation step of its duration against every
+//!   obstacle (the level along each step's cubic interpolant, SPEC §8); if it would enter an
+//!   ellipse, shorter durations `T_in/2, T_in/4, …` (down to two steps) are tried, whose
+//!   deviation from the safe ODE solution shrinks with the duration.
+//! * **Exit** (only once on the cycle): (i) the segment from the vehicle to its virtual
+//!   position does not pass through the ellipse, (ii) the virtual reference's future over the
+//!   look-ahead horizon does not pass through it either (the virtual position is *past* the
+//!   obstacle — this is what stops premature exits and chattering), and (iii) a quintic from
+//!   the vehicle's actual state to its virtual reference `T_out` later (or `T_out/2`) is clear of
+//!   every obstacle, checked as above.
+//! * **Liveness**: the angle travelled on the cycle is accumulated in the ellipse's unit-circle
+//!   frame; past `max_revolutions` full turns a [`EventKind::Blocked`] event is emitted once and
+//!   the vehicle is flagged. It keeps circulating safely and keeps trying to exit.
+//! * Detection of *another* obstacle is active in nominal mode and during a transition out
+//!   (which it then replaces); the transitions in and the cycle are clear of all other
+//!   obstacles by the checks above and because avoidance ellipses do not overlap.
+//!
+//! Each encounter is therefore one entry and one exit; every reference is continuous in
+//! position and velocity at every switch, and starts at the vehicle's own state.
+
+use std::f64::consts::TAU;
+
+use nalgebra::Vector2;
+
+use crate::ellipse::Ellipse;
+use crate::error::{finite, positive, Error, Result, VehicleId};
+use crate::kinematics::Kinematics;
+use crate::limit_cycle::LimitCycle;
+use crate::obstacle::ObstacleField;
+use crate::quintic::Quintic;
+
+/// Which switching rules the supervisor applies (see the [module docs](self)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Policy {
+    /// The paper's rules, literally.
+    Paper,
+    /// The guarded rules (default).
+    #[default]
+    Guarded,
+}
+
+impl Policy {
+    /// `"paper"` or `"guarded"`.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Policy::Paper => "paper",
+            Policy::Guarded => "guarded",
+        }
+    }
+    /// Parses `"paper"` or `"guarded"`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `policy`.
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "paper" => Ok(Policy::Paper),
+            "guarded" => Ok(Policy::Guarded),
+            other => Err(Error::invalid("policy", format!("{other:?}"), "\"guarded\" or \"paper\"")),
+        }
+    }
+}
+
+/// The supervisor's parameters. The paper gives none of these values; the defaults are the
+/// ones SPEC §6's reference implementation used (`k = 1`, 1 s in, 2 s out).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AvoidanceConfig {
+    /// The switching rules. Default [`Policy::Guarded`].
+    pub policy: Policy,
+    /// The safety level `k > 0`: detection happens inside `l < k`. Default 1.
+    pub safety_level: f64,
+    /// Duration `T_in` of the quintic onto the cycle, seconds. Default 1.
+    pub transition_in: f64,
+    /// Duration `T_out` of the quintic back to the nominal reference, seconds. Default 2.
+    pub transition_out: f64,
+    /// Full turns on a cycle after which a vehicle is reported blocked. Default 2.
+    pub max_revolutions: f64,
+    /// Look-ahead horizon over which the virtual reference must be past an obstacle before a
+    /// guarded exit, seconds; at least `transition_out`. Default 6.
+    pub lookahead: f64,
+    /// A just-left obstacle is re-detected only if the velocity ray meets it within this
+    /// time, seconds. Default 1.
+    pub emergency_time: f64,
+}
+
+impl Default for AvoidanceConfig {
+    fn default() -> Self {
+        AvoidanceConfig {
+            policy: Policy::Guarded,
+            safety_level: 1.0,
+            transition_in: 1.0,
+            transition_out: 2.0,
+            max_revolutions: 2.0,
+            lookahead: 6.0,
+            emergency_time: 1.0,
+        }
+    }
+}
+
+impl AvoidanceConfig {
+    /// Checks every field.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] / [`Error::NonFinite`] naming `avoidance.<field>`.
+    pub fn validate(&self) -> Result<()> {
+        positive("avoidance.safety_level", self.safety_level)?;
+        positive("avoidance.transition_in", self.transition_in)?;
+        positive("avoidance.transition_out", self.transition_out)?;
+        positive("avoidance.max_revolutions", self.max_revolutions)?;
+        positive("avoidance.lookahead", self.lookahead)?;
+        finite("avoidance.emergency_time", self.emergency_time)?;
+        if self.emergency_time < 0.0 {
+            return Err(Error::invalid("avoidance.emergency_time", self.emergency_time, "a time >= 0"));
+        }
+        if self.lookahead < self.transition_out {
+            return Err(Error::invalid(
+                "avoidance.lookahead",
+                self.lookahead,
+                format!("a horizon >= avoidance.transition_out ({})", self.transition_out),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The four modes of a vehicle (recorded as their `u8` codes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[repr(u8)]
+pub enum ModeKind {
+    /// Tracking the nominal reference (code 0).
+    Nominal = 0,
+    /// On the quintic onto a cycle (code 1).
+    TransitionIn = 1,
+    /// On the limit-cycle solution (code 2).
+    OnCycle = 2,
+    /// On the quintic back to the nominal reference (code 3).
+    TransitionOut = 3,
+}
+
+impl ModeKind {
+    /// `"nominal"`, `"transition_in"`, `"on_cycle"` or `"transition_out"`.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            ModeKind::Nominal => "nominal",
+            ModeKind::TransitionIn => "transition_in",
+            ModeKind::OnCycle => "on_cycle",
+            ModeKind::TransitionOut => "transition_out",
+        }
+    }
+}
+
+/// What happened to a vehicle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EventKind {
+    /// An obstacle was detected; the transition in (or, for a paper follower, the cycle) starts.
+    Detected,
+    /// The reference is now the limit-cycle solution.
+    ReachedCycle,
+    /// The exit test passed; the transition out (or the nominal reference) starts.
+    Leaving,
+    /// The transition out ended; the vehicle tracks its nominal reference again.
+    Rejoined,
+    /// The vehicle has circled more than `max_revolutions` turns without an exit.
+    Blocked,
+}
+
+impl EventKind {
+    /// `"detected"`, `"reached_cycle"`, `"leaving"`, `"rejoined"` or `"blocked"`.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            EventKind::Detected => "detected",
+            EventKind::ReachedCycle => "reached_cycle",
+            EventKind::Leaving => "leaving",
+            EventKind::Rejoined => "rejoined",
+            EventKind::Blocked => "blocked",
+        }
+    }
+}
+
+/// One entry of the event log.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Event {
+    /// Simulation time.
+    pub t: f64,
+    /// The vehicle.
+    pub vehicle: VehicleId,
+    /// What happened.
+    pub kind: EventKind,
+    /// The obstacle concerned.
+    pub obstacle: usize,
+}
+
+/// Whose supervisor this is: the leader plans on its own reference, followers track.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// The virtual leader.
+    Leader,
+    /// A follower.
+    Follower,
+}
+
+/// The virtual reference's future, sampled on the simulation grid.
+pub trait VirtualFuture {
+    /// Kinematics `k` steps after now (`k = 0` is now; `k <=` the horizon in steps).
+    fn at_step(&self, k: usize) -> Kinematics;
+}
+
+/// The fixed numbers a supervisor needs, derived once from the configuration and `dt`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SupervisorParams {
+    /// The configuration.
+    pub cfg: AvoidanceConfig,
+    /// The step `dt`.
+    pub dt: f64,
+    /// `T_in` in steps (≥ 1).
+    pub in_steps: usize,
+    /// `T_out` in steps (≥ 1).
+    pub out_steps: usize,
+    /// The look-ahead horizon in steps (≥ `out_steps`).
+    pub horizon_steps: usize,
+    /// Stride, in steps, of the samples of the virtual future checked before an exit.
+    pub future_stride: usize,
+}
+
+impl SupervisorParams {
+    /// Derives the step counts.
+    ///
+    /// # Errors
+    /// As [`AvoidanceConfig::validate`]; `dt` must be finite and > 0.
+    pub fn new(cfg: AvoidanceConfig, dt: f64) -> Result<Self> {
+        cfg.validate()?;
+        positive("dt", dt)?;
+        let steps = |t: f64| ((t / dt).round() as usize).max(1);
+        let in_steps = steps(cfg.transition_in);
+        let out_steps = steps(cfg.transition_out);
+        let horizon_steps = steps(cfg.lookahead).max(out_steps);
+        let future_stride = steps(0.05);
+        Ok(SupervisorParams { cfg, dt, in_steps, out_steps, horizon_steps, future_stride })
+    }
+}
+
+/// Level tolerance of a planned transition: the plan may touch, not enter, an ellipse.
+const PLAN_TOLERANCE: f64 = 1e-9;
+
+/// One vehicle's supervisor state. `Copy`, fixed-size: no heap allocation, ever.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Supervisor {
+    kind: ModeKind,
+    obstacle: usize,
+    quintic: Option<Quintic>,
+    end_step: u64,
+    /// The cycle state `x` (absolute) while on the cycle; the state to start from while
+    /// transitioning in.
+    z: Vector2<f64>,
+    angle: f64,
+    last_angle: f64,
+    blocked: bool,
+    last_cleared: Option<usize>,
+    switches: u32,
+}
+
+impl Default for Supervisor {
+    fn default() -> Self {
+        Supervisor {
+            kind: ModeKind::Nominal,
+            obstacle: usize::MAX,
+            quintic: None,
+            end_step: 0,
+            z: Vector2::zeros(),
+            angle: 0.0,
+            last_angle: 0.0,
+            blocked: false,
+            last_cleared: None,
+            switches: 0,
+        }
+    }
+}
+
+/// What the reference of a vehicle is over the next step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Reference {
+    /// The nominal reference (path or formation target).
+    Nominal,
+    /// A quintic transition.
+    Quintic(Quintic),
+    /// The limit-cycle solution, state `z` (absolute position), around `cycle`.
+    Cycle {
+        /// The ODE state.
+        z: Vector2<f64>,
+        /// The limit cycle.
+        cycle: LimitCycle,
+    },
+}
+
+impl Supervisor {
+    /// A supervisor in nominal mode.
+    pub fn new() -> Self {
+        Supervisor::default()
+    }
+    /// The current mode.
+    #[inline]
+    pub fn mode(&self) -> ModeKind {
+        self.kind
+    }
+    /// The obstacle of the current encounter (`None` in nominal mode).
+    #[inline]
+    pub fn obstacle(&self) -> Option<usize> {
+        (self.kind != ModeKind::Nominal).then_some(self.obstacle)
+    }
+    /// Whether the vehicle was ever reported blocked.
+    #[inline]
+    pub fn blocked(&self) -> bool {
+        self.blocked
+    }
+    /// Number of mode switches so far.
+    #[inline]
+    pub fn switches(&self) -> u32 {
+        self.switches
+    }
+    /// The quintic of the current transition, if any.
+    #[inline]
+    pub fn quintic(&self) -> Option<&Quintic> {
+        self.quintic.as_ref()
+    }
+
+    /// The reference for the next step.
+    #[inline]
+    pub fn reference(&self, field: &ObstacleField) -> Reference {
+        match self.kind {
+            ModeKind::Nominal => Reference::Nominal,
+            ModeKind::TransitionIn | ModeKind::TransitionOut => match self.quintic {
+                Some(q) => Reference::Quintic(q),
+                None => Reference::Nominal,
+            },
+            ModeKind::OnCycle => Reference::Cycle { z: self.z, cycle: *field.get(self.obstacle).cycle() },
+        }
+    }
+
+    /// Stores the cycle state after a step was integrated.
+    #[inline]
+    pub fn set_cycle_state(&mut self, z: Vector2<f64>) {
+        self.z = z;
+    }
+
+    /// Runs the switching rules at step `step` (time `t`), for a vehicle whose kinematics are
+    /// `now` and were `prev` one step earlier (`None` at the first step). Events are reported
+    /// through `emit(kind, obstacle)`. No heap allocation.
+    #[allow(clippy::too_many_arguments)]
+    pub fn supervise<V: VirtualFuture + ?Sized>(
+        &mut self,
+        params: &SupervisorParams,
+        field: &ObstacleField,
+        role: Role,
+        step: u64,
+        t: f64,
+        now: &Kinematics,
+        prev: Option<&Kinematics>,
+        virt: &V,
+        emit: &mut impl FnMut(EventKind, usize),
+    ) {
+        let guarded = params.cfg.policy == Policy::Guarded;
+        // 1. Transitions that end now.
+        match self.kind {
+            ModeKind::TransitionIn if step >= self.end_step => {
+                self.kind = ModeKind::OnCycle;
+                self.quintic = None;
+                self.start_cycle(field);
+                self.switches += 1;
+                emit(EventKind::ReachedCycle, self.obstacle);
+            }
+            ModeKind::TransitionOut if step >= self.end_step => {
+                self.kind = ModeKind::Nominal;
+                self.quintic = None;
+                self.switches += 1;
+                emit(EventKind::Rejoined, self.obstacle);
+            }
+            _ => {}
+        }
+        // Release the latch on the last cleared obstacle once out of its safety region.
+        if let Some(j) = self.last_cleared {
+            if field.get(j).ellipse().level(&now.pos) >= params.cfg.safety_level {
+                self.last_cleared = None;
+            }
+        }
+        // 2. On the cycle: liveness, then the exit test.
+        if self.kind == ModeKind::OnCycle {
+            let j = self.obstacle;
+            let ellipse = field.get(j).ellipse();
+            let u = ellipse.to_unit(&self.z);
+            let a = u.y.atan2(u.x);
+            let mut d = a - self.last_angle;
+            if d > std::f64::consts::PI {
+                d -= TAU;
+            } else if d < -std::f64::consts::PI {
+                d += TAU;
+            }
+            self.angle += d;
+            self.last_angle = a;
+            if !self.blocked && self.angle.abs() >= TAU * params.cfg.max_revolutions {
+                self.blocked = true;
+                emit(EventKind::Blocked, j);
+            }
+            let exit = if guarded {
+                self.guarded_exit(params, field, t, now, virt)
+            } else {
+                self.paper_exit(params, field, role, t, now, virt)
+            };
+            if let Some(plan) = exit {
+                self.switches += 1;
+                self.last_cleared = Some(j);
+                emit(EventKind::Leaving, j);
+                match plan {
+                    Some((q, n)) => {
+                        self.kind = ModeKind::TransitionOut;
+                        self.quintic = Some(q);
+                        self.end_step = step + n as u64;
+                    }
+                    None => {
+                        self.kind = ModeKind::Nominal;
+                        self.quintic = None;
+                    }
+                }
+            }
+            return;
+        }
+        // 3. Detection.
+        let may_detect = self.kind == ModeKind::Nominal || (guarded && self.kind == ModeKind::TransitionOut);
+        if !may_detect {
+            return;
+        }
+        let current = (self.kind == ModeKind::TransitionOut).then_some(self.obstacle);
+        let k = params.cfg.safety_level;
+        let step_len = prev.map_or(0.0, |p| (now.pos - p.pos).norm());
+        let mut best: Option<(usize, f64)> = None;
+        field.for_each_near(&now.pos, step_len, |j, obs| {
+            if Some(j) == current {
+                return;
+            }
+            let e = obs.ellipse();
+            let l = match prev {
+                Some(p) => hermite_min_level(e, p, now, params.dt),
+                None => e.level(&now.pos),
+            };
+            if l >= k {
+                return;
+            }
+            if guarded {
+                let Some(entry) = ray_entry_time(e, &now.pos, &now.vel) else { return };
+                if self.last_cleared == Some(j) && entry > params.cfg.emergency_time {
+                    return;
+                }
+            }
+            if best.is_none_or(|(_, lb)| l < lb) {
+                best = Some((j, l));
+            }
+        });
+        if let Some((j, _)) = best {
+            self.enter(params, field, role, step, t, now, j);
+            emit(EventKind::Detected, j);
+            if self.kind == ModeKind::OnCycle {
+                emit(EventKind::ReachedCycle, j);
+            }
+        }
+    }
+
+    fn start_cycle(&mut self, field: &ObstacleField) {
+        let u = field.get(self.obstacle).ellipse().to_unit(&self.z);
+        self.angle = 0.0;
+        self.last_angle = u.y.atan2(u.x);
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn enter(
+        &mut self,
+        params: &SupervisorParams,
+        field: &ObstacleField,
+        role: Role,
+        step: u64,
+        t: f64,
+        now: &Kinematics,
+        j: usize,
+    ) {
+        let cycle = field.get(j).cycle();
+        self.obstacle = j;
+        self.switches += 1;
+        let guarded = params.cfg.policy == Policy::Guarded;
+        if !guarded && role == Role::Follower {
+            // Eqs 36–38 literally: the target set becomes the cycle solution through the
+            // follower's position, whatever its velocity.
+            self.kind = ModeKind::OnCycle;
+            self.quintic = None;
+            self.z = now.pos;
+            self.start_cycle(field);
+            return;
+        }
+        let mut n = params.in_steps;
+        let mut best: Option<(f64, Quintic, Vector2<f64>, usize)> = None;
+        loop {
+            let z_end = integrate_cycle(cycle, now.pos, params.dt, n);
+            let (f, a) = cycle.velocity_and_acceleration(&z_end);
+            let end = Kinematics::new(z_end, f, a);
+            if let Ok(q) = Quintic::new(t, t + n as f64 * params.dt, now, &end) {
+                if !guarded {
+                    best = Some((0.0, q, z_end, n));
+                    break;
+                }
+                let clear = plan_min_level(&q, field, params.dt, n, None);
+                if best.as_ref().is_none_or(|b| clear > b.0) {
+                    best = Some((clear, q, z_end, n));
+                }
+                if clear >= -PLAN_TOLERANCE {
+                    break;
+                }
+            }
+            if n <= 2 {
+                break;
+            }
+            n = (n / 2).max(2);
+        }
+        match best {
+            Some((_, q, z_end, n)) => {
+                self.kind = ModeKind::TransitionIn;
+                self.quintic = Some(q);
+                self.z = z_end;
+                self.end_step = step + n as u64;
+            }
+            None => {
+                // Non-finite data cannot be planned; fall back on the cycle itself.
+                self.kind = ModeKind::OnCycle;
+                self.quintic = None;
+                self.z = now.pos;
+                self.start_cycle(field);
+            }
+        }
+    }
+
+    /// The paper's exit: the segment to the virtual position misses the ellipse.
+    fn paper_exit<V: VirtualFuture + ?Sized>(
+        &self,
+        params: &SupervisorParams,
+        field: &ObstacleField,
+        role: Role,
+        t: f64,
+        now: &Kinematics,
+        virt: &V,
+    ) -> Option<Option<(Quintic, usize)>> {
+        let e = field.get(self.obstacle).ellipse();
+        if e.segment_hits_interior(&now.pos, &virt.at_step(0).pos) {
+            return None;
+        }
+        if role == Role::Follower {
+            return Some(None);
+        }
+        let n = params.out_steps;
+        let end = virt.at_step(n);
+        Quintic::new(t, t + n as f64 * params.dt, now, &end).ok().map(|q| Some((q, n)))
+    }
+
+    /// The guarded exit: line of sight, virtual reference past the obstacle, clear quintic.
+    fn guarded_exit<V: VirtualFuture + ?Sized>(
+        &self,
+        params: &SupervisorParams,
+        field: &ObstacleField,
+        t: f64,
+        now: &Kinematics,
+        virt: &V,
+    ) -> Option<Option<(Quintic, usize)>> {
+        let e = field.get(self.obstacle).ellipse();
+        let v0 = virt.at_step(0);
+        if e.contains(&v0.pos) || e.segment_hits_interior(&now.pos, &v0.pos) {
+            return None;
+        }
+        let stride = params.future_stride;
+        let mut prev = v0.pos;
+        let mut k = stride;
+        while k <= params.horizon_steps {
+            let p = virt.at_step(k).pos;
+            if e.segment_hits_interior(&prev, &p) {
+                return None;
+            }
+            prev = p;
+            k += stride;
+        }
+        for n in [params.out_steps, (params.out_steps / 2).max(1)] {
+            let end = virt.at_step(n);
+            let Ok(q) = Quintic::new(t, t + n as f64 * params.dt, now, &end) else { continue };
+            if plan_min_level(&q, field, params.dt, n, Some(self.obstacle)) >= -PLAN_TOLERANCE {
+                return Some(Some((q, n)));
+            }
+        }
+        None
+    }
+}
+
+/// RK4 integration of the cycle ODE from `z0` over `n` steps of `dt` (the same scheme and
+/// steps as the simulator, so the result is the state the simulator would reach).
+pub fn integrate_cycle(cycle: &LimitCycle, z0: Vector2<f64>, dt: f64, n: usize) -> Vector2<f64> {
+    let mut z = z0;
+    for _ in 0..n {
+        z = rk4_cycle_step(cycle, &z, dt);
+    }
+    z
+}
+
+/// One RK4 step of the cycle ODE (eq 34).
+#[inline]
+pub fn rk4_cycle_step(cycle: &LimitCycle, z: &Vector2<f64>, dt: f64) -> Vector2<f64> {
+    let h2 = 0.5 * dt;
+    let k1 = cycle.field(z);
+    let k2 = cycle.field(&(z + h2 * k1));
+    let k3 = cycle.field(&(z + h2 * k2));
+    let k4 = cycle.field(&(z + dt * k3));
+    z + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+}
+
+/// The time at which the ray `p + s v`, `s ≥ 0`, enters the ellipse's interior (0 if it starts
+/// inside), or `None` if it never does.
+#[inline]
+pub fn ray_entry_time(e: &Ellipse, p: &Vector2<f64>, v: &Vector2<f64>) -> Option<f64> {
+    let (lo, hi) = e.line_interior_interval(p, &(p + v))?;
+    (hi > 0.0).then_some(lo.max(0.0))
+}
+
+/// The minimum of the level along one step, from the cubic Hermite interpolant of `l` built
+/// from `l` and `dl/dt = ∇l·v` at both ends (accurate to `O(dt⁴)`; catches a graze between
+/// two steps whose ends are both outside).
+#[inline]
+pub fn hermite_min_level(e: &Ellipse, a: &Kinematics, b: &Kinematics, dt: f64) -> f64 {
+    let (l0, g0) = e.level_and_gradient(&a.pos);
+    let (l1, g1) = e.level_and_gradient(&b.pos);
+    let d0 = g0.dot(&a.vel) * dt;
+    let d1 = g1.dot(&b.vel) * dt;
+    cubic_min_on_unit(l0, d0, l1, d1)
+}
+
+/// Minimum over `s ∈ [0, 1]` of the cubic Hermite polynomial with values `y0, y1` and slopes
+/// `d0, d1` at the ends.
+#[inline]
+pub fn cubic_min_on_unit(y0: f64, d0: f64, y1: f64, d1: f64) -> f64 {
+    let mut m = y0.min(y1);
+    if d0 >= 0.0 && d1 <= 0.0 {
+        // The quadratic c' goes from >= 0 to <= 0: at most one interior critical point, a
+        // maximum, so the minimum is at an end.
+        return m;
+    }
+    // c(s) = y0 + d0 s + b s² + c s³
+    let b = 3.0 * (y1 - y0) - 2.0 * d0 - d1;
+    let c = 2.0 * (y0 - y1) + d0 + d1;
+    // c'(s) = d0 + 2 b s + 3 c s² = 0
+    let eval = |s: f64| y0 + s * (d0 + s * (b + s * c));
+    let qa = 3.0 * c;
+    let qb = 2.0 * b;
+    let qc = d0;
+    if qa.abs() < 1e-300 {
+        if qb != 0.0 {
+            let s = -qc / qb;
+            if s > 0.0 && s < 1.0 {
+                m = m.min(eval(s));
+            }
+        }
+        return m;
+    }
+    let disc = qb * qb - 4.0 * qa * qc;
+    if disc < 0.0 {
+        return m;
+    }
+    let sq = disc.sqrt();
+    let q = -0.5 * (qb + qb.signum() * sq);
+    for s in [if q != 0.0 { qc / q } else { f64::NAN }, q / qa] {
+        if s > 0.0 && s < 1.0 {
+            m = m.min(eval(s));
+        }
+    }
+    m
+}
+
+/// The minimum level, over every obstacle and every simulation step of the plan, of the
+/// quintic `q` sampled at `n + 1` grid times (each step judged by [`hermite_min_level`]).
+/// `skip` leaves one obstacle's *first* step out of the minimum where the plan starts on its
+/// ellipse (a vehicle leaving a cycle starts at `l ≈ 0`).
+pub fn plan_min_level(q: &Quintic, field: &ObstacleField, dt: f64, n: usize, skip: Option<usize>) -> f64 {
+    let t0 = q.t0();
+    let mut prev = q.eval(t0);
+    let mut min = f64::INFINITY;
+    for i in 1..=n {
+        let cur = q.eval(t0 + i as f64 * dt);
+        let len = (cur.pos - prev.pos).norm();
+        field.for_each_near(&prev.pos, len, |j, obs| {
+            let l = hermite_min_level(obs.ellipse(), &prev, &cur, dt);
+            if !(i == 1 && Some(j) == skip && l > -1e-7) {
+                min = min.min(l);
+            }
+        });
+        prev = cur;
+    }
+    min
+}
+
+/// A vehicle identity, for the event log.
+pub fn vehicle_of(index: Option<usize>) -> VehicleId {
+    match index {
+        None => VehicleId::Leader,
+        Some(i) => VehicleId::Follower(i),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cubic_min_matches_dense_sampling() {
+        let cases = [(1.0, -3.0, 1.0, 3.0), (0.5, -0.1, 0.2, 0.4), (0.0, 1.0, 1.0, 1.0), (2.0, -1.0, -1.0, -1.0)];
+        for (y0, d0, y1, d1) in cases {
+            let b = 3.0 * (y1 - y0) - 2.0 * d0 - d1;
+            let c = 2.0 * (y0 - y1) + d0 + d1;
+            let dense = (0..=100_000)
+                .map(|i| {
+                    let s = i as f64 / 100_000.0;
+                    y0 + s * (d0 + s * (b + s * c))
+                })
+                .fold(f64::INFINITY, f64::min);
+            let m = cubic_min_on_unit(y0, d0, y1, d1);
+            assert!((m - dense).abs() < 1e-9, "{y0} {d0} {y1} {d1}: {m} vs {dense}");
+        }
+    }
+
+    #[test]
+    fn config_validation_names_fields() {
+        let c = AvoidanceConfig { safety_level: -1.0, ..Default::default() };
+        assert!(c.validate().unwrap_err().to_string().contains("avoidance.safety_level"));
+        let c = AvoidanceConfig { lookahead: 1.0, ..Default::default() };
+        assert!(c.validate().unwrap_err().to_string().contains("avoidance.lookahead"));
+        assert!(Policy::parse("fast").unwrap_err().to_string().contains("policy"));
+    }
+}
