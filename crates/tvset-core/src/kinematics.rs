@@ -28,6 +28,10 @@ impl Kinematics {
 
     /// Checks finiteness; the error names `which.pos[k]` etc.
     pub fn check(&self, which: &str) -> Result<()> {
+        // Fast path without formatting (and so without allocating) the field names.
+        if self.is_finite() {
+            return Ok(());
+        }
         for (name, v) in [("pos", self.pos), ("vel", self.vel), ("acc", self.acc)] {
             for k in 0..2 {
                 finite(&format!("{which}.{name}[{k}]"), v[k])?;
