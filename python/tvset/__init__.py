@@ -1,4 +1,69 @@
-"""tvset: formation control with obstacle avoidance via stabilization of time-varying sets."""
-from ._tvset import __version__
+"""tvset: multi-vehicle formation control with obstacle avoidance via stabilization of
+time-varying sets.
 
-__all__ = ["__version__"]
+After Ghorbanian, Nersesov & Ashrafiuon, *Obstacle Avoidance in Multi-Vehicle Coordinated
+Motion via Stabilization of Time-Varying Sets*; equation numbers in the documentation are the
+paper's. Arrays go in as anything numpy can convert (lists, float32, integer dtypes,
+non-contiguous slices) and come out as float64 numpy arrays; batches of points are
+``(N, 2)`` arrays, and a single ``(2,)`` point gives an unbatched result.
+
+* :class:`Ellipse` -- the level function ``l`` of eq 14 and the segment test.
+* :class:`LimitCycle` -- the vector field of eqs 16/20 whose stable limit cycle is an ellipse.
+* :class:`Quintic` -- the quintic transition curves of eq 35.
+* :class:`FormationController` -- the universal formula of eq 11 for the double-integrator
+  formation of eqs 23-33.
+* :class:`TvsetError` and its subclasses -- every error raised on purpose.
+
+Examples
+--------
+>>> import numpy as np
+>>> import tvset
+>>> obstacle = tvset.Ellipse(center=[-15.0, 0.0], a=2.0, b=4.0, phi=-0.8)
+>>> cycle = tvset.LimitCycle(obstacle, omega=-0.75)
+>>> points = np.array([[-10.0, 3.0], [-15.0, 0.5]])
+>>> obstacle.contains(points).tolist()
+[False, True]
+>>> velocities = cycle.field(points)             # (N, 2)
+>>> velocities.shape, cycle.jacobian(points).shape
+((2, 2), (2, 2, 2))
+>>> ctrl = tvset.FormationController(gamma=0.2, c0=0.2)
+>>> u = ctrl.control([-20.0, -2.0, -1.0, -2.0], [-5.0, 7.0, 1.0, 0.6],
+...                  [1.0, 0.6, 0.0, 0.0], [0.0, 0.0])
+>>> u.shape
+(2,)
+>>> try:
+...     tvset.FormationController(gamma=1.5)
+... except tvset.InvalidParameterError as err:
+...     print(err)
+invalid parameter `gamma` = 1.5: a decay rate in (0, 1] (eq 32 holds only there)
+"""
+
+from __future__ import annotations
+
+from ._errors import (
+    InvalidParameterError,
+    ScenarioError,
+    SimulationError,
+    TvsetError,
+    TvsetIOError,
+)
+from ._tvset import (
+    Ellipse,
+    FormationController,
+    LimitCycle,
+    Quintic,
+    __version__,
+)
+
+__all__ = [
+    "__version__",
+    "Ellipse",
+    "LimitCycle",
+    "Quintic",
+    "FormationController",
+    "TvsetError",
+    "InvalidParameterError",
+    "ScenarioError",
+    "SimulationError",
+    "TvsetIOError",
+]

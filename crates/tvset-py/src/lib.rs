@@ -1,9 +1,26 @@
 //! Python bindings for `tvset-core` (the `tvset._tvset` extension module).
+//!
+//! A thin layer: each wrapper extracts and checks its arguments ([`arrays`]), calls the core
+//! with the GIL released for array work, and converts the result; core errors become the
+//! Python exceptions of `tvset._errors` ([`errors`]). Nothing here panics on any input.
+
+mod arrays;
+mod control;
+mod errors;
+mod geometry;
+mod trajectory;
+
 use pyo3::prelude::*;
 
-/// The compiled core of the `tvset` Python package.
+/// The compiled core of the :mod:`tvset` package; import from :mod:`tvset` instead.
 #[pymodule]
 fn _tvset(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // Import the exception classes now, so that raising one later can never fail.
+    m.py().import(errors::ERRORS_MODULE)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_class::<geometry::Ellipse>()?;
+    m.add_class::<geometry::LimitCycle>()?;
+    m.add_class::<trajectory::Quintic>()?;
+    m.add_class::<control::FormationController>()?;
     Ok(())
 }

@@ -1,0 +1,168 @@
+//! `tvset.FormationController`: eq 11 for the double integrator (eqs 23–33).
+
+use nalgebra::{Vector2, Vector4};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use tvset_core::control::FormationController as CoreController;
+
+use crate::arrays::{fmt_shape, rows_out, Rows};
+use crate::errors::core;
+
+/// The distributed formation controller for planar double integrators (eqs 23–33).
+///
+/// Eq 11 (Theorem 2.2) with ``f = A η``, ``G = B`` (eq 26), the Lyapunov function
+/// ``V = eᵀ P e``, ``e = η − p`` (eqs 30–31), the comparison function ``w(V) = −γ V``
+/// (eq 33) and ``∂V/∂t = −V′ ṗ``::
+///
+///     σ = Gᵀ V′ᵀ,   μ = V′ (A η − ṗ) + γ V + σᵀ u_e,   λ = μ² + |σ|⁴
+///     u = u_e − (c0 + (μ + √λ)/|σ|²) σ     (σ ≠ 0),      u = u_e   (σ = 0)
+///
+/// Along closed-loop solutions ``dV/dt = −γ V − c0 |σ|² − √λ ≤ −γ V`` wherever ``σ ≠ 0``,
+/// so ``V`` decays at least like ``exp(−γ t)``. The gain is evaluated without cancellation
+/// and stays finite for ``|σ|`` from 1e-150 to 1e150.
+///
+/// Parameters
+/// ----------
+/// gamma : float, optional
+///     The decay rate ``γ ∈ (0, 1]`` (eq 32 holds only there); default 0.2.
+/// c0 : float, optional
+///     The extra gain ``c0 > 0`` of eq 11; default 0.2.
+///
+/// Raises
+/// ------
+/// InvalidParameterError
+///     For ``gamma`` outside ``(0, 1]`` or ``c0 <= 0`` (also a ``ValueError``).
+///
+/// Examples
+/// --------
+/// >>> import numpy as np
+/// >>> import tvset
+/// >>> ctrl = tvset.FormationController(gamma=0.2, c0=0.2)
+/// >>> state = np.array([-20.0, -2.0, -1.0, -2.0])
+/// >>> target = np.array([-5.0, 7.0, 1.0, 0.6])
+/// >>> target_rate = np.array([1.0, 0.6, 0.0, 0.0])
+/// >>> u = ctrl.control(state, target, target_rate, np.zeros(2))
+/// >>> u.shape
+/// (2,)
+/// >>> ctrl.control(np.tile(state, (5, 1)), target, target_rate, np.zeros(2)).shape
+/// (5, 2)
+#[pyclass(frozen, eq, module = "tvset", name = "FormationController")]
+#[derive(Debug, Clone, PartialEq)]
+pub struct FormationController {
+    inner: CoreController,
+}
+
+#[pymethods]
+impl FormationController {
+    #[new]
+    #[pyo3(signature = (gamma = 0.2, c0 = 0.2))]
+    fn new(gamma: f64, c0: f64) -> PyResult<Self> {
+        Ok(FormationController { inner: core(CoreController::new(gamma, c0))? })
+    }
+
+    /// The decay rate ``γ`` of the comparison system (eq 33).
+    #[getter]
+    fn gamma(&self) -> f64 {
+        self.inner.gamma()
+    }
+
+    /// The gain ``c0`` of eq 11.
+    #[getter]
+    fn c0(&self) -> f64 {
+        self.inner.c0()
+    }
+
+    /// The control ``u`` of eq 11 (with eqs 30–33) for states tracking their targets.
+    ///
+    /// Parameters
+    /// ----------
+    /// state : array_like, shape (N, 4) or (4,)
+    ///     Follower states ``η = [x, y, ẋ, ẏ]`` (eq 25).
+    /// target : array_like, shape (N, 4) or (4,)
+    ///     Targets ``p = [x_L + l_x, y_L + l_y, ẋ_L, ẏ_L]`` (eq 28), or the limit-cycle
+    ///     reference while avoiding an obstacle (eq 37).
+    /// target_rate : array_like, shape (N, 4) or (4,)
+    ///     The targets' time derivatives ``ṗ``.
+    /// feedforward : array_like, shape (N, 2) or (2,)
+    ///     The feed-forward ``u_e`` (the leader's acceleration for eq 28).
+    ///
+    /// Returns
+    /// -------
+    /// numpy.ndarray of shape (N, 2) or (2,)
+    ///     The controls ``[u_x, u_y]``. A ``(k,)`` argument is broadcast against ``(N, k)``
+    ///     ones; the result is ``(2,)`` only when every argument is a single row.
+    ///
+    /// Raises
+    /// ------
+    /// ValueError
+    ///     For wrong shapes or mismatched ``N``; ``InvalidParameterError`` for NaN or inf.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import tvset
+    /// >>> ctrl = tvset.FormationController()
+    /// >>> ctrl.control([1.0, 2.0, 0.0, 0.0], [1.0, 2.0, 0.0, 0.0], [0.0] * 4, [0.5, -0.5]).tolist()
+    /// [0.5, -0.5]
+    fn control<'py>(
+        &self,
+        py: Python<'py>,
+        state: &Bound<'py, PyAny>,
+        target: &Bound<'py, PyAny>,
+        target_rate: &Bound<'py, PyAny>,
+        feedforward: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let x = Rows::<4>::extract(state, "state")?;
+        let p = Rows::<4>::extract(target, "target")?;
+        let dp = Rows::<4>::extract(target_rate, "target_rate")?;
+        let ue = Rows::<2>::extract(feedforward, "feedforward")?;
+        let batches: [(&str, bool, usize, Vec<usize>); 4] = [
+            (x.name, x.single, x.len(), x.shape()),
+            (p.name, p.single, p.len(), p.shape()),
+            (dp.name, dp.single, dp.len(), dp.shape()),
+            (ue.name, ue.single, ue.len(), ue.shape()),
+        ];
+        let mut n: Option<(&str, usize, &[usize])> = None;
+        for (name, single, len, shape) in &batches {
+            if *single {
+                continue;
+            }
+            match n {
+                None => n = Some((name, *len, shape)),
+                Some((first, m, first_shape)) if m != *len => {
+                    return Err(PyValueError::new_err(format!(
+                        "{first} and {name} disagree on N: shapes {} and {}",
+                        fmt_shape(first_shape),
+                        fmt_shape(shape)
+                    )))
+                }
+                Some(_) => {}
+            }
+        }
+        let single = n.is_none();
+        let count = n.map_or(1, |(_, m, _)| m);
+        let c = self.inner;
+        let out: Vec<[f64; 2]> = py.detach(|| {
+            (0..count)
+                .map(|i| {
+                    let u = c.control(
+                        &Vector4::from(x.row(i)),
+                        &Vector4::from(p.row(i)),
+                        &Vector4::from(dp.row(i)),
+                        &Vector2::from(ue.row(i)),
+                    );
+                    [u.x, u.y]
+                })
+                .collect()
+        });
+        rows_out(py, single, out)
+    }
+
+    fn __repr__(&self) -> String {
+        format!("FormationController(gamma={:?}, c0={:?})", self.inner.gamma(), self.inner.c0())
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (f64, f64))> {
+        let c = slf.get().inner;
+        Ok((slf.get_type().into_any(), (c.gamma(), c.c0())))
+    }
+}

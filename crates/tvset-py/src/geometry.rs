@@ -1,0 +1,418 @@
+//! `tvset.Ellipse` (eq 14, SPEC §5) and `tvset.LimitCycle` (eqs 16–20).
+
+use nalgebra::Vector2;
+use pyo3::prelude::*;
+use pyo3::types::PyTuple;
+use tvset_core::ellipse::Ellipse as CoreEllipse;
+use tvset_core::limit_cycle::LimitCycle as CoreLimitCycle;
+
+use crate::arrays::{bools_out, f64_array, fixed, rows_out, Rows};
+use crate::errors::core;
+
+fn v2(p: [f64; 2]) -> Vector2<f64> {
+    Vector2::new(p[0], p[1])
+}
+
+/// An ellipse given by its level function (eq 14 of the paper).
+///
+/// With ``x̃ = x − x_c``, ``ỹ = y − y_c`` (eq 13)::
+///
+///     l = ((x̃ cos φ + ỹ sin φ)/a)² + ((−x̃ sin φ + ỹ cos φ)/b)² − 1
+///
+/// ``l < 0`` inside, ``l = 0`` on the ellipse (eq 15), ``l > 0`` outside. The semi-axis ``a``
+/// lies along the direction ``φ``; any ``a, b > 0`` is accepted (the paper calls ``a``
+/// semi-major although its own example has ``a < b``).
+///
+/// Parameters
+/// ----------
+/// center : array_like, shape (2,)
+///     The centre ``(x_c, y_c)``.
+/// a, b : float
+///     The semi-axes, ``a`` along ``φ`` and ``b`` perpendicular to it; both ``> 0``.
+/// phi : float, optional
+///     The orientation ``φ`` of the ``a`` axis in radians (default 0).
+///
+/// Raises
+/// ------
+/// InvalidParameterError
+///     For ``a <= 0``, ``b <= 0`` or a non-finite centre or angle (also a ``ValueError``).
+///
+/// Examples
+/// --------
+/// >>> import numpy as np
+/// >>> import tvset
+/// >>> e = tvset.Ellipse([-15.0, 0.0], 2.0, 4.0, phi=-0.8)
+/// >>> e
+/// Ellipse(center=[-15.0, 0.0], a=2.0, b=4.0, phi=-0.8)
+/// >>> e.level([-15.0, 0.0])
+/// -1.0
+/// >>> e.level(np.array([[-15.0, 0.0], [0.0, 0.0]])).shape
+/// (2,)
+/// >>> bool(e.contains([-15.5, 0.5]))
+/// True
+#[pyclass(frozen, eq, module = "tvset", name = "Ellipse")]
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ellipse {
+    pub(crate) inner: CoreEllipse,
+}
+
+#[pymethods]
+impl Ellipse {
+    #[new]
+    #[pyo3(signature = (center, a, b, phi = 0.0))]
+    fn new(center: &Bound<'_, PyAny>, a: f64, b: f64, phi: f64) -> PyResult<Self> {
+        let [c] = fixed::<1, 2>(center, "center")?;
+        Ok(Ellipse { inner: core(CoreEllipse::new(v2(c), a, b, phi))? })
+    }
+
+    /// The centre ``(x_c, y_c)`` as a new ``(2,)`` array.
+    #[getter]
+    fn center<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let c = self.inner.center();
+        f64_array(py, &[2], vec![c.x, c.y])
+    }
+
+    /// The semi-axis along the direction ``phi``.
+    #[getter]
+    fn a(&self) -> f64 {
+        self.inner.a()
+    }
+
+    /// The semi-axis perpendicular to ``phi``.
+    #[getter]
+    fn b(&self) -> f64 {
+        self.inner.b()
+    }
+
+    /// The orientation ``φ`` (radians) of the ``a`` axis against the horizontal.
+    #[getter]
+    fn phi(&self) -> f64 {
+        self.inner.phi()
+    }
+
+    /// The area ``π a b``.
+    #[getter]
+    fn area(&self) -> f64 {
+        self.inner.area()
+    }
+
+    /// The level function ``l`` of eq 14 at absolute positions.
+    ///
+    /// Parameters
+    /// ----------
+    /// points : array_like, shape (N, 2) or (2,)
+    ///     Absolute positions ``(x, y)``.
+    ///
+    /// Returns
+    /// -------
+    /// numpy.ndarray of shape (N,), or float
+    ///     ``l`` at each point; a Python float for a single ``(2,)`` point.
+    ///
+    /// Raises
+    /// ------
+    /// ValueError
+    ///     For a wrong shape; ``InvalidParameterError`` for NaN or infinite coordinates.
+    /// TypeError
+    ///     For a non-numeric dtype.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import tvset
+    /// >>> e = tvset.Ellipse([0.0, 0.0], 2.0, 1.0)
+    /// >>> e.level([[2.0, 0.0], [0.0, 2.0], [0.0, 0.0]]).tolist()
+    /// [0.0, 3.0, -1.0]
+    fn level<'py>(&self, py: Python<'py>, points: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let pts = Rows::<2>::extract(points, "points")?;
+        let e = self.inner;
+        let out: Vec<[f64; 1]> = py.detach(|| pts.rows.iter().map(|&p| [e.level(&v2(p))]).collect());
+        rows_out(py, pts.single, out)
+    }
+
+    /// The gradient ``∇l = 2 Rᵀ D R x̃`` of the level function (eq 14).
+    ///
+    /// ``R = [[cos φ, sin φ], [−sin φ, cos φ]]``, ``D = diag(1/a², 1/b²)``.
+    ///
+    /// Parameters
+    /// ----------
+    /// points : array_like, shape (N, 2) or (2,)
+    ///     Absolute positions.
+    ///
+    /// Returns
+    /// -------
+    /// numpy.ndarray of shape (N, 2) or (2,)
+    ///
+    /// Examples
+    /// --------
+    /// >>> import tvset
+    /// >>> e = tvset.Ellipse([1.0, 0.0], 2.0, 1.0)
+    /// >>> e.gradient([3.0, 0.0]).tolist()
+    /// [1.0, 0.0]
+    fn gradient<'py>(&self, py: Python<'py>, points: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let pts = Rows::<2>::extract(points, "points")?;
+        let e = self.inner;
+        let out: Vec<[f64; 2]> = py.detach(|| {
+            pts.rows
+                .iter()
+                .map(|&p| {
+                    let g = e.gradient(&v2(p));
+                    [g.x, g.y]
+                })
+                .collect()
+        });
+        rows_out(py, pts.single, out)
+    }
+
+    /// Whether points lie strictly inside the ellipse (``l < 0``).
+    ///
+    /// Parameters
+    /// ----------
+    /// points : array_like, shape (N, 2) or (2,)
+    ///     Absolute positions.
+    ///
+    /// Returns
+    /// -------
+    /// numpy.ndarray of bool, shape (N,), or bool
+    ///
+    /// Examples
+    /// --------
+    /// >>> import tvset
+    /// >>> e = tvset.Ellipse([0.0, 0.0], 2.0, 1.0)
+    /// >>> e.contains([[0.0, 0.0], [2.0, 0.0], [3.0, 0.0]]).tolist()
+    /// [True, False, False]
+    /// >>> e.contains([1.0, 0.5])
+    /// True
+    fn contains<'py>(&self, py: Python<'py>, points: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let pts = Rows::<2>::extract(points, "points")?;
+        let e = self.inner;
+        let out: Vec<bool> = py.detach(|| pts.rows.iter().map(|&p| e.contains(&v2(p))).collect());
+        bools_out(py, pts.single, out)
+    }
+
+    /// Whether the closed segment from ``p0`` to ``p1`` passes through the interior ``l < 0``.
+    ///
+    /// This is the paper's "line-drawing" exit test (Section IV; SPEC §5), decided exactly in
+    /// the ellipse's unit-circle frame. A segment that only touches the ellipse (tangent, or
+    /// an end point on it) does not pass through; a degenerate segment ``p0 == p1`` is
+    /// answered by the point test :meth:`contains`.
+    ///
+    /// Parameters
+    /// ----------
+    /// p0, p1 : array_like, shape (2,) or (N, 2)
+    ///     The end points; with ``(N, 2)`` arrays, ``N`` segments are tested at once.
+    ///
+    /// Returns
+    /// -------
+    /// bool, or numpy.ndarray of bool of shape (N,)
+    ///
+    /// Examples
+    /// --------
+    /// >>> import tvset
+    /// >>> e = tvset.Ellipse([0.0, 0.0], 2.0, 1.0)
+    /// >>> e.segment_hits_interior([-3.0, 0.5], [3.0, 0.5])
+    /// True
+    /// >>> e.segment_hits_interior([-3.0, 1.0], [3.0, 1.0])  # tangent at (0, 1)
+    /// False
+    fn segment_hits_interior<'py>(
+        &self,
+        py: Python<'py>,
+        p0: &Bound<'py, PyAny>,
+        p1: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let a = Rows::<2>::extract(p0, "p0")?;
+        let b = Rows::<2>::extract(p1, "p1")?;
+        if a.single != b.single || a.len() != b.len() {
+            return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                "p0 and p1 must have the same shape, (2,) or (N, 2); got {} and {}",
+                crate::arrays::fmt_shape(&a.shape()),
+                crate::arrays::fmt_shape(&b.shape())
+            )));
+        }
+        let e = self.inner;
+        let out: Vec<bool> =
+            py.detach(|| a.rows.iter().zip(&b.rows).map(|(&p, &q)| e.segment_hits_interior(&v2(p), &v2(q))).collect());
+        bools_out(py, a.single, out)
+    }
+
+    fn __repr__(&self) -> String {
+        let c = self.inner.center();
+        format!(
+            "Ellipse(center=[{:?}, {:?}], a={:?}, b={:?}, phi={:?})",
+            c.x,
+            c.y,
+            self.inner.a(),
+            self.inner.b(),
+            self.inner.phi()
+        )
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        let py = slf.py();
+        let e = slf.get().inner;
+        let c = e.center();
+        let args = PyTuple::new(
+            py,
+            [
+                pyo3::types::PyList::new(py, [c.x, c.y])?.into_any(),
+                e.a().into_pyobject(py)?.into_any(),
+                e.b().into_pyobject(py)?.into_any(),
+                e.phi().into_pyobject(py)?.into_any(),
+            ],
+        )?;
+        Ok((slf.get_type().into_any(), args))
+    }
+}
+
+/// The planar vector field whose stable limit cycle is an ellipse (eqs 16–20).
+///
+/// In coordinates relative to the centre, ``x̃ = x − x_c`` (eq 13)::
+///
+///     dx̃/dt = f(x̃) = H x̃ − l(x̃) x̃                                   (eqs 16, 20)
+///     H = (ω/ab) [[h11, −h12], [h21, −h11]]
+///     h11 = (a² − b²) sin φ cos φ,  h12 = a² cos² φ + b² sin² φ,  h21 = b² cos² φ + a² sin² φ
+///
+/// ``ω > 0`` turns counter-clockwise, ``ω < 0`` clockwise. Along every solution
+/// ``dl/dt = −2 l (l + 1)``, so solutions approach the ellipse at rate 2 and never cross it
+/// (Lemma 3.1). On the ellipse the motion is eq 17 (eq 18 as printed has a sign error).
+///
+/// Parameters
+/// ----------
+/// ellipse : Ellipse
+///     The limit cycle.
+/// omega : float
+///     The angular rate ``ω`` in rad/s, non-zero.
+///
+/// Raises
+/// ------
+/// InvalidParameterError
+///     For ``omega == 0`` or a non-finite ``omega``.
+///
+/// Examples
+/// --------
+/// >>> import numpy as np
+/// >>> import tvset
+/// >>> cycle = tvset.LimitCycle(tvset.Ellipse([-15.0, 0.0], 2.0, 4.0, -0.8), -0.75)
+/// >>> cycle.field([[-10.0, 3.0], [-15.0, 1.0]]).shape
+/// (2, 2)
+/// >>> cycle.jacobian([-10.0, 3.0]).shape
+/// (2, 2)
+/// >>> round(cycle.period, 6)
+/// 8.37758
+#[pyclass(frozen, eq, module = "tvset", name = "LimitCycle")]
+#[derive(Debug, Clone, PartialEq)]
+pub struct LimitCycle {
+    inner: CoreLimitCycle,
+}
+
+#[pymethods]
+impl LimitCycle {
+    #[new]
+    fn new(ellipse: &Bound<'_, Ellipse>, omega: f64) -> PyResult<Self> {
+        Ok(LimitCycle { inner: core(CoreLimitCycle::new(ellipse.get().inner, omega))? })
+    }
+
+    /// The ellipse (a new :class:`Ellipse` equal to the one given).
+    #[getter]
+    fn ellipse(&self) -> Ellipse {
+        Ellipse { inner: *self.inner.ellipse() }
+    }
+
+    /// The angular rate ``ω`` (rad/s; ``> 0`` counter-clockwise).
+    #[getter]
+    fn omega(&self) -> f64 {
+        self.inner.omega()
+    }
+
+    /// The period ``2π/|ω|`` of one revolution on the cycle.
+    #[getter]
+    fn period(&self) -> f64 {
+        self.inner.period()
+    }
+
+    /// The matrix ``H`` of eq 20 as a new ``(2, 2)`` array.
+    #[getter]
+    fn h_matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let h = self.inner.h_matrix();
+        f64_array(py, &[2, 2], vec![h[(0, 0)], h[(0, 1)], h[(1, 0)], h[(1, 1)]])
+    }
+
+    /// The velocity ``f = H x̃ − l x̃`` of eqs 16/20 at absolute positions.
+    ///
+    /// Parameters
+    /// ----------
+    /// points : array_like, shape (N, 2) or (2,)
+    ///     Absolute positions.
+    ///
+    /// Returns
+    /// -------
+    /// numpy.ndarray of shape (N, 2) or (2,)
+    ///     The velocities.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import tvset
+    /// >>> cycle = tvset.LimitCycle(tvset.Ellipse([0.0, 0.0], 1.0, 1.0), 1.0)
+    /// >>> cycle.field([1.0, 0.0]).tolist()  # on the unit circle: turning counter-clockwise
+    /// [0.0, 1.0]
+    fn field<'py>(&self, py: Python<'py>, points: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let pts = Rows::<2>::extract(points, "points")?;
+        let lc = self.inner;
+        let out: Vec<[f64; 2]> = py.detach(|| {
+            pts.rows
+                .iter()
+                .map(|&p| {
+                    let f = lc.field(&v2(p));
+                    [f.x, f.y]
+                })
+                .collect()
+        });
+        rows_out(py, pts.single, out)
+    }
+
+    /// The Jacobian ``J = H − l I − x̃ ∇lᵀ`` of the field (eqs 16, 20).
+    ///
+    /// The acceleration along a solution is ``J f``.
+    ///
+    /// Parameters
+    /// ----------
+    /// points : array_like, shape (N, 2) or (2,)
+    ///     Absolute positions.
+    ///
+    /// Returns
+    /// -------
+    /// numpy.ndarray of shape (N, 2, 2) or (2, 2)
+    ///     ``J[..., i, j] = ∂f_i/∂x_j``.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import tvset
+    /// >>> cycle = tvset.LimitCycle(tvset.Ellipse([0.0, 0.0], 1.0, 1.0), 1.0)
+    /// >>> cycle.jacobian([0.0, 0.0]).tolist()  # at the centre, l = -1
+    /// [[1.0, -1.0], [1.0, 1.0]]
+    fn jacobian<'py>(&self, py: Python<'py>, points: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let pts = Rows::<2>::extract(points, "points")?;
+        let lc = self.inner;
+        let out: Vec<f64> = py.detach(|| {
+            pts.rows
+                .iter()
+                .flat_map(|&p| {
+                    let j = lc.jacobian(&v2(p));
+                    [j[(0, 0)], j[(0, 1)], j[(1, 0)], j[(1, 1)]]
+                })
+                .collect()
+        });
+        if pts.single {
+            f64_array(py, &[2, 2], out)
+        } else {
+            f64_array(py, &[pts.len(), 2, 2], out)
+        }
+    }
+
+    fn __repr__(&self) -> String {
+        format!("LimitCycle({}, omega={:?})", self.ellipse().__repr__(), self.inner.omega())
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (Ellipse, f64))> {
+        let lc = slf.get();
+        Ok((slf.get_type().into_any(), (lc.ellipse(), lc.inner.omega())))
+    }
+}
