@@ -224,6 +224,12 @@ impl FormationController {
         if s == 0.0 {
             return *feedforward;
         }
+        if mu > 0.0 && s < 1e-200 {
+            // (μ + √λ)/|σ|² overflows for tiny σ; apply it as ((μ + √λ)/|σ|)·(σ/|σ|).
+            let n = sigma.x.hypot(sigma.y);
+            let unit = sigma / n;
+            return feedforward - self.c0 * sigma - ((mu + sqrt_lambda(mu, s)) / n) * unit;
+        }
         feedforward - (self.c0 + universal_gain(mu, s)) * sigma
     }
 

@@ -179,7 +179,8 @@ impl Ellipse {
     /// by the point test [`contains`](Self::contains).
     #[inline]
     pub fn segment_hits_interior(&self, p0: &Vector2<f64>, p1: &Vector2<f64>) -> bool {
-        if p0 == p1 {
+        if p0 == p1 || (self.to_unit(p1) - self.to_unit(p0)).norm_squared() == 0.0 {
+            // Degenerate (or so short that its length underflows): the point test.
             return self.contains(p0);
         }
         match self.line_interior_interval(p0, p1) {

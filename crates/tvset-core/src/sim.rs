@@ -39,7 +39,7 @@ use crate::kinematics::Kinematics;
 use crate::obstacle::ObstacleField;
 use crate::path::{LeaderPath, Path};
 use crate::supervisor::{
-    hermite_min_level, AvoidanceConfig, Event, EventKind, ModeKind, Policy, Reference, Role, Supervisor,
+    blend, hermite_min_level, AvoidanceConfig, Event, EventKind, ModeKind, Policy, Reference, Role, Supervisor,
     SupervisorParams, VirtualFuture,
 };
 
@@ -206,6 +206,10 @@ impl Leader {
                 let (f, a) = cycle.velocity_and_acceleration(&z);
                 Kinematics::new(z, f, a)
             }
+            Reference::Blend { z, cycle, t0, duration } => {
+                let (f, a) = cycle.velocity_and_acceleration(&z);
+                blend(&Kinematics::new(z, f, a), &self.path.sample(t), (t - t0) / duration, duration)
+            }
         }
     }
 
@@ -229,29 +233,14 @@ impl Leader {
             };
             self.sup.supervise(params, field, Role::Leader, m, t, &now, self.prev.as_ref(), &fut, &mut emit);
         }
+        let path = &self.path;
         let h2 = 0.5 * dt;
-        step.stages = match self.sup.reference(field) {
-            Reference::Nominal => {
-                let mid = self.path.sample(t + h2);
-                [self.path.sample(t), mid, mid, self.path.sample(t + dt)]
-            }
-            Reference::Quintic(q) => {
-                let mid = q.eval(t + h2);
-                [q.eval(t), mid, mid, q.eval(t + dt)]
-            }
-            Reference::Cycle { z, cycle } => {
-                let stage = |p: Vector2<f64>| {
-                    let (f, a) = cycle.velocity_and_acceleration(&p);
-                    Kinematics::new(p, f, a)
-                };
-                let s1 = stage(z);
-                let s2 = stage(z + h2 * s1.vel);
-                let s3 = stage(z + h2 * s2.vel);
-                let s4 = stage(z + dt * s3.vel);
-                self.sup.set_cycle_state(z + (dt / 6.0) * (s1.vel + 2.0 * s2.vel + 2.0 * s3.vel + s4.vel));
-                [s1, s2, s3, s4]
-            }
-        };
+        let times = [t, t + h2, t + h2, t + dt];
+        let (stages, z_next) = reference_stages(&self.sup.reference(field), t, dt, |k| path.sample(times[k]));
+        if let Some(z) = z_next {
+            self.sup.set_cycle_state(z);
+        }
+        step.stages = stages;
         step.mode = self.sup.mode();
         step.obstacle = self.sup.obstacle().map_or(-1, |j| j as i32);
         self.prev = Some(step.stages[0]);
@@ -309,6 +298,14 @@ fn reference_terms(kin: &Kinematics) -> (Vector4<f64>, Vector4<f64>, Vector2<f64
 }
 
 impl Follower {
+    fn write_record(&self, r: RecordSlots<'_>, x: &Vector4<f64>, u: &Vector2<f64>, nominal: &Kinematics) {
+        r.state.copy_from_slice(x.as_slice());
+        r.control.copy_from_slice(u.as_slice());
+        *r.mode = self.sup.mode() as u8;
+        *r.obstacle = self.sup.obstacle().map_or(-1, |j| j as i32);
+        *r.error = (x - Vector4::new(nominal.pos.x, nominal.pos.y, nominal.vel.x, nominal.vel.y)).norm();
+    }
+
     fn step(&mut self, cx: &StepContext<'_>, min_row: &mut [f64], rec: Option<RecordSlots<'_>>) {
         let dt = cx.params.dt;
         let h2 = 0.5 * dt;
@@ -329,9 +326,9 @@ impl Follower {
             self.sup.supervise(cx.params, cx.field, Role::Follower, cx.n, t, &now, self.prev.as_ref(), &fut, &mut emit);
         }
         let reference = self.sup.reference(cx.field);
-        let nominal = |s: usize| {
-            let k = ls.stages[s];
-            Kinematics { pos: k.pos + self.offset, ..k }
+        let nominal = |k: usize| {
+            let st = ls.stages[k];
+            Kinematics { pos: st.pos + self.offset, ..st }
         };
         let ctrl = cx.controller;
         let control = |x: &Vector4<f64>, kin: &Kinematics| {
@@ -339,70 +336,40 @@ impl Follower {
             ctrl.control(x, &p, &pd, &ue)
         };
         let deriv = |x: &Vector4<f64>, u: &Vector2<f64>| Vector4::new(x[2], x[3], u.x, u.y);
-
-        // Stage 1 (also what is recorded).
-        let (kin1, z_cycle) = match reference {
-            Reference::Nominal => (nominal(0), None),
-            Reference::Quintic(q) => (q.eval(t), None),
-            Reference::Cycle { z, cycle } => {
-                let (f, a) = cycle.velocity_and_acceleration(&z);
-                (Kinematics::new(z, f, a), Some((z, cycle)))
-            }
-        };
         let x1 = self.x;
-        let u1 = control(&x1, &kin1);
+        if !cx.integrate {
+            // Only the control at the current time (the final record).
+            let kin1 = match reference {
+                Reference::Nominal => nominal(0),
+                Reference::Quintic(q) => q.eval(t),
+                _ => reference_stages(&reference, t, dt, nominal).0[0],
+            };
+            let u1 = control(&x1, &kin1);
+            self.u = u1;
+            if let Some(r) = rec {
+                self.write_record(r, &x1, &u1, &nominal(0));
+            }
+            return;
+        }
+        let (kins, z_next) = reference_stages(&reference, t, dt, nominal);
+        let u1 = control(&x1, &kins[0]);
         self.u = u1;
         if let Some(r) = rec {
-            r.state.copy_from_slice(x1.as_slice());
-            r.control.copy_from_slice(u1.as_slice());
-            *r.mode = self.sup.mode() as u8;
-            *r.obstacle = self.sup.obstacle().map_or(-1, |j| j as i32);
-            let p = nominal(0);
-            *r.error = (x1 - Vector4::new(p.pos.x, p.pos.y, p.vel.x, p.vel.y)).norm();
-        }
-        if !cx.integrate {
-            return;
+            self.write_record(r, &x1, &u1, &nominal(0));
         }
         let k1 = deriv(&x1, &u1);
         let x2 = x1 + h2 * k1;
-        let (kin2, z2) = match (reference, z_cycle) {
-            (Reference::Quintic(q), _) => (q.eval(t + h2), None),
-            (_, Some((z, cycle))) => {
-                let z2 = z + h2 * kin1.vel;
-                let (f, a) = cycle.velocity_and_acceleration(&z2);
-                (Kinematics::new(z2, f, a), Some(z2))
-            }
-            _ => (nominal(1), None),
-        };
-        let u2 = control(&x2, &kin2);
+        let u2 = control(&x2, &kins[1]);
         let k2 = deriv(&x2, &u2);
         let x3 = x1 + h2 * k2;
-        let kin3 = match (reference, z_cycle, z2) {
-            (Reference::Quintic(_), _, _) => kin2,
-            (_, Some((z, cycle)), Some(_)) => {
-                let z3 = z + h2 * kin2.vel;
-                let (f, a) = cycle.velocity_and_acceleration(&z3);
-                Kinematics::new(z3, f, a)
-            }
-            _ => nominal(2),
-        };
-        let u3 = control(&x3, &kin3);
+        let u3 = control(&x3, &kins[2]);
         let k3 = deriv(&x3, &u3);
         let x4 = x1 + dt * k3;
-        let kin4 = match (reference, z_cycle) {
-            (Reference::Quintic(q), _) => q.eval(t + dt),
-            (_, Some((z, cycle))) => {
-                let z4 = z + dt * kin3.vel;
-                let (f, a) = cycle.velocity_and_acceleration(&z4);
-                Kinematics::new(z4, f, a)
-            }
-            _ => nominal(3),
-        };
-        let u4 = control(&x4, &kin4);
+        let u4 = control(&x4, &kins[3]);
         let k4 = deriv(&x4, &u4);
         let x_new = x1 + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
-        if let Some((z, _)) = z_cycle {
-            self.sup.set_cycle_state(z + (dt / 6.0) * (kin1.vel + 2.0 * kin2.vel + 2.0 * kin3.vel + kin4.vel));
+        if let Some(z) = z_next {
+            self.sup.set_cycle_state(z);
         }
         self.peak = self.peak.max(u1.norm());
         self.energy +=
@@ -433,6 +400,45 @@ impl Follower {
         });
         self.prev = Some(a);
         self.x = x_new;
+    }
+}
+
+/// The reference's kinematics at the four RK4 stages of the step `[t, t + dt]` (times `t`,
+/// `t + dt/2`, `t + dt/2`, `t + dt`), and the reference's ODE state after the step when it has
+/// one. `nominal(k)` gives the nominal reference at stage `k`.
+#[inline]
+fn reference_stages(
+    reference: &Reference,
+    t: f64,
+    dt: f64,
+    nominal: impl Fn(usize) -> Kinematics,
+) -> ([Kinematics; 4], Option<Vector2<f64>>) {
+    let h2 = 0.5 * dt;
+    let times = [t, t + h2, t + h2, t + dt];
+    match *reference {
+        Reference::Nominal => ([nominal(0), nominal(1), nominal(2), nominal(3)], None),
+        Reference::Quintic(q) => {
+            let mid = q.eval(t + h2);
+            ([q.eval(t), mid, mid, q.eval(t + dt)], None)
+        }
+        Reference::Cycle { z, cycle } | Reference::Blend { z, cycle, .. } => {
+            let at = |p: Vector2<f64>| {
+                let (f, a) = cycle.velocity_and_acceleration(&p);
+                Kinematics::new(p, f, a)
+            };
+            let c1 = at(z);
+            let c2 = at(z + h2 * c1.vel);
+            let c3 = at(z + h2 * c2.vel);
+            let c4 = at(z + dt * c3.vel);
+            let z_next = z + (dt / 6.0) * (c1.vel + 2.0 * c2.vel + 2.0 * c3.vel + c4.vel);
+            let mut stages = [c1, c2, c3, c4];
+            if let Reference::Blend { t0, duration, .. } = *reference {
+                for (k, st) in stages.iter_mut().enumerate() {
+                    *st = blend(st, &nominal(k), (times[k] - t0) / duration, duration);
+                }
+            }
+            (stages, Some(z_next))
+        }
     }
 }
 

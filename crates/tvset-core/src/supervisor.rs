@@ -287,8 +287,23 @@ impl SupervisorParams {
     }
 }
 
-/// Level tolerance of a planned transition: the plan may touch, not enter, an ellipse.
-const PLAN_TOLERANCE: f64 = 1e-9;
+/// Level tolerance of a planned transition: the plan may touch, not enter, an ellipse. RK4's
+/// invariant cycle lies within about `1e-8` of the ellipse (it sits slightly inside or outside,
+/// by `O(dt⁴)`), so a plan that starts on the cycle may begin a hair inside; the library's
+/// safety bound is `l ≥ −1e-6`.
+const PLAN_TOLERANCE: f64 = 1e-7;
+
+/// Whether the segment `p0 → p1` passes through the interior of `e` along more than
+/// `1e-6` (in the ellipse's unit-circle frame): the exit tests' line of sight, which must not
+/// fail because a vehicle on the cycle sits a rounding error inside the ellipse.
+#[inline]
+fn blocks_line_of_sight(e: &Ellipse, p0: &Vector2<f64>, p1: &Vector2<f64>) -> bool {
+    let len = (e.to_unit(p1) - e.to_unit(p0)).norm();
+    match e.line_interior_interval(p0, p1) {
+        Some((lo, hi)) => (hi.min(1.0) - lo.max(0.0)) * len > 1e-6,
+        None => len == 0.0 && e.level(p0) < -1e-6,
+    }
+}
 
 /// One vehicle's supervisor state. `Copy`, fixed-size: no heap allocation, ever.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -305,6 +320,8 @@ pub struct Supervisor {
     blocked: bool,
     last_cleared: Option<usize>,
     switches: u32,
+    blend_t0: f64,
+    blend_duration: f64,
 }
 
 impl Default for Supervisor {
@@ -320,6 +337,8 @@ impl Default for Supervisor {
             blocked: false,
             last_cleared: None,
             switches: 0,
+            blend_t0: 0.0,
+            blend_duration: 1.0,
         }
     }
 }
@@ -337,6 +356,18 @@ pub enum Reference {
         z: Vector2<f64>,
         /// The limit cycle.
         cycle: LimitCycle,
+    },
+    /// The guarded transition out: the quintic blend ([`blend`]) from the limit-cycle solution
+    /// (which keeps being integrated) to the nominal reference over `[t0, t0 + duration]`.
+    Blend {
+        /// The ODE state of the cycle solution being left.
+        z: Vector2<f64>,
+        /// The limit cycle.
+        cycle: LimitCycle,
+        /// Start of the blend.
+        t0: f64,
+        /// Its duration.
+        duration: f64,
     },
 }
 
@@ -376,9 +407,18 @@ impl Supervisor {
     pub fn reference(&self, field: &ObstacleField) -> Reference {
         match self.kind {
             ModeKind::Nominal => Reference::Nominal,
-            ModeKind::TransitionIn | ModeKind::TransitionOut => match self.quintic {
+            ModeKind::TransitionIn => match self.quintic {
                 Some(q) => Reference::Quintic(q),
                 None => Reference::Nominal,
+            },
+            ModeKind::TransitionOut => match self.quintic {
+                Some(q) => Reference::Quintic(q),
+                None => Reference::Blend {
+                    z: self.z,
+                    cycle: *field.get(self.obstacle).cycle(),
+                    t0: self.blend_t0,
+                    duration: self.blend_duration,
+                },
             },
             ModeKind::OnCycle => Reference::Cycle { z: self.z, cycle: *field.get(self.obstacle).cycle() },
         }
@@ -448,8 +488,12 @@ impl Supervisor {
                 self.blocked = true;
                 emit(EventKind::Blocked, j);
             }
+            // The guarded exit plans (and checks) quintics: try it every `future_stride` steps.
             let exit = if guarded {
-                self.guarded_exit(params, field, t, now, virt)
+                if step % params.future_stride as u64 != 0 {
+                    return;
+                }
+                self.guarded_exit(params, field, now, virt)
             } else {
                 self.paper_exit(params, field, role, t, now, virt)
             };
@@ -458,14 +502,21 @@ impl Supervisor {
                 self.last_cleared = Some(j);
                 emit(EventKind::Leaving, j);
                 match plan {
-                    Some((q, n)) => {
+                    ExitPlan::Direct => {
+                        self.kind = ModeKind::Nominal;
+                        self.quintic = None;
+                    }
+                    ExitPlan::Quintic(q, n) => {
                         self.kind = ModeKind::TransitionOut;
                         self.quintic = Some(q);
                         self.end_step = step + n as u64;
                     }
-                    None => {
-                        self.kind = ModeKind::Nominal;
+                    ExitPlan::Blend(n) => {
+                        self.kind = ModeKind::TransitionOut;
                         self.quintic = None;
+                        self.blend_t0 = t;
+                        self.blend_duration = n as f64 * params.dt;
+                        self.end_step = step + n as u64;
                     }
                 }
             }
@@ -552,7 +603,7 @@ impl Supervisor {
                     best = Some((0.0, q, z_end, n));
                     break;
                 }
-                let clear = plan_min_level(&q, field, params.dt, n, None);
+                let clear = plan_min_level(field, params.dt, n, |i| q.eval(t + i as f64 * params.dt));
                 if best.as_ref().is_none_or(|b| clear > b.0) {
                     best = Some((clear, q, z_end, n));
                 }
@@ -591,31 +642,30 @@ impl Supervisor {
         t: f64,
         now: &Kinematics,
         virt: &V,
-    ) -> Option<Option<(Quintic, usize)>> {
+    ) -> Option<ExitPlan> {
         let e = field.get(self.obstacle).ellipse();
         if e.segment_hits_interior(&now.pos, &virt.at_step(0).pos) {
             return None;
         }
         if role == Role::Follower {
-            return Some(None);
+            return Some(ExitPlan::Direct);
         }
         let n = params.out_steps;
         let end = virt.at_step(n);
-        Quintic::new(t, t + n as f64 * params.dt, now, &end).ok().map(|q| Some((q, n)))
+        Quintic::new(t, t + n as f64 * params.dt, now, &end).ok().map(|q| ExitPlan::Quintic(q, n))
     }
 
-    /// The guarded exit: line of sight, virtual reference past the obstacle, clear quintic.
+    /// The guarded exit: line of sight, virtual reference past the obstacle, clear blend.
     fn guarded_exit<V: VirtualFuture + ?Sized>(
         &self,
         params: &SupervisorParams,
         field: &ObstacleField,
-        t: f64,
         now: &Kinematics,
         virt: &V,
-    ) -> Option<Option<(Quintic, usize)>> {
+    ) -> Option<ExitPlan> {
         let e = field.get(self.obstacle).ellipse();
         let v0 = virt.at_step(0);
-        if e.contains(&v0.pos) || e.segment_hits_interior(&now.pos, &v0.pos) {
+        if e.contains(&v0.pos) || blocks_line_of_sight(e, &now.pos, &v0.pos) {
             return None;
         }
         let stride = params.future_stride;
@@ -629,15 +679,65 @@ impl Supervisor {
             prev = p;
             k += stride;
         }
-        for n in [params.out_steps, (params.out_steps / 2).max(1)] {
-            let end = virt.at_step(n);
-            let Ok(q) = Quintic::new(t, t + n as f64 * params.dt, now, &end) else { continue };
-            if plan_min_level(&q, field, params.dt, n, Some(self.obstacle)) >= -PLAN_TOLERANCE {
-                return Some(Some((q, n)));
+        // T_out first; then longer (gentler, and catching up with a virtual reference that has
+        // run ahead while the vehicle circled) and shorter ones, within the horizon.
+        let cycle = field.get(self.obstacle).cycle();
+        let dt = params.dt;
+        let out = params.out_steps;
+        for n in [out, 2 * out, (out / 2).max(1), 3 * out] {
+            if n > params.horizon_steps {
+                continue;
+            }
+            let duration = n as f64 * dt;
+            let mut z = self.z;
+            let mut last = 0;
+            let clear = plan_min_level(field, dt, n, |i| {
+                while last < i {
+                    z = rk4_cycle_step(cycle, &z, dt);
+                    last += 1;
+                }
+                let (f, a) = cycle.velocity_and_acceleration(&z);
+                blend(&Kinematics::new(z, f, a), &virt.at_step(i), i as f64 / n as f64, duration)
+            });
+            if clear >= -PLAN_TOLERANCE {
+                return Some(ExitPlan::Blend(n));
             }
         }
         None
     }
+}
+
+/// How a vehicle leaves a cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum ExitPlan {
+    /// Straight back to the nominal reference (the paper's follower rule).
+    Direct,
+    /// A quintic of `n` steps to the nominal reference (the paper's leader rule).
+    Quintic(Quintic, usize),
+    /// A quintic blend of `n` steps from the cycle solution to the nominal reference.
+    Blend(usize),
+}
+
+/// The quintic blend of the guarded transition out: with the smoothstep
+/// `s(τ) = 10τ³ − 15τ⁴ + 6τ⁵` (the quintic of eq 35 from 0 to 1 with zero end derivatives),
+/// `τ = (t − t0)/T ∈ [0, 1]`, the reference is `r = c + s (p − c)` between the cycle solution
+/// `c(t)` and the nominal reference `p(t)`, with
+/// `ṙ = ċ + ṡ (p − c) + s (ṗ − ċ)` and `r̈ = c̈ + s̈ (p − c) + 2 ṡ (ṗ − ċ) + s (p̈ − c̈)`.
+///
+/// It equals `c` to second order at `τ = 0` and `p` at `τ = 1` (position, velocity and
+/// acceleration), and it leaves the ellipse outwards: where the segment from `c` to `p` does
+/// not enter the ellipse, `p − c` points out of it.
+#[inline]
+pub fn blend(c: &Kinematics, p: &Kinematics, tau: f64, duration: f64) -> Kinematics {
+    let tau = tau.clamp(0.0, 1.0);
+    let t2 = tau * tau;
+    let s = t2 * tau * (10.0 + tau * (-15.0 + 6.0 * tau));
+    let ds = 30.0 * t2 * (1.0 - tau) * (1.0 - tau) / duration;
+    let dds = 60.0 * tau * (1.0 + tau * (-3.0 + 2.0 * tau)) / (duration * duration);
+    let d = p.pos - c.pos;
+    let dv = p.vel - c.vel;
+    let da = p.acc - c.acc;
+    Kinematics { pos: c.pos + s * d, vel: c.vel + ds * d + s * dv, acc: c.acc + dds * d + 2.0 * ds * dv + s * da }
 }
 
 /// RK4 integration of the cycle ODE from `z0` over `n` steps of `dt` (the same scheme and
@@ -722,22 +822,17 @@ pub fn cubic_min_on_unit(y0: f64, d0: f64, y1: f64, d1: f64) -> f64 {
     m
 }
 
-/// The minimum level, over every obstacle and every simulation step of the plan, of the
-/// quintic `q` sampled at `n + 1` grid times (each step judged by [`hermite_min_level`]).
-/// `skip` leaves one obstacle's *first* step out of the minimum where the plan starts on its
-/// ellipse (a vehicle leaving a cycle starts at `l ≈ 0`).
-pub fn plan_min_level(q: &Quintic, field: &ObstacleField, dt: f64, n: usize, skip: Option<usize>) -> f64 {
-    let t0 = q.t0();
-    let mut prev = q.eval(t0);
+/// The minimum level, over every obstacle and every simulation step of a planned reference
+/// sampled on the grid (`sample(i)`, `i = 0..=n`, is its kinematics `i` steps on), each step
+/// judged by [`hermite_min_level`].
+pub fn plan_min_level(field: &ObstacleField, dt: f64, n: usize, mut sample: impl FnMut(usize) -> Kinematics) -> f64 {
+    let mut prev = sample(0);
     let mut min = f64::INFINITY;
     for i in 1..=n {
-        let cur = q.eval(t0 + i as f64 * dt);
+        let cur = sample(i);
         let len = (cur.pos - prev.pos).norm();
-        field.for_each_near(&prev.pos, len, |j, obs| {
-            let l = hermite_min_level(obs.ellipse(), &prev, &cur, dt);
-            if !(i == 1 && Some(j) == skip && l > -1e-7) {
-                min = min.min(l);
-            }
+        field.for_each_near(&prev.pos, len, |_, obs| {
+            min = min.min(hermite_min_level(obs.ellipse(), &prev, &cur, dt));
         });
         prev = cur;
     }
