@@ -112,12 +112,8 @@ def test_segment_matches_dense_sampling(params, x0, y0, x1, y1, spread):
     assert e.segment_hits_interior(p1, p0) is expected
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="tvset-core: |p1 - p0|² underflows to 0 in line_interior_interval, so a tiny "
-    "segment (p0 != p1) inside the ellipse is reported as missing the interior",
-)
 def test_tiny_segment_inside():
+    # |p1 - p0|² underflows to 0: the core falls back on the point test.
     e = tvset.Ellipse([0.0, 0.0], 1.0, 1.0)
     assert e.segment_hits_interior([0.0, 0.0], [0.0, 1.5e-180])
 
