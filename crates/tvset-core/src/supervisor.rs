@@ -322,6 +322,7 @@ pub struct Supervisor {
     switches: u32,
     blend_t0: f64,
     blend_duration: f64,
+    verified_until: u64,
 }
 
 impl Default for Supervisor {
@@ -339,6 +340,7 @@ impl Default for Supervisor {
             switches: 0,
             blend_t0: 0.0,
             blend_duration: 1.0,
+            verified_until: 0,
         }
     }
 }
@@ -511,12 +513,13 @@ impl Supervisor {
                         self.quintic = Some(q);
                         self.end_step = step + n as u64;
                     }
-                    ExitPlan::Blend(n) => {
+                    ExitPlan::Blend(n, verified) => {
                         self.kind = ModeKind::TransitionOut;
                         self.quintic = None;
                         self.blend_t0 = t;
                         self.blend_duration = n as f64 * params.dt;
                         self.end_step = step + n as u64;
+                        self.verified_until = step + verified as u64;
                     }
                 }
             }
@@ -544,8 +547,14 @@ impl Supervisor {
                 return;
             }
             if guarded {
-                let Some(entry) = ray_entry_time(e, &now.pos, &now.vel) else { return };
-                if self.last_cleared == Some(j) && entry > params.cfg.emergency_time {
+                if self.last_cleared == Some(j) {
+                    // Just left: only an imminent collision re-detects it.
+                    match ray_entry_time(e, &now.pos, &now.vel) {
+                        Some(entry) if entry <= params.cfg.emergency_time => {}
+                        _ => return,
+                    }
+                } else if e.gradient(&now.pos).dot(&now.vel) >= 0.0 || !on_its_way(e, now) {
+                    // Not approaching (l̇ = ∇l·v ≥ 0), or passing by.
                     return;
                 }
             }
@@ -554,10 +563,11 @@ impl Supervisor {
             }
         });
         if let Some((j, _)) = best {
-            self.enter(params, field, role, step, t, now, j);
-            emit(EventKind::Detected, j);
-            if self.kind == ModeKind::OnCycle {
-                emit(EventKind::ReachedCycle, j);
+            if self.enter(params, field, role, step, t, now, j) {
+                emit(EventKind::Detected, j);
+                if self.kind == ModeKind::OnCycle {
+                    emit(EventKind::ReachedCycle, j);
+                }
             }
         }
     }
@@ -578,20 +588,23 @@ impl Supervisor {
         t: f64,
         now: &Kinematics,
         j: usize,
-    ) {
+    ) -> bool {
         let cycle = field.get(j).cycle();
-        self.obstacle = j;
-        self.switches += 1;
         let guarded = params.cfg.policy == Policy::Guarded;
         if !guarded && role == Role::Follower {
             // Eqs 36–38 literally: the target set becomes the cycle solution through the
             // follower's position, whatever its velocity.
+            self.obstacle = j;
+            self.switches += 1;
             self.kind = ModeKind::OnCycle;
             self.quintic = None;
             self.z = now.pos;
             self.start_cycle(field);
-            return;
+            return true;
         }
+        // The cycle solution's approach to the ellipse after the transition is checked too, until
+        // its level has fallen below 1e-3 (l decays as K e^{-2t}: at most ~4 s from l = k).
+        let settle_steps = ((0.5 * (1.0 + params.cfg.safety_level).ln() + 3.5) / params.dt).ceil() as usize;
         let mut n = params.in_steps;
         let mut best: Option<(f64, Quintic, Vector2<f64>, usize)> = None;
         loop {
@@ -603,7 +616,20 @@ impl Supervisor {
                     best = Some((0.0, q, z_end, n));
                     break;
                 }
-                let clear = plan_min_level(field, params.dt, n, |i| q.eval(t + i as f64 * params.dt));
+                let dt = params.dt;
+                let mut clear = plan_min_level(field, dt, n, |i| q.eval(t + i as f64 * dt));
+                if clear >= -PLAN_TOLERANCE {
+                    let mut z = z_end;
+                    let mut last = 0;
+                    clear = clear.min(plan_min_level(field, dt, settle_steps, |i| {
+                        while last < i {
+                            z = rk4_cycle_step(cycle, &z, dt);
+                            last += 1;
+                        }
+                        let (f, a) = cycle.velocity_and_acceleration(&z);
+                        Kinematics::new(z, f, a)
+                    }));
+                }
                 if best.as_ref().is_none_or(|b| clear > b.0) {
                     best = Some((clear, q, z_end, n));
                 }
@@ -616,6 +642,17 @@ impl Supervisor {
             }
             n = (n / 2).max(2);
         }
+        if guarded
+            && self.kind == ModeKind::TransitionOut
+            && step < self.verified_until
+            && best.as_ref().is_none_or(|b| b.0 < -PLAN_TOLERANCE)
+        {
+            // The transition out in progress was checked clear of every obstacle; keep it until
+            // a clear plan onto the new cycle exists (or it ends).
+            return false;
+        }
+        self.obstacle = j;
+        self.switches += 1;
         match best {
             Some((_, q, z_end, n)) => {
                 self.kind = ModeKind::TransitionIn;
@@ -631,6 +668,7 @@ impl Supervisor {
                 self.start_cycle(field);
             }
         }
+        true
     }
 
     /// The paper's exit: the segment to the virtual position misses the ellipse.
@@ -684,26 +722,65 @@ impl Supervisor {
         let cycle = field.get(self.obstacle).cycle();
         let dt = params.dt;
         let out = params.out_steps;
-        for n in [out, 2 * out, (out / 2).max(1), 3 * out] {
+        // A blend is accepted when it is clear of every obstacle and not much faster than the
+        // motions it joins (peak speed at most twice the larger of the vehicle's and the virtual
+        // reference's, plus 1); failing that, the slowest clear blend.
+        let j = self.obstacle;
+        let mut slowest: Option<(f64, usize, usize)> = None;
+        for n in [out, 2 * out, 3 * out, (out / 2).max(1)] {
             if n > params.horizon_steps {
                 continue;
             }
             let duration = n as f64 * dt;
             let mut z = self.z;
-            let mut last = 0;
-            let clear = plan_min_level(field, dt, n, |i| {
-                while last < i {
-                    z = rk4_cycle_step(cycle, &z, dt);
-                    last += 1;
+            let mut peak = 0.0f64;
+            // The blend must stay out of obstacle j all along, and out of every other obstacle
+            // until it first enters that obstacle's safety region: from there on, detection of
+            // that obstacle takes over (it is active during a transition out).
+            let mut sample = |i: usize, z: &mut Vector2<f64>| {
+                if i > 0 {
+                    *z = rk4_cycle_step(cycle, z, dt);
                 }
-                let (f, a) = cycle.velocity_and_acceleration(&z);
-                blend(&Kinematics::new(z, f, a), &virt.at_step(i), i as f64 / n as f64, duration)
-            });
-            if clear >= -PLAN_TOLERANCE {
-                return Some(ExitPlan::Blend(n));
+                let (f, a) = cycle.velocity_and_acceleration(z);
+                let r = blend(&Kinematics::new(*z, f, a), &virt.at_step(i), i as f64 / n as f64, duration);
+                peak = peak.max(r.vel.norm());
+                r
+            };
+            let k = params.cfg.safety_level;
+            let mut prev = sample(0, &mut z);
+            let mut clear = f64::INFINITY;
+            let mut verified = n;
+            for i in 1..=n {
+                let cur = sample(i, &mut z);
+                let len = (cur.pos - prev.pos).norm();
+                let others = verified == n;
+                let mut entered = false;
+                field.for_each_near(&prev.pos, len, |m, obs| {
+                    if m == j || others {
+                        let l = hermite_min_level(obs.ellipse(), &prev, &cur, dt);
+                        clear = clear.min(l);
+                        entered |= m != j && l < k;
+                    }
+                });
+                if others && entered {
+                    verified = i;
+                }
+                prev = cur;
+            }
+            // Entering another obstacle's safety region right away leaves no room to plan onto
+            // its cycle: the blend must run clear of the others for at least `T_in`.
+            if clear < -PLAN_TOLERANCE || verified < n.min(params.in_steps) {
+                continue;
+            }
+            let calm = 2.0 * now.vel.norm().max(virt.at_step(n).vel.norm()) + 1.0;
+            if peak <= calm {
+                return Some(ExitPlan::Blend(n, verified));
+            }
+            if slowest.is_none_or(|(p, _, _)| peak < p) {
+                slowest = Some((peak, n, verified));
             }
         }
-        None
+        slowest.map(|(_, n, v)| ExitPlan::Blend(n, v))
     }
 }
 
@@ -714,8 +791,9 @@ enum ExitPlan {
     Direct,
     /// A quintic of `n` steps to the nominal reference (the paper's leader rule).
     Quintic(Quintic, usize),
-    /// A quintic blend of `n` steps from the cycle solution to the nominal reference.
-    Blend(usize),
+    /// A quintic blend of `n` steps from the cycle solution to the nominal reference, checked
+    /// clear of every obstacle for its first `verified` steps (and of its own all along).
+    Blend(usize, usize),
 }
 
 /// The quintic blend of the guarded transition out: with the smoothstep
@@ -759,6 +837,28 @@ pub fn rk4_cycle_step(cycle: &LimitCycle, z: &Vector2<f64>, dt: f64) -> Vector2<
     let k3 = cycle.field(&(z + h2 * k2));
     let k4 = cycle.field(&(z + dt * k3));
     z + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+}
+
+/// Whether the obstacle lies on the vehicle's way: the ray along its velocity, or the parabola
+/// `p + v τ + a τ²/2` over `τ ∈ [0, 3 s]` (which follows a curving path), passes through the
+/// ellipse's interior.
+#[inline]
+pub fn on_its_way(e: &Ellipse, now: &Kinematics) -> bool {
+    if ray_entry_time(e, &now.pos, &now.vel).is_some() {
+        return true;
+    }
+    const HORIZON: f64 = 3.0;
+    const PIECES: usize = 12;
+    let at = |tau: f64| now.pos + now.vel * tau + now.acc * (0.5 * tau * tau);
+    let mut prev = now.pos;
+    for k in 1..=PIECES {
+        let p = at(HORIZON * k as f64 / PIECES as f64);
+        if e.segment_hits_interior(&prev, &p) {
+            return true;
+        }
+        prev = p;
+    }
+    false
 }
 
 /// The time at which the ray `p + s v`, `s ≥ 0`, enters the ellipse's interior (0 if it starts
