@@ -12,6 +12,13 @@ non-contiguous slices) and come out as float64 numpy arrays; batches of points a
 * :class:`Quintic` -- the quintic transition curves of eq 35.
 * :class:`FormationController` -- the universal formula of eq 11 for the double-integrator
   formation of eqs 23-33.
+* :class:`Scenario` -- scenario files (JSON/TOML) and the paper's scenario
+  (:meth:`Scenario.paper`).
+* :func:`simulate` -- runs a scenario (leader, followers, avoidance supervisor) and returns a
+  :class:`SimResult` of numpy arrays; :meth:`SimResult.save` and :func:`load` store it in
+  ``.npz`` files.
+* :mod:`tvset.plot` -- the paper's figures and an animation (needs ``pip install tvset[plot]``).
+* ``python -m tvset`` -- the command line (``run``, ``validate``).
 * :class:`TvsetError` and its subclasses -- every error raised on purpose.
 
 Examples
@@ -31,6 +38,9 @@ Examples
 ...                  [1.0, 0.6, 0.0, 0.0], [0.0, 0.0])
 >>> u.shape
 (2,)
+>>> result = tvset.simulate(tvset.Scenario.paper(), t_end=20.0)
+>>> result.states.shape                          # (n, q, 4)
+(2001, 2, 4)
 >>> try:
 ...     tvset.FormationController(gamma=1.5)
 ... except tvset.InvalidParameterError as err:
@@ -47,11 +57,15 @@ from ._errors import (
     TvsetError,
     TvsetIOError,
 )
+from ._result import SimResult, load, simulate
 from ._tvset import (
+    EVENT_KINDS,
+    MODE_NAMES,
     Ellipse,
     FormationController,
     LimitCycle,
     Quintic,
+    Scenario,
     __version__,
 )
 
@@ -61,6 +75,12 @@ __all__ = [
     "LimitCycle",
     "Quintic",
     "FormationController",
+    "Scenario",
+    "simulate",
+    "SimResult",
+    "load",
+    "MODE_NAMES",
+    "EVENT_KINDS",
     "TvsetError",
     "InvalidParameterError",
     "ScenarioError",

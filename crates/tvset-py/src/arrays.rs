@@ -205,6 +205,17 @@ pub fn f64_array<'py>(py: Python<'py>, shape: &[usize], data: Vec<f64>) -> PyRes
     Ok(arr.into_pyarray(py).into_any())
 }
 
+/// A new array of any numpy element type (`u8`, `i32`, `u32`, ...) of `shape` holding `data`
+/// (C order). The buffer is moved into numpy, not copied.
+pub fn typed_array<'py, T: numpy::Element>(
+    py: Python<'py>,
+    shape: &[usize],
+    data: Vec<T>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let arr = ArrayD::from_shape_vec(IxDyn(shape), data).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    Ok(arr.into_pyarray(py).into_any())
+}
+
 /// A new bool array of `shape` holding `data` (C order).
 pub fn bool_array<'py>(py: Python<'py>, shape: &[usize], data: Vec<bool>) -> PyResult<Bound<'py, PyAny>> {
     let arr = ArrayD::from_shape_vec(IxDyn(shape), data).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;

@@ -300,7 +300,7 @@ impl Ellipse {
 #[pyclass(frozen, eq, module = "tvset", name = "LimitCycle")]
 #[derive(Debug, Clone, PartialEq)]
 pub struct LimitCycle {
-    inner: CoreLimitCycle,
+    pub(crate) inner: CoreLimitCycle,
 }
 
 #[pymethods]

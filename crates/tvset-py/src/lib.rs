@@ -8,6 +8,7 @@ mod arrays;
 mod control;
 mod errors;
 mod geometry;
+mod sim;
 mod trajectory;
 
 use pyo3::prelude::*;
@@ -22,5 +23,6 @@ fn _tvset(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<geometry::LimitCycle>()?;
     m.add_class::<trajectory::Quintic>()?;
     m.add_class::<control::FormationController>()?;
+    sim::register(m)?;
     Ok(())
 }

@@ -1,0 +1,165 @@
+"""The command line: ``python -m tvset`` (or the ``tvset`` console script).
+
+``tvset run FILE | --preset paper`` simulates a scenario and prints a summary (events,
+minimum levels per vehicle and obstacle, final formation error); ``--out``, ``--plots`` and
+``--animation`` write the result, the paper's figures and a GIF. ``tvset validate FILE`` checks
+a scenario file. Bad input ends with exit status 1 and a one-line message on stderr;
+usage errors with status 2 (argparse).
+
+Each subcommand is one ``_add_<name>`` function registering its parser and a handler; add a
+new one to ``_COMMANDS``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Callable, List, Optional, Sequence
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ._tvset import Scenario
+
+PRESETS = ("paper",)
+
+Handler = Callable[[argparse.Namespace], int]
+
+
+def _scenario_from(args: argparse.Namespace) -> "Scenario":
+    from ._tvset import Scenario
+
+    if args.preset is not None:
+        return Scenario.paper()
+    return Scenario.load(args.file)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from . import simulate
+
+    scenario = _scenario_from(args)
+    record_every = args.record_every
+    wants_samples = args.plots is not None or args.animation is not None
+    if record_every == 0 and wants_samples:
+        raise ValueError("--plots and --animation need recorded samples: use --record-every >= 1")
+    result = simulate(
+        scenario,
+        t_end=args.t_end,
+        dt=args.dt,
+        policy=args.policy,
+        record_every=record_every,
+        parallel=args.parallel,
+    )
+    print(result.summary())
+    written: List[Path] = []
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        written.append(result.save(args.out))
+    if wants_samples:
+        from . import plot
+
+        if args.plots is not None:
+            written.extend(plot.save_figures(result, scenario, args.plots))
+        if args.animation is not None:
+            written.append(plot.animate(result, scenario, args.animation, fps=args.fps))
+    if written:
+        print()
+        for path in written:
+            print(f"wrote {path}")
+    return 0
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from . import Scenario
+
+    s = Scenario.load(args.file)
+    s.validate()
+    print(f"ok: {s.n_followers} followers, {s.n_obstacles} obstacles")
+    return 0
+
+
+def _add_run(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
+    p = sub.add_parser(
+        "run",
+        help="simulate a scenario file or a preset",
+        description="Simulate a scenario (a JSON or TOML file, or --preset paper) and print a summary.",
+    )
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("file", nargs="?", help="scenario file (.json or .toml)")
+    source.add_argument("--preset", choices=PRESETS, help="a built-in scenario instead of a file")
+    p.add_argument("--t-end", type=float, help="end time (default: the scenario's simulation.t_end)")
+    p.add_argument("--dt", type=float, help="step (default: the scenario's simulation.dt)")
+    p.add_argument("--policy", help="supervisor rules: guarded or paper (default: the scenario's)")
+    p.add_argument("--record-every", type=int, help="record every N-th step (0: nothing; default: the scenario's)")
+    p.add_argument("--parallel", action="store_true", help="step the followers in parallel")
+    p.add_argument("--out", type=Path, help="write the result to this .npz file")
+    p.add_argument("--plots", type=Path, metavar="DIR", help="write the paper's figures (PNG) into DIR")
+    p.add_argument("--animation", type=Path, metavar="FILE.gif", help="write an animated GIF")
+    p.add_argument("--fps", type=int, default=20, help="frames per second of the animation (default 20)")
+    p.set_defaults(handler=_run)
+
+
+def _add_validate(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
+    p = sub.add_parser(
+        "validate",
+        help="check a scenario file",
+        description="Check a scenario file; prints 'ok: N followers, M obstacles' or the error.",
+    )
+    p.add_argument("file", help="scenario file (.json or .toml)")
+    p.set_defaults(handler=_validate)
+
+
+# The subcommands, in the order `--help` lists them.
+_COMMANDS = [_add_run, _add_validate]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (one subparser per command)."""
+    from . import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="tvset",
+        description="Multi-vehicle formation control with obstacle avoidance (time-varying sets).",
+    )
+    parser.add_argument("--version", action="version", version=f"tvset {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for add in _COMMANDS:
+        add(sub)
+    return parser
+
+
+def _one_line(err: BaseException) -> str:
+    text = " ".join(str(err).split())
+    return text or type(err).__name__
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Runs the command line; returns the exit status.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 on success, 1 on bad input or a failed run (with a one-line message on stderr),
+        2 for usage errors.
+    """
+    from ._errors import TvsetError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    handler: Handler = args.handler
+    try:
+        return handler(args)
+    except (TvsetError, OSError, ValueError, ImportError) as err:
+        print(f"tvset {args.command}: error: {_one_line(err)}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"tvset {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,449 @@
+"""Simulation results: :func:`simulate`, :class:`SimResult`, :func:`load`."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Union
+
+import numpy as np
+
+from . import _tvset
+from ._errors import TvsetIOError
+from ._tvset import EVENT_KINDS, MODE_NAMES, Scenario
+
+__all__ = ["SimResult", "simulate", "load", "MODE_NAMES", "EVENT_KINDS"]
+
+# Bumped whenever the layout of the .npz files written by SimResult.save changes.
+_FORMAT = "tvset.SimResult/1"
+
+# The arrays of a result, in the order they are documented and saved.
+_ARRAYS = (
+    "t",
+    "states",
+    "leader",
+    "controls",
+    "modes",
+    "mode_obstacles",
+    "formation_error",
+    "min_level",
+    "peak_control",
+    "control_energy",
+    "switches",
+    "blocked",
+)
+_DTYPES = {
+    "modes": np.uint8,
+    "mode_obstacles": np.int32,
+    "switches": np.uint32,
+    "blocked": np.bool_,
+}
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+
+def _vehicle_name(v: Union[str, int]) -> str:
+    return "leader" if v == "leader" else f"follower {v}"
+
+
+class SimResult:
+    """The recorded run of a scenario (returned by :func:`simulate`).
+
+    With ``n`` recorded times, ``q`` followers and ``m`` obstacles:
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (n,)
+        Recorded times (every ``record_every``-th step, and the last).
+    states : numpy.ndarray, shape (n, q, 4)
+        Follower states ``[x, y, ẋ, ẏ]``.
+    leader : numpy.ndarray, shape (n, 6)
+        The leader's reference ``x, y, ẋ, ẏ, ẍ, ÿ`` (its avoidance manoeuvres included).
+    controls : numpy.ndarray, shape (n, q, 2)
+        The controls ``[u_x, u_y]`` applied at the recorded times.
+    modes : numpy.ndarray of uint8, shape (n, q + 1)
+        Mode codes, leader first: 0 nominal, 1 transition_in, 2 on_cycle, 3 transition_out
+        (the names are :data:`MODE_NAMES`).
+    mode_obstacles : numpy.ndarray of int32, shape (n, q + 1)
+        The obstacle of each vehicle's current encounter, -1 in nominal mode.
+    formation_error : numpy.ndarray, shape (n,)
+        ``maxᵢ |ηᵢ − pᵢ|`` against the nominal targets of eq 28.
+    events : list of dict
+        The event log in time order; keys ``t`` (float), ``vehicle`` (``"leader"`` or the
+        follower's index), ``kind`` (one of :data:`EVENT_KINDS`) and ``obstacle`` (int).
+    min_level : numpy.ndarray, shape (q + 1, m)
+        The minimum of the level function ``l`` (eq 14) over every integration step, row 0
+        the leader, then each follower; negative means the vehicle entered the ellipse.
+    peak_control : numpy.ndarray, shape (q,)
+        Peak ``|u|`` per follower over every step.
+    control_energy : numpy.ndarray, shape (q,)
+        ``∫ |u|² dt`` per follower.
+    switches : numpy.ndarray of uint32, shape (q + 1,)
+        Mode switches per vehicle, leader first.
+    blocked : numpy.ndarray of bool, shape (q + 1,)
+        Whether each vehicle was reported blocked, leader first.
+    final_formation_error : float
+        The formation error at the end time (computed also when nothing is recorded).
+    policy : str
+        The supervisor's policy used, ``"guarded"`` or ``"paper"``.
+    dt, q, m : float, int, int
+        The step and the numbers of followers and obstacles.
+    scenario : Scenario or None
+        The scenario that was run (saved with the result).
+
+    Examples
+    --------
+    >>> import tvset
+    >>> r = tvset.simulate(tvset.Scenario.paper(), t_end=10.0, record_every=10)
+    >>> r.t.shape, r.states.shape, r.leader.shape, r.modes.shape
+    ((101,), (101, 2, 4), (101, 6), (101, 3))
+    >>> r.min_level.shape
+    (3, 3)
+    >>> sorted(r.events[0])
+    ['kind', 'obstacle', 't', 'vehicle']
+    """
+
+    __module__ = "tvset"
+
+    t: np.ndarray
+    states: np.ndarray
+    leader: np.ndarray
+    controls: np.ndarray
+    modes: np.ndarray
+    mode_obstacles: np.ndarray
+    formation_error: np.ndarray
+    min_level: np.ndarray
+    peak_control: np.ndarray
+    control_energy: np.ndarray
+    switches: np.ndarray
+    blocked: np.ndarray
+    events: List[Dict[str, Any]]
+    final_formation_error: float
+    policy: str
+    dt: float
+    q: int
+    m: int
+    scenario: Optional[Scenario]
+
+    def __init__(self, data: Dict[str, Any], scenario: Optional[Scenario] = None) -> None:
+        for name in _ARRAYS:
+            arr = np.asarray(data[name])
+            setattr(self, name, arr.astype(_DTYPES.get(name, np.float64), copy=False))
+        self.events = [dict(e) for e in data["events"]]
+        self.final_formation_error = float(data["final_formation_error"])
+        self.policy = str(data["policy"])
+        self.dt = float(data["dt"])
+        self.q = int(data["q"])
+        self.m = int(data["m"])
+        self.scenario = scenario
+
+    def __repr__(self) -> str:
+        return (
+            f"SimResult(n={len(self.t)}, q={self.q}, m={self.m}, policy={self.policy!r}, "
+            f"t_end={float(self.t[-1]) if len(self.t) else float('nan')!r}, "
+            f"events={len(self.events)}, final_formation_error={self.final_formation_error:.3g})"
+        )
+
+    def __eq__(self, other: object) -> bool:
+        """Exact equality of every array, event and scalar (NaN equals NaN)."""
+        if not isinstance(other, SimResult):
+            return NotImplemented
+        same_arrays = all(
+            a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
+            for a, b in ((getattr(self, k), getattr(other, k)) for k in _ARRAYS)
+        )
+        ffe = self.final_formation_error, other.final_formation_error
+        return (
+            same_arrays
+            and self.events == other.events
+            and (ffe[0] == ffe[1] or (np.isnan(ffe[0]) and np.isnan(ffe[1])))
+            and (self.policy, self.dt, self.q, self.m) == (other.policy, other.dt, other.q, other.m)
+            and self.scenario == other.scenario
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    @property
+    def t_end(self) -> float:
+        """The last recorded time (NaN when nothing was recorded)."""
+        return float(self.t[-1]) if len(self.t) else float("nan")
+
+    def mode_names(self, vehicle: Union[str, int] = "leader") -> List[str]:
+        """The mode of one vehicle at each recorded time, as names.
+
+        Parameters
+        ----------
+        vehicle : "leader" or int
+            The leader or a follower's index.
+
+        Returns
+        -------
+        list of str
+            One of :data:`MODE_NAMES` per recorded time.
+
+        Examples
+        --------
+        >>> import tvset
+        >>> r = tvset.simulate(tvset.Scenario.paper(), t_end=1.0, record_every=50)
+        >>> r.mode_names("leader")
+        ['nominal', 'nominal', 'nominal']
+        """
+        column = 0 if vehicle == "leader" else int(vehicle) + 1
+        if not 0 <= column <= self.q:
+            raise IndexError(f"vehicle must be 'leader' or a follower index in [0, {self.q}), got {vehicle!r}")
+        return [MODE_NAMES[c] for c in self.modes[:, column]]
+
+    def summary(self, max_events: int = 40) -> str:
+        """A plain-text report: the run, the event log, the minimum levels per vehicle and
+        obstacle, and the final formation error.
+
+        Parameters
+        ----------
+        max_events : int, optional
+            Longer event logs show their first ``max_events - 10`` and last 10 entries.
+
+        Returns
+        -------
+        str
+
+        Examples
+        --------
+        >>> import tvset
+        >>> r = tvset.simulate(tvset.Scenario.paper(), t_end=5.0)
+        >>> print(r.summary().splitlines()[0])
+        scenario 'paper': 2 followers, 3 obstacles, policy guarded, dt = 0.01, t_end = 5
+        """
+        lines: List[str] = []
+        name = self.scenario.name if self.scenario is not None else None
+        head = f"scenario {name!r}: " if name else ""
+        t_text = f"{self.t_end:g}" if len(self.t) else "(nothing recorded)"
+        lines.append(
+            f"{head}{self.q} followers, {self.m} obstacles, policy {self.policy}, dt = {self.dt:g}, t_end = {t_text}"
+        )
+        lines.append("")
+        lines.append(f"events ({len(self.events)}):")
+        if self.events:
+            lines.append(f"  {'t':>9}  {'vehicle':<12} {'event':<15} obstacle")
+            shown: List[Optional[Dict[str, Any]]] = list(self.events)
+            if len(shown) > max(max_events, 11):
+                tail = 10
+                head_n = max(max_events, 11) - tail
+                skipped = len(shown) - head_n - tail
+                shown = shown[:head_n] + [None] + shown[-tail:]
+            for e in shown:
+                if e is None:
+                    lines.append(f"  {'...':>9}  ({skipped} more events)")
+                    continue
+                lines.append(f"  {e['t']:9.2f}  {_vehicle_name(e['vehicle']):<12} {e['kind']:<15} {e['obstacle']}")
+        else:
+            lines.append("  (none)")
+        lines.append("")
+        lines.append("minimum level l (eq 14; < 0 means inside the avoidance ellipse):")
+        vehicles = ["leader"] + [f"follower {i}" for i in range(self.q)]
+        if self.m:
+            cols = "".join(f"{'obstacle ' + str(j):>13}" for j in range(self.m))
+            lines.append(f"  {'vehicle':<12}{cols}{'switches':>10}{'blocked':>9}")
+            for v, row in enumerate(self.min_level):
+                vals = "".join(f"{x:13.4f}" for x in row)
+                lines.append(f"  {vehicles[v]:<12}{vals}{int(self.switches[v]):>10}{str(bool(self.blocked[v])):>9}")
+            worst = float(self.min_level.min())
+            verdict = "no vehicle entered an avoidance ellipse" if worst >= -1e-6 else "AN ELLIPSE WAS ENTERED"
+            lines.append(f"  overall minimum {worst:.4f}: {verdict}")
+        else:
+            lines.append("  (no obstacles)")
+        lines.append("")
+        if self.q:
+            peaks = ", ".join(f"{p:.3f}" for p in self.peak_control)
+            energy = ", ".join(f"{e:.3f}" for e in self.control_energy)
+            lines.append(f"peak |u| per follower: {peaks}")
+            lines.append(f"control energy per follower: {energy}")
+        lines.append(f"final formation error: {self.final_formation_error:.3e}")
+        return "\n".join(lines)
+
+    def save(self, path: PathLike) -> Path:
+        """Writes the result to a ``.npz`` file (``numpy.savez_compressed``).
+
+        Every array is stored as is; the events, the scalars and the scenario (as JSON) go
+        into a 0-d string array named ``meta``, so the file loads without pickle and
+        :func:`tvset.load` gives back an equal result.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file; ``.npz`` is appended if missing (as numpy does).
+
+        Returns
+        -------
+        pathlib.Path
+            The file written.
+
+        Raises
+        ------
+        TvsetIOError
+            If the file cannot be written (also an ``OSError``).
+
+        Examples
+        --------
+        >>> import os, tempfile, tvset
+        >>> r = tvset.simulate(tvset.Scenario.paper(), t_end=2.0)
+        >>> path = r.save(os.path.join(tempfile.mkdtemp(), "run"))
+        >>> path.name
+        'run.npz'
+        >>> tvset.load(path) == r
+        True
+        """
+        target = Path(os.fspath(path))
+        if target.suffix != ".npz":
+            target = target.with_name(target.name + ".npz")
+        meta = {
+            "format": _FORMAT,
+            "events": self.events,
+            "final_formation_error": self.final_formation_error,
+            "policy": self.policy,
+            "dt": self.dt,
+            "q": self.q,
+            "m": self.m,
+            "scenario": self.scenario.to_json() if self.scenario is not None else None,
+        }
+        arrays = {name: getattr(self, name) for name in _ARRAYS}
+        try:
+            with open(target, "wb") as f:
+                np.savez_compressed(f, meta=np.array(json.dumps(meta)), **arrays)
+        except OSError as err:
+            raise TvsetIOError(f"i/o error on `{target}`: {err.strerror or err}") from err
+        return target
+
+    def to_dict(self) -> Dict[str, Any]:
+        """The result as a dict of its arrays, events and scalars (what :func:`simulate`'s
+        binding returns), without the scenario.
+
+        Returns
+        -------
+        dict
+        """
+        d: Dict[str, Any] = {name: getattr(self, name) for name in _ARRAYS}
+        d.update(
+            events=[dict(e) for e in self.events],
+            final_formation_error=self.final_formation_error,
+            policy=self.policy,
+            dt=self.dt,
+            q=self.q,
+            m=self.m,
+        )
+        return d
+
+
+def simulate(
+    scenario: Scenario,
+    t_end: Optional[float] = None,
+    dt: Optional[float] = None,
+    policy: Optional[str] = None,
+    record_every: Optional[int] = None,
+    parallel: bool = False,
+) -> SimResult:
+    """Simulates a scenario: the leader, the followers under eq 11 and the avoidance supervisor.
+
+    Fixed-step RK4 on ``[0, t_end]``; the whole run happens in Rust with the GIL released.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        What to simulate.
+    t_end : float, optional
+        End time (``>= 0``); default the scenario's ``simulation.t_end``.
+    dt : float, optional
+        Step (``> 0``); default the scenario's ``simulation.dt``.
+    policy : {"guarded", "paper"}, optional
+        The supervisor's rules; default the scenario's ``avoidance.policy``. ``"paper"`` applies
+        the paper's rules literally (vehicles can enter the ellipses); ``"guarded"`` keeps every
+        vehicle outside them.
+    record_every : int, optional
+        Record every ``record_every``-th step and the last (``0``: record nothing; the
+        metrics are still computed over every step); default the scenario's
+        ``simulation.record_every``.
+    parallel : bool, optional
+        Step the followers in parallel (bit-identical results).
+
+    Returns
+    -------
+    SimResult
+
+    Raises
+    ------
+    InvalidParameterError
+        For an unknown policy, ``dt <= 0``, ``t_end < 0``, a negative ``record_every``
+        (also a ``ValueError``).
+    SimulationError
+        If the run diverges (a non-finite or exploding state; also a ``RuntimeError``).
+    TypeError
+        If ``scenario`` is not a :class:`Scenario`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import tvset
+    >>> r = tvset.simulate(tvset.Scenario.paper())
+    >>> float(r.t[-1]), r.states.shape
+    (80.0, (8001, 2, 4))
+    >>> bool(r.min_level.min() >= -1e-6), r.final_formation_error < 1e-6
+    (True, True)
+    >>> [e["kind"] for e in r.events if e["vehicle"] == "leader"]
+    ['detected', 'reached_cycle', 'leaving', 'rejoined']
+    """
+    raw = _tvset.simulate_arrays(
+        scenario, t_end=t_end, dt=dt, policy=policy, record_every=record_every, parallel=parallel
+    )
+    return SimResult(raw, scenario)
+
+
+def load(path: PathLike) -> SimResult:
+    """Reads a result written by :meth:`SimResult.save`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The ``.npz`` file.
+
+    Returns
+    -------
+    SimResult
+        Equal (``==``) to the one saved.
+
+    Raises
+    ------
+    TvsetIOError
+        If the file cannot be read or is not a saved result (also an ``OSError``).
+
+    Examples
+    --------
+    >>> import os, tempfile, tvset
+    >>> r = tvset.simulate(tvset.Scenario.paper(), t_end=1.0)
+    >>> tvset.load(r.save(os.path.join(tempfile.mkdtemp(), "r.npz"))).events == r.events
+    True
+    """
+    source = Path(os.fspath(path))
+    try:
+        with np.load(source, allow_pickle=False) as npz:
+            if "meta" not in npz.files:
+                raise TvsetIOError(f"i/o error on `{source}`: not a saved tvset result (no `meta` entry)")
+            meta = json.loads(str(npz["meta"][()]))
+            if meta.get("format") != _FORMAT:
+                raise TvsetIOError(f"i/o error on `{source}`: unsupported format {meta.get('format')!r}")
+            missing = [name for name in _ARRAYS if name not in npz.files]
+            if missing:
+                raise TvsetIOError(f"i/o error on `{source}`: missing arrays {', '.join(missing)}")
+            data: Dict[str, Any] = {name: npz[name] for name in _ARRAYS}
+    except TvsetIOError:
+        raise
+    except OSError as err:
+        raise TvsetIOError(f"i/o error on `{source}`: {err.strerror or err}") from err
+    except (ValueError, KeyError, json.JSONDecodeError) as err:
+        raise TvsetIOError(f"i/o error on `{source}`: not a saved tvset result ({err})") from err
+    data.update({k: meta[k] for k in ("events", "final_formation_error", "policy", "dt", "q", "m")})
+    scenario = Scenario.from_json(meta["scenario"]) if meta.get("scenario") is not None else None
+    return SimResult(data, scenario)
+
+
+simulate.__module__ = "tvset"
+load.__module__ = "tvset"
