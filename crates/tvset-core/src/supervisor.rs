@@ -533,7 +533,8 @@ impl Supervisor {
         let current = (self.kind == ModeKind::TransitionOut).then_some(self.obstacle);
         let k = params.cfg.safety_level;
         let step_len = prev.map_or(0.0, |p| (now.pos - p.pos).norm());
-        let mut best: Option<(usize, f64)> = None;
+        // Up to four detected obstacles, most urgent (lowest level) first.
+        let mut found = [(usize::MAX, f64::INFINITY); 4];
         field.for_each_near(&now.pos, step_len, |j, obs| {
             if Some(j) == current {
                 return;
@@ -558,18 +559,84 @@ impl Supervisor {
                     return;
                 }
             }
-            if best.is_none_or(|(_, lb)| l < lb) {
-                best = Some((j, l));
+            if l < found[3].1 {
+                let mut i = 3;
+                while i > 0 && l < found[i - 1].1 {
+                    found[i] = found[i - 1];
+                    i -= 1;
+                }
+                found[i] = (j, l);
             }
         });
-        if let Some((j, _)) = best {
-            if self.enter(params, field, role, step, t, now, j) {
-                emit(EventKind::Detected, j);
-                if self.kind == ModeKind::OnCycle {
-                    emit(EventKind::ReachedCycle, j);
+        if found[0].0 == usize::MAX {
+            return;
+        }
+        let entered = if guarded || role == Role::Leader {
+            // The first detected obstacle with a clear plan; else the best plan of all.
+            let mut best: Option<(usize, InPlan)> = None;
+            // While leaving a cycle, going back onto it is the last resort when no plan onto the
+            // newly detected obstacles is clear.
+            let back = current.map(|j| (j, f64::INFINITY));
+            let candidates = found.iter().copied().take_while(|c| c.0 != usize::MAX).chain(back);
+            for (j, _) in candidates {
+                let Some(plan) = self.plan_in(params, field, t, now, j) else { continue };
+                let clear = plan.clear >= -PLAN_TOLERANCE || !guarded;
+                if best.as_ref().is_none_or(|b| plan.clear > b.1.clear) {
+                    best = Some((j, plan));
+                }
+                if clear {
+                    break;
                 }
             }
+            match best {
+                Some((_, plan))
+                    if guarded
+                        && plan.clear < -PLAN_TOLERANCE
+                        && self.kind == ModeKind::TransitionOut
+                        && step < self.verified_until =>
+                {
+                    // The transition out in progress is verified clear for now; keep it until
+                    // a clear plan onto a cycle exists.
+                    None
+                }
+                Some((j, plan)) => {
+                    self.obstacle = j;
+                    self.switches += 1;
+                    self.kind = ModeKind::TransitionIn;
+                    self.quintic = Some(plan.quintic);
+                    self.z = plan.z_end;
+                    self.end_step = step + plan.steps as u64;
+                    Some(j)
+                }
+                None => {
+                    // Non-finite data cannot be planned; fall back on the cycle itself.
+                    let j = found[0].0;
+                    self.enter_cycle_directly(field, now, j);
+                    Some(j)
+                }
+            }
+        } else {
+            // Eqs 36–38 literally: the target set becomes the cycle solution through the
+            // follower's position, whatever its velocity.
+            let j = found[0].0;
+            self.enter_cycle_directly(field, now, j);
+            Some(j)
+        };
+        if let Some(j) = entered {
+            emit(EventKind::Detected, j);
+            if self.kind == ModeKind::OnCycle {
+                emit(EventKind::ReachedCycle, j);
+            }
         }
+    }
+
+    fn enter_cycle_directly(&mut self, field: &ObstacleField, now: &Kinematics, j: usize) {
+        self.obstacle = j;
+        self.switches += 1;
+        self.kind = ModeKind::OnCycle;
+        self.quintic = None;
+        self.z = now.pos;
+        self.start_cycle(field);
     }
 
     fn start_cycle(&mut self, field: &ObstacleField) {
@@ -578,45 +645,26 @@ impl Supervisor {
         self.last_angle = u.y.atan2(u.x);
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn enter(
-        &mut self,
-        params: &SupervisorParams,
-        field: &ObstacleField,
-        role: Role,
-        step: u64,
-        t: f64,
-        now: &Kinematics,
-        j: usize,
-    ) -> bool {
+    /// Plans the transition onto obstacle `j`'s cycle: the quintic from the vehicle's state to
+    /// the cycle solution through its position, `T_in` long or (guarded, when that one would
+    /// enter an ellipse) `T_in/2, T_in/4, …` down to two steps; the plan's clearance covers the
+    /// quintic and the cycle solution's approach to the ellipse after it.
+    fn plan_in(&self, params: &SupervisorParams, field: &ObstacleField, t: f64, now: &Kinematics, j: usize) -> Option<InPlan> {
         let cycle = field.get(j).cycle();
         let guarded = params.cfg.policy == Policy::Guarded;
-        if !guarded && role == Role::Follower {
-            // Eqs 36–38 literally: the target set becomes the cycle solution through the
-            // follower's position, whatever its velocity.
-            self.obstacle = j;
-            self.switches += 1;
-            self.kind = ModeKind::OnCycle;
-            self.quintic = None;
-            self.z = now.pos;
-            self.start_cycle(field);
-            return true;
-        }
-        // The cycle solution's approach to the ellipse after the transition is checked too, until
-        // its level has fallen below 1e-3 (l decays as K e^{-2t}: at most ~4 s from l = k).
-        let settle_steps = ((0.5 * (1.0 + params.cfg.safety_level).ln() + 3.5) / params.dt).ceil() as usize;
+        let dt = params.dt;
+        // l decays as K e^{-2t}: about 0.5 ln(1 + k) + 3.5 s from l = k to below 1e-3.
+        let settle_steps = ((0.5 * (1.0 + params.cfg.safety_level).ln() + 3.5) / dt).ceil() as usize;
         let mut n = params.in_steps;
-        let mut best: Option<(f64, Quintic, Vector2<f64>, usize)> = None;
+        let mut best: Option<InPlan> = None;
         loop {
-            let z_end = integrate_cycle(cycle, now.pos, params.dt, n);
+            let z_end = integrate_cycle(cycle, now.pos, dt, n);
             let (f, a) = cycle.velocity_and_acceleration(&z_end);
             let end = Kinematics::new(z_end, f, a);
-            if let Ok(q) = Quintic::new(t, t + n as f64 * params.dt, now, &end) {
+            if let Ok(q) = Quintic::new(t, t + n as f64 * dt, now, &end) {
                 if !guarded {
-                    best = Some((0.0, q, z_end, n));
-                    break;
+                    return Some(InPlan { clear: 0.0, quintic: q, z_end, steps: n });
                 }
-                let dt = params.dt;
                 let mut clear = plan_min_level(field, dt, n, |i| q.eval(t + i as f64 * dt));
                 if clear >= -PLAN_TOLERANCE {
                     let mut z = z_end;
@@ -630,8 +678,8 @@ impl Supervisor {
                         Kinematics::new(z, f, a)
                     }));
                 }
-                if best.as_ref().is_none_or(|b| clear > b.0) {
-                    best = Some((clear, q, z_end, n));
+                if best.as_ref().is_none_or(|b| clear > b.clear) {
+                    best = Some(InPlan { clear, quintic: q, z_end, steps: n });
                 }
                 if clear >= -PLAN_TOLERANCE {
                     break;
@@ -642,33 +690,7 @@ impl Supervisor {
             }
             n = (n / 2).max(2);
         }
-        if guarded
-            && self.kind == ModeKind::TransitionOut
-            && step < self.verified_until
-            && best.as_ref().is_none_or(|b| b.0 < -PLAN_TOLERANCE)
-        {
-            // The transition out in progress was checked clear of every obstacle; keep it until
-            // a clear plan onto the new cycle exists (or it ends).
-            return false;
-        }
-        self.obstacle = j;
-        self.switches += 1;
-        match best {
-            Some((_, q, z_end, n)) => {
-                self.kind = ModeKind::TransitionIn;
-                self.quintic = Some(q);
-                self.z = z_end;
-                self.end_step = step + n as u64;
-            }
-            None => {
-                // Non-finite data cannot be planned; fall back on the cycle itself.
-                self.kind = ModeKind::OnCycle;
-                self.quintic = None;
-                self.z = now.pos;
-                self.start_cycle(field);
-            }
-        }
-        true
+        best
     }
 
     /// The paper's exit: the segment to the virtual position misses the ellipse.
@@ -782,6 +804,16 @@ impl Supervisor {
         }
         slowest.map(|(_, n, v)| ExitPlan::Blend(n, v))
     }
+}
+
+/// A planned transition onto a cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct InPlan {
+    /// Minimum level over the plan (every obstacle).
+    clear: f64,
+    quintic: Quintic,
+    z_end: Vector2<f64>,
+    steps: usize,
 }
 
 /// How a vehicle leaves a cycle.
