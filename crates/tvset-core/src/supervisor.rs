@@ -592,11 +592,17 @@ impl Supervisor {
                 Some((_, plan))
                     if guarded
                         && plan.clear < -PLAN_TOLERANCE
-                        && self.kind == ModeKind::TransitionOut
-                        && step < self.verified_until =>
+                        && ((self.kind == ModeKind::TransitionOut && step < self.verified_until)
+                            || (self.kind == ModeKind::Nominal
+                                && found.iter().take_while(|c| c.0 != usize::MAX).all(|&(j, _)| {
+                                    ray_entry_time(field.get(j).ellipse(), &now.pos, &now.vel)
+                                        .is_none_or(|te| te > (0.25f64).max(4.0 * params.dt))
+                                }))) =>
                 {
-                    // The transition out in progress is verified clear for now; keep it until
-                    // a clear plan onto a cycle exists.
+                    // No clear plan yet, and no hurry: the transition out in progress is verified
+                    // clear for now, or (nominal) no ellipse is less than 0.25 s ahead on the
+                    // velocity ray. Keep the current reference and plan again next step (the
+                    // geometry changes as the vehicle moves).
                     None
                 }
                 Some((j, plan)) => {
@@ -649,7 +655,14 @@ impl Supervisor {
     /// the cycle solution through its position, `T_in` long or (guarded, when that one would
     /// enter an ellipse) `T_in/2, T_in/4, …` down to two steps; the plan's clearance covers the
     /// quintic and the cycle solution's approach to the ellipse after it.
-    fn plan_in(&self, params: &SupervisorParams, field: &ObstacleField, t: f64, now: &Kinematics, j: usize) -> Option<InPlan> {
+    fn plan_in(
+        &self,
+        params: &SupervisorParams,
+        field: &ObstacleField,
+        t: f64,
+        now: &Kinematics,
+        j: usize,
+    ) -> Option<InPlan> {
         let cycle = field.get(j).cycle();
         let guarded = params.cfg.policy == Policy::Guarded;
         let dt = params.dt;
