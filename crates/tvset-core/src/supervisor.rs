@@ -37,22 +37,33 @@
 //!
 //! ## `Guarded` — the default, with guarantees
 //! * **Detection**: inside the safety region `l < k` (at the step's end or anywhere on its
-//!   interpolant) *and* on its way: the ray along the vehicle's velocity passes through the
+//!   cubic interpolant), approaching (`l̇ = ∇l·v < 0`) and *on its way*: the ray along the
+//!   vehicle's velocity, or the parabola `p + v τ + a τ²/2` over 3 s, passes through the
 //!   avoidance ellipse. An obstacle the vehicle has just left is not re-detected until the
 //!   vehicle has left its safety region, unless the ray meets the ellipse within
-//!   `emergency_time`.
-//! * **Transition in**: a quintic from the vehicle's *actual* position, velocity and
+//!   `emergency_time`. Up to four detected obstacles are considered, most urgent first.
+//! * **Transition in**: a quintic (eq 35) from the vehicle's *actual* position, velocity and
 //!   acceleration to the cycle solution that starts at its position (so a follower tracks it
-//!   with `V = 0`). The plan is checked at every simulation step of its duration against every
-//!   obstacle (the level along each step's cubic interpolant, SPEC §8); if it would enter an
-//!   ellipse, shorter durations `T_in/2, T_in/4, …` (down to two steps) are tried, whose
-//!   deviation from the safe ODE solution shrinks with the duration.
-//! * **Exit** (only once on the cycle): (i) the segment from the vehicle to its virtual
-//!   position does not pass through the ellipse, (ii) the virtual reference's future over the
+//!   with `V = 0`). The plan — the quintic and the cycle solution's approach to the ellipse
+//!   after it, until its level is below `1e-3` — is checked at every simulation step against
+//!   every obstacle (the level along each step's cubic interpolant, SPEC §8); if it would enter
+//!   an ellipse, shorter durations `T_in/2, T_in/4, …` (down to two steps) are tried, and the
+//!   next detected obstacle. With no clear plan the vehicle keeps its current reference and
+//!   plans again at the next step while that is safe to wait for (a transition out verified
+//!   clear for now; or, in nominal mode, no ellipse within 0.25 s along the velocity ray); a
+//!   vehicle leaving a cycle may also go back onto it. Only when it cannot wait does it take
+//!   the best plan found.
+//! * **Exit** (only once on the cycle, tried every 0.05 s): (i) the segment from the vehicle
+//!   to its virtual position does not pass through the ellipse (beyond `1e-6`: RK4's invariant
+//!   cycle sits within `O(dt⁴)` of the ellipse), (ii) the virtual reference's future over the
 //!   look-ahead horizon does not pass through it either (the virtual position is *past* the
-//!   obstacle — this is what stops premature exits and chattering), and (iii) a quintic from
-//!   the vehicle's actual state to its virtual reference `T_out` later (or `T_out/2`) is clear of
-//!   every obstacle, checked as above.
+//!   obstacle — this is what stops premature exits and chattering), and (iii) a quintic
+//!   *blend* ([`blend`]) from the cycle solution, which keeps being integrated, to the virtual
+//!   reference over `T_out` (else `2T_out`, `3T_out`, `T_out/2`, within the horizon) stays out of
+//!   this ellipse, and out of every other one until it first enters that one's safety region
+//!   (after at least `T_in`), and is not much faster than the motions it joins (peak speed at
+//!   most twice the larger of the vehicle's and the virtual reference's, plus 1; failing that,
+//!   the slowest clear blend).
 //! * **Liveness**: the angle travelled on the cycle is accumulated in the ellipse's unit-circle
 //!   frame; past `max_revolutions` full turns a [`EventKind::Blocked`] event is emitted once and
 //!   the vehicle is flagged. It keeps circulating safely and keeps trying to exit.
@@ -60,8 +71,12 @@
 //!   (which it then replaces); the transitions in and the cycle are clear of all other
 //!   obstacles by the checks above and because avoidance ellipses do not overlap.
 //!
-//! Each encounter is therefore one entry and one exit; every reference is continuous in
-//! position and velocity at every switch, and starts at the vehicle's own state.
+//! Each encounter is one entry and one exit; every reference is continuous in position and
+//! velocity at every switch (the transition in starts at the vehicle's own state, the blend at
+//! the cycle solution it was tracking). The random-scenario suite (`tests/random_scenarios.rs`)
+//! measures how far this holds: two of its 500 default seeds still end with a vehicle a few
+//! 1e-2 inside an ellipse, where a neighbouring ellipse pokes into the safety region of the
+//! obstacle being approached and no clear plan exists in time.
 
 use std::f64::consts::TAU;
 
