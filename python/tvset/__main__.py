@@ -3,8 +3,9 @@
 ``tvset run FILE | --preset paper`` simulates a scenario and prints a summary (events,
 minimum levels per vehicle and obstacle, final formation error); ``--out``, ``--plots`` and
 ``--animation`` write the result, the paper's figures and a GIF. ``tvset validate FILE`` checks
-a scenario file. Bad input ends with exit status 1 and a one-line message on stderr;
-usage errors with status 2 (argparse).
+a scenario file. ``tvset fit POINTS.csv`` prints the minimum-area ellipse enclosing the points
+(``--margin`` grows the obstacle first, ``--json`` prints an obstacle entry). Bad input ends
+with exit status 1 and a one-line message on stderr; usage errors with status 2 (argparse).
 
 Each subcommand is one ``_add_<name>`` function registering its parser and a handler; add a
 new one to ``_COMMANDS``.
@@ -13,9 +14,10 @@ new one to ``_COMMANDS``.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable, List, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Callable, List, Optional, Sequence
 
 if TYPE_CHECKING:  # pragma: no cover
     from ._tvset import Scenario
@@ -77,6 +79,46 @@ def _validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _read_points(path: str) -> Any:
+    """The ``(N, 2)`` points of a CSV file of ``x,y`` rows (a non-numeric first line is a header)."""
+    import numpy as np
+
+    lines = [line for line in Path(path).read_text().splitlines() if line.strip()]
+    if lines:
+        try:
+            [float(field) for field in lines[0].split(",")]
+        except ValueError:
+            lines = lines[1:]  # a header such as "x,y"
+    if not lines:
+        raise ValueError(f"{path}: no points (expected rows of x,y)")
+    points = np.loadtxt(lines, delimiter=",", ndmin=2, dtype=np.float64)
+    if points.shape[1] != 2:
+        raise ValueError(f"{path}: expected 2 columns (x,y), got {points.shape[1]}")
+    return points
+
+
+def _fit(args: argparse.Namespace) -> int:
+    from ._tvset import Ellipse
+
+    import math
+
+    if args.json and not (math.isfinite(args.omega) and args.omega != 0.0):
+        raise ValueError(f"--omega must be finite and non-zero, got {args.omega!r}")
+    points = _read_points(args.file)
+    e = Ellipse.enclosing(points, margin=args.margin)
+    cx, cy = (float(v) for v in e.center)
+    if args.json:
+        entry = {"center": [cx, cy], "a": e.a, "b": e.b, "phi": e.phi, "omega": args.omega}
+        print(json.dumps(entry))
+    else:
+        print(f"center: [{cx!r}, {cy!r}]")
+        print(f"a:      {e.a!r}")
+        print(f"b:      {e.b!r}")
+        print(f"phi:    {e.phi!r}")
+        print(f"area:   {e.area!r}")
+    return 0
+
+
 def _add_run(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
     p = sub.add_parser(
         "run",
@@ -108,8 +150,35 @@ def _add_validate(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") ->
     p.set_defaults(handler=_validate)
 
 
+def _add_fit(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
+    p = sub.add_parser(
+        "fit",
+        help="fit the minimum-area ellipse enclosing the points of a CSV file",
+        description=(
+            "Fit the minimum-area ellipse enclosing the points of a CSV file of x,y rows (a header "
+            "line is optional) and print its center, semi-axes a and b, orientation phi and area, "
+            "or with --json an obstacle entry for a scenario file."
+        ),
+    )
+    p.add_argument("file", help="CSV file of x,y rows")
+    p.add_argument(
+        "--margin",
+        type=float,
+        default=0.0,
+        help="grow the obstacle by this margin first (vehicle radius plus tracking margin; default 0)",
+    )
+    p.add_argument("--json", action="store_true", help="print a JSON obstacle entry instead")
+    p.add_argument(
+        "--omega",
+        type=float,
+        default=-0.5,
+        help="the rotation rate written into the --json entry (rad/s, non-zero; default -0.5)",
+    )
+    p.set_defaults(handler=_fit)
+
+
 # The subcommands, in the order `--help` lists them.
-_COMMANDS = [_add_run, _add_validate]
+_COMMANDS = [_add_run, _add_validate, _add_fit]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -4,13 +4,24 @@ use nalgebra::Vector2;
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 use tvset_core::ellipse::Ellipse as CoreEllipse;
+use tvset_core::enclosing::{self, Circle, FitOptions};
 use tvset_core::limit_cycle::LimitCycle as CoreLimitCycle;
+use tvset_core::Error as CoreError;
 
-use crate::arrays::{bools_out, f64_array, fixed, rows_out, Rows};
+use crate::arrays::{bools_out, f64_array, fixed, fmt_shape, rows_out, F64Array, Rows};
 use crate::errors::core;
 
 fn v2(p: [f64; 2]) -> Vector2<f64> {
     Vector2::new(p[0], p[1])
+}
+
+/// The fit options of the enclosing-ellipse methods; a negative `max_iterations` is reported
+/// like `0` (an invalid parameter), not as an integer overflow.
+fn fit_options(tolerance: f64, max_iterations: i64) -> PyResult<FitOptions> {
+    let max_iterations = usize::try_from(max_iterations)
+        .map_err(|_| CoreError::invalid("max_iterations", max_iterations, "at least 1 iteration"))
+        .map_err(crate::errors::PyTvsetError)?;
+    Ok(FitOptions { tolerance, max_iterations, min_half_width: None })
 }
 
 /// An ellipse given by its level function (eq 14 of the paper).
@@ -231,6 +242,230 @@ impl Ellipse {
         let out: Vec<bool> =
             py.detach(|| a.rows.iter().zip(&b.rows).map(|(&p, &q)| e.segment_hits_interior(&v2(p), &v2(q))).collect());
         bools_out(py, a.single, out)
+    }
+
+    /// The minimum-area ellipse enclosing a point set, optionally grown by a margin.
+    ///
+    /// The fit solves the dual D-optimal design problem (Khachiyan's algorithm with
+    /// Todd–Yildirim drop steps, then Newton polishing) to a certified relative area gap
+    /// ``area / optimum − 1 <= tolerance``, and finally scales the result about its centre so
+    /// that every point has level ``l <= 0`` (eq 14) as computed. With ``margin > 0`` the
+    /// ellipse encloses the obstacle grown by the margin, ``conv(points) ⊕ B(margin)`` (every
+    /// position within ``margin`` of the obstacle: vehicle radius plus a tracking margin), fitted
+    /// directly, which is tighter than :meth:`inflate` of the plain fit.
+    ///
+    /// Parameters
+    /// ----------
+    /// points : array_like, shape (N, 2)
+    ///     The obstacle's points (laser returns, polygon vertices; only their convex hull
+    ///     matters).
+    /// margin : float, optional
+    ///     The margin ``>= 0`` by which the obstacle is grown (default 0).
+    /// tolerance : float, optional
+    ///     Bound on the relative area gap, in ``[1e-14, 1)`` (default ``1e-9``).
+    /// max_iterations : int, optional
+    ///     Bound on the iteration steps, ``>= 1`` (default 10000). If it is reached first, the
+    ///     ellipse still contains every point but may be less tight.
+    ///
+    /// Returns
+    /// -------
+    /// Ellipse
+    ///     The enclosing ellipse.
+    ///
+    /// Raises
+    /// ------
+    /// InvalidParameterError
+    ///     With ``margin == 0``: fewer than 3 distinct points, or collinear points (no
+    ///     enclosing ellipse of positive area exists); always: a NaN or infinite coordinate, a
+    ///     negative or non-finite margin, or invalid options (also a ``ValueError``).
+    /// ValueError
+    ///     For a wrong shape.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import math
+    /// >>> import tvset
+    /// >>> corners = [[-2.0, -1.0], [2.0, -1.0], [2.0, 1.0], [-2.0, 1.0]]
+    /// >>> e = tvset.Ellipse.enclosing(corners)  # the circumscribed ellipse, area π w h / 2
+    /// >>> round(e.area / math.pi, 9)
+    /// 4.0
+    /// >>> sorted([round(e.a, 9), round(e.b, 9)]) == [round(math.sqrt(2), 9), round(2 * math.sqrt(2), 9)]
+    /// True
+    /// >>> bool((e.level(corners) <= 0).all())
+    /// True
+    /// >>> grown = tvset.Ellipse.enclosing(corners, margin=0.5)  # the rectangle grown by 0.5
+    /// >>> d = 0.5 / math.sqrt(2)  # 0.5 away from the corner (2, 1), diagonally
+    /// >>> bool((grown.level([[2.5, 0.0], [0.0, 1.5], [2.0 + d, 1.0 + d]]) <= 1e-9).all())
+    /// True
+    /// >>> grown.area > e.area
+    /// True
+    #[staticmethod]
+    #[pyo3(signature = (points, margin = 0.0, tolerance = 1e-9, max_iterations = 10_000))]
+    fn enclosing(
+        py: Python<'_>,
+        points: &Bound<'_, PyAny>,
+        margin: f64,
+        tolerance: f64,
+        max_iterations: i64,
+    ) -> PyResult<Self> {
+        let pts = Rows::<2>::extract(points, "points")?;
+        if pts.single {
+            return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                "points must have shape (N, 2), got {}",
+                fmt_shape(&pts.shape())
+            )));
+        }
+        let opts = fit_options(tolerance, max_iterations)?;
+        let inner = py.detach(|| {
+            let v: Vec<Vector2<f64>> = pts.rows.iter().map(|&p| v2(p)).collect();
+            if margin == 0.0 {
+                enclosing::enclosing_ellipse(&v, &opts)
+            } else {
+                enclosing::enclosing_ellipse_with_margin(&v, margin, &opts)
+            }
+        });
+        Ok(Ellipse { inner: core(inner)? })
+    }
+
+    /// The minimum-area ellipse enclosing a set of disks.
+    ///
+    /// Every disk lies in the closed ellipse (decided exactly, not by sampling), and the area
+    /// is within a certified relative gap ``tolerance`` of the optimum.
+    ///
+    /// Parameters
+    /// ----------
+    /// centers : array_like, shape (N, 2)
+    ///     The disks' centres.
+    /// radii : array_like, shape (N,)
+    ///     The disks' radii, each ``> 0``.
+    /// tolerance : float, optional
+    ///     Bound on the relative area gap, in ``[1e-14, 1)`` (default ``1e-9``).
+    /// max_iterations : int, optional
+    ///     Bound on the iteration steps over all rounds, ``>= 1`` (default 10000).
+    ///
+    /// Returns
+    /// -------
+    /// Ellipse
+    ///     The enclosing ellipse.
+    ///
+    /// Raises
+    /// ------
+    /// InvalidParameterError
+    ///     For no disks, a radius ``<= 0``, a non-finite value or invalid options (also a
+    ///     ``ValueError``).
+    /// ValueError
+    ///     For wrong shapes (``centers`` and ``radii`` must have the same length ``N``).
+    ///
+    /// Examples
+    /// --------
+    /// >>> import numpy as np
+    /// >>> import tvset
+    /// >>> e = tvset.Ellipse.enclosing_circles([[1.0, 0.0]], [2.0])  # one disk: itself
+    /// >>> round(e.a, 9), round(e.b, 9), bool(np.allclose(e.center, [1.0, 0.0], atol=1e-9))
+    /// (2.0, 2.0, True)
+    /// >>> two = tvset.Ellipse.enclosing_circles([[-3.0, 0.0], [3.0, 0.0]], [1.0, 1.0])
+    /// >>> bool(two.level([4.0, 0.0]) <= 0) and bool(two.level([-4.0, 0.0]) <= 0)
+    /// True
+    #[staticmethod]
+    #[pyo3(signature = (centers, radii, tolerance = 1e-9, max_iterations = 10_000))]
+    fn enclosing_circles(
+        py: Python<'_>,
+        centers: &Bound<'_, PyAny>,
+        radii: &Bound<'_, PyAny>,
+        tolerance: f64,
+        max_iterations: i64,
+    ) -> PyResult<Self> {
+        let c = Rows::<2>::extract(centers, "centers")?;
+        if c.single {
+            return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                "centers must have shape (N, 2), got {}",
+                fmt_shape(&c.shape())
+            )));
+        }
+        let r = F64Array::extract(radii, "radii")?;
+        if r.shape != [c.len()] {
+            return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                "radii must have shape (N,) = ({},) to match centers {}, got {}",
+                c.len(),
+                fmt_shape(&c.shape()),
+                fmt_shape(&r.shape)
+            )));
+        }
+        r.check_finite()?;
+        let opts = fit_options(tolerance, max_iterations)?;
+        let inner = py.detach(|| {
+            let circles: Vec<Circle> =
+                c.rows.iter().zip(&r.data).map(|(&p, &radius)| Circle::new(v2(p), radius)).collect();
+            enclosing::enclosing_circles(&circles, &opts)
+        });
+        Ok(Ellipse { inner: core(inner)? })
+    }
+
+    /// One ellipse enclosing two ellipses: the fix for overlapping avoidance ellipses.
+    ///
+    /// The minimum-area ellipse of the union of ``e1`` and ``e2`` within a relative area gap of
+    /// ``1e-9``; both lie in the closed result (decided exactly).
+    ///
+    /// Parameters
+    /// ----------
+    /// e1, e2 : Ellipse
+    ///     The ellipses to merge.
+    ///
+    /// Returns
+    /// -------
+    /// Ellipse
+    ///     The merged ellipse.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import tvset
+    /// >>> e1 = tvset.Ellipse([0.0, 0.0], 2.0, 1.0)
+    /// >>> e2 = tvset.Ellipse([3.0, 0.0], 1.0, 1.0)
+    /// >>> m = tvset.Ellipse.merge(e1, e2)
+    /// >>> bool((m.level([[-2.0, 0.0], [4.0, 0.0], [0.0, 1.0], [3.0, -1.0]]) <= 1e-9).all())
+    /// True
+    /// >>> m.area > e1.area + e2.area
+    /// True
+    /// >>> round(tvset.Ellipse.merge(e1, e1).area / e1.area, 6)  # an ellipse merged with itself
+    /// 1.0
+    #[staticmethod]
+    fn merge(py: Python<'_>, e1: &Bound<'_, Ellipse>, e2: &Bound<'_, Ellipse>) -> PyResult<Self> {
+        let (a, b) = (e1.get().inner, e2.get().inner);
+        Ok(Ellipse { inner: core(py.detach(|| enclosing::merge(&a, &b)))? })
+    }
+
+    /// An ellipse with the same centre and axis directions containing this one grown by
+    /// ``margin`` (every point within ``margin`` of it).
+    ///
+    /// A closed-form construction: exact for a circle (radius ``r + margin``), close to the
+    /// minimum-area ellipse of the grown set otherwise. Note that ``(a + margin, b + margin)``
+    /// does not contain the grown ellipse in general.
+    ///
+    /// Parameters
+    /// ----------
+    /// margin : float
+    ///     The margin ``>= 0``.
+    ///
+    /// Returns
+    /// -------
+    /// Ellipse
+    ///     The inflated ellipse (equal to this one for ``margin == 0``).
+    ///
+    /// Raises
+    /// ------
+    /// InvalidParameterError
+    ///     For a negative or non-finite margin (also a ``ValueError``).
+    ///
+    /// Examples
+    /// --------
+    /// >>> import tvset
+    /// >>> tvset.Ellipse([1.0, 2.0], 1.5, 1.5).inflate(0.5)
+    /// Ellipse(center=[1.0, 2.0], a=2.0, b=2.0, phi=0.0)
+    /// >>> grown = tvset.Ellipse([0.0, 0.0], 10.0, 1.0).inflate(1.0)
+    /// >>> bool(grown.level([11.0, 0.0]) <= 0) and bool(grown.level([0.0, 2.0]) <= 0)
+    /// True
+    fn inflate(&self, margin: f64) -> PyResult<Self> {
+        Ok(Ellipse { inner: core(enclosing::inflate(&self.inner, margin))? })
     }
 
     fn __repr__(&self) -> String {
