@@ -46,8 +46,15 @@ pub fn sqrt_lambda(mu: f64, s: f64) -> f64 {
     if s < HI && am < HI && (s > LO || am > LO) {
         (mu * mu + s * s).sqrt()
     } else {
-        mu.hypot(s)
+        hypot_cold(mu, s)
     }
+}
+
+/// `hypot`, out of the hot path (only extreme magnitudes take it).
+#[cold]
+#[inline(never)]
+fn hypot_cold(mu: f64, s: f64) -> f64 {
+    mu.hypot(s)
 }
 
 /// The intermediate quantities of eq 11 at one state, for analysis and tests.
@@ -211,7 +218,10 @@ impl FormationController {
 
     /// The control `u` of eq 11 for the state `η = [x, y, ẋ, ẏ]` tracking the target `p` with
     /// rate `ṗ` and feed-forward `u_e`. No heap allocation; a few nanoseconds.
-    #[inline]
+    ///
+    /// Always inlined (the simulator's RK4 stages are a chain of four of these, and a call per
+    /// stage showed in profiles); the rare tiny-`σ` branch stays out of line.
+    #[inline(always)]
     pub fn control(
         &self,
         state: &Vector4<f64>,
@@ -225,12 +235,18 @@ impl FormationController {
             return *feedforward;
         }
         if mu > 0.0 && s < 1e-200 {
-            // (μ + √λ)/|σ|² overflows for tiny σ; apply it as ((μ + √λ)/|σ|)·(σ/|σ|).
-            let n = sigma.x.hypot(sigma.y);
-            let unit = sigma / n;
-            return feedforward - self.c0 * sigma - ((mu + sqrt_lambda(mu, s)) / n) * unit;
+            return self.control_tiny_sigma(&sigma, mu, s, feedforward);
         }
         feedforward - (self.c0 + universal_gain(mu, s)) * sigma
+    }
+
+    /// `(μ + √λ)/|σ|²` overflows for tiny `σ`: apply it as `((μ + √λ)/|σ|)·(σ/|σ|)`.
+    #[cold]
+    #[inline(never)]
+    fn control_tiny_sigma(&self, sigma: &Vector2<f64>, mu: f64, s: f64, feedforward: &Vector2<f64>) -> Vector2<f64> {
+        let n = sigma.x.hypot(sigma.y);
+        let unit = sigma / n;
+        feedforward - self.c0 * sigma - ((mu + sqrt_lambda(mu, s)) / n) * unit
     }
 
     #[inline]

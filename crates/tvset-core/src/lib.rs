@@ -12,6 +12,7 @@
 //! * [`control`]: the universal formula of eq 11 and the double-integrator formation controller
 //!   of eqs 27–33.
 //! * [`path`]: the leader's nominal path.
+//! * [`sim`]: the simulator; [`batch`]: many scenarios on all cores.
 //!
 //! ```
 //! use nalgebra::{Vector2, Vector4};
@@ -36,6 +37,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod batch;
 pub mod control;
 pub mod ellipse;
 pub mod enclosing;

@@ -31,6 +31,8 @@
 //! # Ok::<(), tvset_core::Error>(())
 //! ```
 
+use std::cell::OnceCell;
+
 use nalgebra::{Vector2, Vector4};
 
 use crate::control::FormationController;
@@ -74,7 +76,9 @@ pub struct SimOptions {
     /// Record every `record_every`-th step (and the last); 0 records nothing (memory stays
     /// `O(q)`). Default 1.
     pub record_every: usize,
-    /// Step the followers in parallel (rayon). Results are bit-identical either way.
+    /// Step the followers in parallel (rayon), from [`PARALLEL_MIN_FOLLOWERS`] followers on
+    /// and when the loop runs on a rayon thread ([`Simulation::run`] and
+    /// [`Simulation::step_to_end`] see to that). Results are bit-identical either way.
     /// Default false.
     pub parallel: bool,
     /// Override the scenario's policy.
@@ -198,9 +202,10 @@ struct Leader {
 }
 
 impl Leader {
-    fn kinematics_now(&self, t: f64, field: &ObstacleField) -> Kinematics {
+    /// The reference's kinematics at `t`; `nominal_now()` is the path at `t`.
+    fn kinematics_now(&self, t: f64, field: &ObstacleField, nominal_now: impl Fn() -> Kinematics) -> Kinematics {
         match self.sup.reference(field) {
-            Reference::Nominal => self.path.sample(t),
+            Reference::Nominal => nominal_now(),
             Reference::Quintic(q) => q.eval(t),
             Reference::Cycle { z, cycle } => {
                 let (f, a) = cycle.velocity_and_acceleration(&z);
@@ -208,7 +213,7 @@ impl Leader {
             }
             Reference::Blend { z, cycle, t0, duration } => {
                 let (f, a) = cycle.velocity_and_acceleration(&z);
-                blend(&Kinematics::new(z, f, a), &self.path.sample(t), (t - t0) / duration, duration)
+                blend(&Kinematics::new(z, f, a), &nominal_now(), (t - t0) / duration, duration)
             }
         }
     }
@@ -218,7 +223,14 @@ impl Leader {
         let m = self.next;
         let dt = params.dt;
         let t = m as f64 * dt;
-        let now = self.kinematics_now(t, field);
+        // The path is sampled at most once at each of `t`, `t + dt/2` (stages 2 and 3 share it)
+        // and `t + dt`, however often the step asks for it (a sinusoid's `sin_cos` was a tenth
+        // of the paper preset's run time when sampled five times per step).
+        let path = &self.path;
+        let h2 = 0.5 * dt;
+        let (at_t, at_mid) = (OnceCell::new(), OnceCell::new());
+        let sample_t = || *at_t.get_or_init(|| path.sample(t));
+        let now = self.kinematics_now(t, field, sample_t);
         if !now.is_finite() {
             return Err(diverged(t, VehicleId::Leader, "reference", &now));
         }
@@ -233,10 +245,11 @@ impl Leader {
             };
             self.sup.supervise(params, field, Role::Leader, m, t, &now, self.prev.as_ref(), &fut, &mut emit);
         }
-        let path = &self.path;
-        let h2 = 0.5 * dt;
-        let times = [t, t + h2, t + h2, t + dt];
-        let (stages, z_next) = reference_stages(&self.sup.reference(field), t, dt, |k| path.sample(times[k]));
+        let (stages, z_next) = reference_stages(&self.sup.reference(field), t, dt, |k| match k {
+            0 => sample_t(),
+            1 | 2 => *at_mid.get_or_init(|| path.sample(t + h2)),
+            _ => path.sample(t + dt),
+        });
         if let Some(z) = z_next {
             self.sup.set_cycle_state(z);
         }
@@ -261,7 +274,9 @@ struct Follower {
     acc: Vector2<f64>,
     prev: Option<Kinematics>,
     sup: Supervisor,
-    peak: f64,
+    /// Peak `|u|²` (its square root is taken once, at the end: `√` is monotone and correctly
+    /// rounded, so `√max = max √` bit for bit).
+    peak_sq: f64,
     energy: f64,
     events: [(EventKind, usize); 4],
     n_events: u8,
@@ -274,6 +289,8 @@ struct StepContext<'a> {
     field: &'a ObstacleField,
     controller: &'a FormationController,
     ring: &'a [LeaderStep],
+    /// The leader's step `n` (`ring[n % ring.len()]`, looked up once per step).
+    ls: &'a LeaderStep,
     n: u64,
     t: f64,
     integrate: bool,
@@ -288,6 +305,64 @@ struct RecordSlots<'a> {
     error: &'a mut f64,
 }
 
+/// The recording slots of a contiguous block of followers at one recorded time.
+struct RecBlock<'a> {
+    states: &'a mut [f64],
+    controls: &'a mut [f64],
+    modes: &'a mut [u8],
+    obstacles: &'a mut [i32],
+    /// Each follower's formation error (reduced in index order by the caller).
+    errors: &'a mut [f64],
+}
+
+impl<'a> RecBlock<'a> {
+    fn split_at(self, k: usize) -> (Self, Self) {
+        let (s0, s1) = self.states.split_at_mut(4 * k);
+        let (c0, c1) = self.controls.split_at_mut(2 * k);
+        let (m0, m1) = self.modes.split_at_mut(k);
+        let (o0, o1) = self.obstacles.split_at_mut(k);
+        let (e0, e1) = self.errors.split_at_mut(k);
+        (
+            RecBlock { states: s0, controls: c0, modes: m0, obstacles: o0, errors: e0 },
+            RecBlock { states: s1, controls: c1, modes: m1, obstacles: o1, errors: e1 },
+        )
+    }
+
+    fn slots(&mut self, i: usize) -> RecordSlots<'_> {
+        RecordSlots {
+            state: &mut self.states[4 * i..4 * i + 4],
+            control: &mut self.controls[2 * i..2 * i + 2],
+            mode: &mut self.modes[i],
+            obstacle: &mut self.obstacles[i],
+            error: &mut self.errors[i],
+        }
+    }
+}
+
+/// A contiguous block of followers with their rows of the minimum-level metric (`m` per
+/// follower) and, at a recorded step, their recording slots: the unit of work that
+/// [`run_followers`] splits between threads.
+struct Block<'a> {
+    followers: &'a mut [Follower],
+    min_level: &'a mut [f64],
+    rec: Option<RecBlock<'a>>,
+}
+
+impl Block<'_> {
+    fn split_at(self, k: usize, m: usize) -> (Self, Self) {
+        let (f0, f1) = self.followers.split_at_mut(k);
+        let (l0, l1) = self.min_level.split_at_mut(k * m);
+        let (r0, r1) = match self.rec {
+            Some(r) => {
+                let (a, b) = r.split_at(k);
+                (Some(a), Some(b))
+            }
+            None => (None, None),
+        };
+        (Block { followers: f0, min_level: l0, rec: r0 }, Block { followers: f1, min_level: l1, rec: r1 })
+    }
+}
+
 #[inline]
 fn reference_terms(kin: &Kinematics) -> (Vector4<f64>, Vector4<f64>, Vector2<f64>) {
     (
@@ -296,6 +371,26 @@ fn reference_terms(kin: &Kinematics) -> (Vector4<f64>, Vector4<f64>, Vector2<f64
         kin.acc,
     )
 }
+
+/// The control of eq 11 for state `x` tracking the reference kinematics `kin`.
+#[inline(always)]
+fn control_for(ctrl: &FormationController, x: &Vector4<f64>, kin: &Kinematics) -> Vector2<f64> {
+    let (p, pd, ue) = reference_terms(kin);
+    ctrl.control(x, &p, &pd, &ue)
+}
+
+/// The double integrator's `η̇ = [ẋ, ẏ, u]`.
+#[inline(always)]
+fn deriv(x: &Vector4<f64>, u: &Vector2<f64>) -> Vector4<f64> {
+    Vector4::new(x[2], x[3], u.x, u.y)
+}
+
+/// Followers integrated together, stage by stage. The four controls of one follower's RK4
+/// step form a dependency chain (each waits for the previous stage's square root and
+/// division), while different followers are independent: interleaving `LANES` of them lets
+/// the CPU overlap those latencies. Each follower's arithmetic is exactly that of stepping it
+/// alone, so the grouping (and the split between threads) never changes a result.
+const LANES: usize = 4;
 
 impl Follower {
     fn write_record(&self, r: RecordSlots<'_>, x: &Vector4<f64>, u: &Vector2<f64>, nominal: &Kinematics) {
@@ -306,72 +401,67 @@ impl Follower {
         *r.error = (x - Vector4::new(nominal.pos.x, nominal.pos.y, nominal.vel.x, nominal.vel.y)).norm();
     }
 
-    fn step(&mut self, cx: &StepContext<'_>, min_row: &mut [f64], rec: Option<RecordSlots<'_>>) {
-        let dt = cx.params.dt;
-        let h2 = 0.5 * dt;
-        let t = cx.t;
-        let ls = &cx.ring[(cx.n % cx.ring.len() as u64) as usize];
+    /// The formation target (eq 28) at RK4 stage `k` of the current step.
+    #[inline]
+    fn nominal(&self, ls: &LeaderStep, k: usize) -> Kinematics {
+        let st = ls.stages[k];
+        Kinematics { pos: st.pos + self.offset, ..st }
+    }
+
+    /// Runs the switching rules at the start of the step.
+    #[inline]
+    fn supervise(&mut self, cx: &StepContext<'_>) {
         let now = Kinematics::new(Vector2::new(self.x[0], self.x[1]), Vector2::new(self.x[2], self.x[3]), self.acc);
         self.n_events = 0;
-        {
-            let fut = FormationFuture { ring: cx.ring, base: cx.n, offset: self.offset };
-            let events = &mut self.events;
-            let n_events = &mut self.n_events;
-            let mut emit = |k: EventKind, j: usize| {
-                if (*n_events as usize) < events.len() {
-                    events[*n_events as usize] = (k, j);
-                    *n_events += 1;
-                }
-            };
-            self.sup.supervise(cx.params, cx.field, Role::Follower, cx.n, t, &now, self.prev.as_ref(), &fut, &mut emit);
-        }
-        let reference = self.sup.reference(cx.field);
-        let nominal = |k: usize| {
-            let st = ls.stages[k];
-            Kinematics { pos: st.pos + self.offset, ..st }
-        };
-        let ctrl = cx.controller;
-        let control = |x: &Vector4<f64>, kin: &Kinematics| {
-            let (p, pd, ue) = reference_terms(kin);
-            ctrl.control(x, &p, &pd, &ue)
-        };
-        let deriv = |x: &Vector4<f64>, u: &Vector2<f64>| Vector4::new(x[2], x[3], u.x, u.y);
-        let x1 = self.x;
-        if !cx.integrate {
-            // Only the control at the current time (the final record).
-            let kin1 = match reference {
-                Reference::Nominal => nominal(0),
-                Reference::Quintic(q) => q.eval(t),
-                _ => reference_stages(&reference, t, dt, nominal).0[0],
-            };
-            let u1 = control(&x1, &kin1);
-            self.u = u1;
-            if let Some(r) = rec {
-                self.write_record(r, &x1, &u1, &nominal(0));
+        let fut = FormationFuture { ring: cx.ring, base: cx.n, offset: self.offset };
+        let events = &mut self.events;
+        let n_events = &mut self.n_events;
+        let mut emit = |k: EventKind, j: usize| {
+            if (*n_events as usize) < events.len() {
+                events[*n_events as usize] = (k, j);
+                *n_events += 1;
             }
-            return;
-        }
-        let (kins, z_next) = reference_stages(&reference, t, dt, nominal);
-        let u1 = control(&x1, &kins[0]);
+        };
+        self.sup.supervise(cx.params, cx.field, Role::Follower, cx.n, cx.t, &now, self.prev.as_ref(), &fut, &mut emit);
+    }
+
+    /// The final record: the switching rules and the control at the current time, no step.
+    fn record_final(&mut self, cx: &StepContext<'_>, rec: Option<RecordSlots<'_>>) {
+        self.supervise(cx);
+        let reference = self.sup.reference(cx.field);
+        let (ls, t) = (cx.ls, cx.t);
+        let kin1 = match reference {
+            Reference::Nominal => self.nominal(ls, 0),
+            Reference::Quintic(q) => q.eval(t),
+            _ => reference_stages(&reference, t, cx.params.dt, |k| self.nominal(ls, k)).0[0],
+        };
+        let x1 = self.x;
+        let u1 = control_for(cx.controller, &x1, &kin1);
         self.u = u1;
         if let Some(r) = rec {
-            self.write_record(r, &x1, &u1, &nominal(0));
+            self.write_record(r, &x1, &u1, &self.nominal(ls, 0));
         }
-        let k1 = deriv(&x1, &u1);
-        let x2 = x1 + h2 * k1;
-        let u2 = control(&x2, &kins[1]);
-        let k2 = deriv(&x2, &u2);
-        let x3 = x1 + h2 * k2;
-        let u3 = control(&x3, &kins[2]);
-        let k3 = deriv(&x3, &u3);
-        let x4 = x1 + dt * k3;
-        let u4 = control(&x4, &kins[3]);
-        let k4 = deriv(&x4, &u4);
-        let x_new = x1 + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+    }
+
+    /// Closes an integrated step from `x1` to `x_new` with stage controls `us`: the cycle
+    /// state, the metrics, the divergence check and the minimum levels over the step.
+    #[inline]
+    fn complete(
+        &mut self,
+        cx: &StepContext<'_>,
+        x1: &Vector4<f64>,
+        us: &[Vector2<f64>; 4],
+        x_new: Vector4<f64>,
+        z_next: Option<Vector2<f64>>,
+        min_row: &mut [f64],
+    ) {
+        let dt = cx.params.dt;
+        let t = cx.t;
+        let [u1, u2, u3, u4] = *us;
         if let Some(z) = z_next {
             self.sup.set_cycle_state(z);
         }
-        self.peak = self.peak.max(u1.norm());
+        self.peak_sq = self.peak_sq.max(u1.norm_squared());
         self.energy +=
             (dt / 6.0) * (u1.norm_squared() + 2.0 * u2.norm_squared() + 2.0 * u3.norm_squared() + u4.norm_squared());
         self.acc = u4;
@@ -383,23 +473,75 @@ impl Follower {
                 return;
             }
         }
-        for v in [u1, u2, u3, u4].iter().flat_map(|u| u.iter()) {
+        for v in us.iter().flat_map(|u| u.iter()) {
             if !v.is_finite() {
                 self.diverged = Some((t, "control", *v));
                 return;
             }
         }
-        let a = Kinematics::new(now.pos, now.vel, u1);
+        let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), u1);
         let b = Kinematics::new(Vector2::new(x_new[0], x_new[1]), Vector2::new(x_new[2], x_new[3]), u4);
-        let len = (b.pos - a.pos).norm();
-        cx.field.for_each_near(&a.pos, len, |j, obs| {
-            let l = hermite_min_level(obs.ellipse(), &a, &b, dt);
-            if l < min_row[j] {
-                min_row[j] = l;
-            }
-        });
+        if !cx.field.is_empty() {
+            let len = (b.pos - a.pos).norm();
+            cx.field.for_each_near(&a.pos, len, |j, obs| {
+                let l = hermite_min_level(obs.ellipse(), &a, &b, dt);
+                if l < min_row[j] {
+                    min_row[j] = l;
+                }
+            });
+        }
         self.prev = Some(a);
         self.x = x_new;
+    }
+}
+
+/// One integrated step of at most [`LANES`] followers, their RK4 stages interleaved.
+fn step_lanes(block: Block<'_>, cx: &StepContext<'_>, m: usize) {
+    let Block { followers, min_level, mut rec } = block;
+    let k = followers.len();
+    debug_assert!(k <= LANES);
+    let dt = cx.params.dt;
+    let h2 = 0.5 * dt;
+    let ls = cx.ls;
+    let mut kins = [[Kinematics::default(); 4]; LANES];
+    let mut z_next = [None; LANES];
+    let mut x1 = [Vector4::zeros(); LANES];
+    for (i, f) in followers.iter_mut().enumerate() {
+        f.supervise(cx);
+        let reference = f.sup.reference(cx.field);
+        (kins[i], z_next[i]) = reference_stages(&reference, cx.t, dt, |s| f.nominal(ls, s));
+        x1[i] = f.x;
+    }
+    let ctrl = cx.controller;
+    let mut u = [[Vector2::zeros(); 4]; LANES];
+    let mut kd = [[Vector4::zeros(); 4]; LANES];
+    for i in 0..k {
+        u[i][0] = control_for(ctrl, &x1[i], &kins[i][0]);
+        kd[i][0] = deriv(&x1[i], &u[i][0]);
+    }
+    for i in 0..k {
+        let x2 = x1[i] + h2 * kd[i][0];
+        u[i][1] = control_for(ctrl, &x2, &kins[i][1]);
+        kd[i][1] = deriv(&x2, &u[i][1]);
+    }
+    for i in 0..k {
+        let x3 = x1[i] + h2 * kd[i][1];
+        u[i][2] = control_for(ctrl, &x3, &kins[i][2]);
+        kd[i][2] = deriv(&x3, &u[i][2]);
+    }
+    for i in 0..k {
+        let x4 = x1[i] + dt * kd[i][2];
+        u[i][3] = control_for(ctrl, &x4, &kins[i][3]);
+        kd[i][3] = deriv(&x4, &u[i][3]);
+    }
+    for (i, f) in followers.iter_mut().enumerate() {
+        let [k1, k2, k3, k4] = kd[i];
+        let x_new = x1[i] + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+        f.u = u[i][0];
+        if let Some(r) = rec.as_mut() {
+            f.write_record(r.slots(i), &x1[i], &u[i][0], &f.nominal(ls, 0));
+        }
+        f.complete(cx, &x1[i], &u[i], x_new, z_next[i], &mut min_level[i * m..(i + 1) * m]);
     }
 }
 
@@ -463,6 +605,8 @@ pub struct Simulation {
     parallel: bool,
     result: SimResult,
     n_records: usize,
+    /// Scratch: each follower's formation error at a recorded step (reduced in index order).
+    errors: Vec<f64>,
 }
 
 impl Simulation {
@@ -534,7 +678,7 @@ impl Simulation {
                 acc: Vector2::zeros(),
                 prev: None,
                 sup: Supervisor::new(),
-                peak: 0.0,
+                peak_sq: 0.0,
                 energy: 0.0,
                 events: [(EventKind::Detected, 0); 4],
                 n_events: 0,
@@ -580,7 +724,14 @@ impl Simulation {
             parallel: options.parallel,
             result,
             n_records,
+            errors: vec![0.0; q],
         };
+        // Start rayon's pool now, and wait until every worker runs, rather than in the first
+        // step (which must not allocate).
+        #[cfg(feature = "parallel")]
+        if options.parallel && q >= PARALLEL_MIN_FOLLOWERS {
+            rayon::broadcast(|_| ());
+        }
         // Initial accelerations: the control the nominal reference asks for at t = 0.
         let s0 = sim.leader.ring[0].stages[0];
         for f in &mut sim.followers {
@@ -723,54 +874,41 @@ impl Simulation {
             field: &self.field,
             controller: &self.controller,
             ring: &self.leader.ring,
+            ls: &self.leader.ring[li],
             n,
             t,
             integrate,
         };
         {
             let res = &mut self.result;
-            // With no obstacles every follower gets an empty row.
-            let min_rows =
-                res.metrics.min_level[m..].chunks_mut(m.max(1)).chain(std::iter::repeat_with(<&mut [f64]>::default));
-            let followers = &mut self.followers;
-            match rec_index {
-                Some(ri) => {
-                    let states = res.states[ri * q * 4..(ri + 1) * q * 4].chunks_mut(4);
-                    let controls = res.controls[ri * q * 2..(ri + 1) * q * 2].chunks_mut(2);
-                    let modes = res.modes[ri * (q + 1) + 1..(ri + 1) * (q + 1)].iter_mut();
-                    let obst = res.mode_obstacles[ri * (q + 1) + 1..(ri + 1) * (q + 1)].iter_mut();
-                    let mut max_err = 0.0f64;
-                    let iter = followers.iter_mut().zip(min_rows).zip(states.zip(controls)).zip(modes.zip(obst));
-                    run_followers(
-                        self.parallel,
-                        iter.map(|(((f, row), (s, c)), (md, ob))| (f, row, Some((s, c, md, ob)))),
-                        &cx,
-                        m,
-                        &mut |e| max_err = max_err.max(e),
-                    );
-                    res.formation_error.push(max_err);
-                }
-                None => {
-                    let iter = followers.iter_mut().zip(min_rows);
-                    run_followers(self.parallel, iter.map(|(f, row)| (f, row, None)), &cx, m, &mut |_| {});
-                }
+            let rec = rec_index.map(|ri| RecBlock {
+                states: &mut res.states[ri * q * 4..(ri + 1) * q * 4],
+                controls: &mut res.controls[ri * q * 2..(ri + 1) * q * 2],
+                modes: &mut res.modes[ri * (q + 1) + 1..(ri + 1) * (q + 1)],
+                obstacles: &mut res.mode_obstacles[ri * (q + 1) + 1..(ri + 1) * (q + 1)],
+                errors: &mut self.errors[..],
+            });
+            let block = Block { followers: &mut self.followers, min_level: &mut res.metrics.min_level[m..], rec };
+            run_followers(self.parallel, block, &cx, m);
+            if record {
+                // The formation error: a maximum reduced in index order, whatever the threads did.
+                res.formation_error.push(self.errors.iter().fold(0.0f64, |acc, &e| acc.max(e)));
             }
         }
-        // Follower events in index order (deterministic), then divergence.
+        // Follower events in index order (deterministic), then the first divergence.
+        let mut diverged = None;
         for (i, f) in self.followers.iter().enumerate() {
             for &(kind, j) in &f.events[..f.n_events as usize] {
                 self.result.events.push(Event { t, vehicle: VehicleId::Follower(i), kind, obstacle: j });
             }
-        }
-        for (i, f) in self.followers.iter().enumerate() {
-            if let Some((t, quantity, value)) = f.diverged {
-                return Err(Error::Diverged {
-                    t,
-                    vehicle: VehicleId::Follower(i),
-                    quantity: quantity.to_string(),
-                    value,
-                });
+            if diverged.is_none() {
+                if let Some(d) = f.diverged {
+                    diverged = Some((i, d));
+                }
             }
+        }
+        if let Some((i, (t, quantity, value))) = diverged {
+            return Err(Error::Diverged { t, vehicle: VehicleId::Follower(i), quantity: quantity.to_string(), value });
         }
         if integrate {
             self.n += 1;
@@ -783,10 +921,32 @@ impl Simulation {
     /// # Errors
     /// As [`Simulation::step`].
     pub fn run(mut self) -> Result<SimResult> {
+        self.step_to_end()?;
+        self.finish()
+    }
+
+    /// Steps to `t_end` ([`Simulation::step`] until [`Simulation::finished`]). With parallel
+    /// stepping, called from outside rayon's pools, the loop is moved onto a thread of rayon's
+    /// global pool (one hand-over for the whole loop), where each step's work reaches the other
+    /// threads through the worker's own deque without allocating. [`Simulation::step`] called
+    /// from a plain thread steps sequentially (bit-identical results); call it inside
+    /// `rayon::ThreadPool::install` (or use this method) for parallel steps.
+    ///
+    /// # Errors
+    /// As [`Simulation::step`].
+    pub fn step_to_end(&mut self) -> Result<()> {
+        #[cfg(feature = "parallel")]
+        if self.parallel && self.result.q >= PARALLEL_MIN_FOLLOWERS && rayon::current_thread_index().is_none() {
+            return rayon::scope(|_| self.step_loop());
+        }
+        self.step_loop()
+    }
+
+    fn step_loop(&mut self) -> Result<()> {
         while !self.finished() {
             self.step()?;
         }
-        self.finish()
+        Ok(())
     }
 
     /// Closes the run at the current time (records the final state) and returns the result.
@@ -813,7 +973,7 @@ impl Simulation {
         res.modes.truncate(nrec * (q + 1));
         res.mode_obstacles.truncate(nrec * (q + 1));
         res.metrics.final_formation_error = err;
-        res.metrics.peak_control = self.followers.iter().map(|f| f.peak).collect();
+        res.metrics.peak_control = self.followers.iter().map(|f| f.peak_sq.sqrt()).collect();
         res.metrics.control_energy = self.followers.iter().map(|f| f.energy).collect();
         res.metrics.switches = std::iter::once(self.leader.sup.switches())
             .chain(self.followers.iter().map(|f| f.sup.switches()))
@@ -824,24 +984,60 @@ impl Simulation {
     }
 }
 
-type Slots<'a> = Option<(&'a mut [f64], &'a mut [f64], &'a mut u8, &'a mut i32)>;
+/// With [`SimOptions::parallel`], followers are stepped with rayon only from this many on:
+/// below it a step is a few microseconds, about what handing work to another thread and
+/// waiting for it costs.
+pub const PARALLEL_MIN_FOLLOWERS: usize = 256;
 
-/// Steps every follower, sequentially or with rayon; `on_error` receives each follower's
-/// formation error when recording (in index order either way).
-fn run_followers<'a, I>(parallel: bool, items: I, cx: &StepContext<'_>, m: usize, on_error: &mut dyn FnMut(f64))
-where
-    I: Iterator<Item = (&'a mut Follower, &'a mut [f64], Slots<'a>)>,
-{
-    let _ = (parallel, m);
-    for (f, row, slots) in items {
-        let mut err = 0.0;
-        match slots {
-            Some((state, control, mode, obstacle)) => {
-                f.step(cx, row, Some(RecordSlots { state, control, mode, obstacle, error: &mut err }));
-                on_error(err);
-            }
-            None => f.step(cx, row, None),
+/// Followers per rayon task (the recursive halving stops at this size).
+#[cfg(feature = "parallel")]
+const PARALLEL_GRAIN: usize = 256;
+
+/// Steps every follower of `block`, sequentially or (with `parallel`, at least
+/// [`PARALLEL_MIN_FOLLOWERS`] followers, and on a rayon worker thread) with rayon, halving the
+/// block recursively with `rayon::join` (stack-allocated jobs on the worker's own deque, no
+/// heap allocation). Each follower's step reads only shared data and writes only its own state
+/// and slots, so the result is the same bit for bit either way.
+///
+/// From a thread outside every rayon pool the step stays sequential: handing work to a pool
+/// from outside goes through rayon's global injector, which allocates a block every 63
+/// hand-offs, and [`Simulation::step`] must not allocate. [`Simulation::run`] and
+/// [`Simulation::step_to_end`] move their loop onto a pool thread.
+fn run_followers(parallel: bool, block: Block<'_>, cx: &StepContext<'_>, m: usize) {
+    #[cfg(feature = "parallel")]
+    if parallel && block.followers.len() >= PARALLEL_MIN_FOLLOWERS && rayon::current_thread_index().is_some() {
+        run_parallel(block, cx, m);
+        return;
+    }
+    let _ = parallel;
+    run_sequential(block, cx, m);
+}
+
+#[cfg(feature = "parallel")]
+fn run_parallel(block: Block<'_>, cx: &StepContext<'_>, m: usize) {
+    let n = block.followers.len();
+    if n <= PARALLEL_GRAIN {
+        run_sequential(block, cx, m);
+        return;
+    }
+    let (a, b) = block.split_at(n / 2, m);
+    rayon::join(|| run_parallel(a, cx, m), || run_parallel(b, cx, m));
+}
+
+fn run_sequential(block: Block<'_>, cx: &StepContext<'_>, m: usize) {
+    if !cx.integrate {
+        let Block { followers, mut rec, .. } = block;
+        for (i, f) in followers.iter_mut().enumerate() {
+            f.record_final(cx, rec.as_mut().map(|r| r.slots(i)));
         }
+        return;
+    }
+    let mut rest = block;
+    while !rest.followers.is_empty() {
+        let k = LANES.min(rest.followers.len());
+        let (head, tail) = rest.split_at(k, m);
+        step_lanes(head, cx, m);
+        rest = tail;
     }
 }
 

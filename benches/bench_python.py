@@ -1,0 +1,221 @@
+#!/usr/bin/env python3
+"""tvset against straightforward numpy, the same work measured in one run (issue 5).
+
+    python benches/bench_python.py [--quick]
+
+(a) The paper preset, t in [0, 80] at dt = 0.01 (8,000 RK4 steps of 2 followers):
+    ``tvset.simulate`` (leader, followers, avoidance supervisor, recording every step) against
+    a scalar per-step Python/numpy implementation of the *nominal* formation controller (eq 11
+    with eqs 30-33) and RK4 -- no obstacles and no supervisor, so the baseline does strictly
+    less work than tvset (its cost model is the controller and the integrator).
+(b) ``FormationController.control`` on 1,000,000 rows against the vectorized numpy expression
+    of eq 11 (the generic form of tests/python/numpy_reference.py).
+(c) A formation of 100,000 followers without obstacles, ``n`` RK4 steps: a numpy RK4
+    vectorized over the followers against ``tvset.simulate`` (recording nothing), sequential
+    and parallel.
+
+Each figure is the best of a few repetitions (the machine may be shared). Ratios > 1 mean tvset
+is faster.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+import tvset
+
+GAMMA, C0 = 0.2, 0.2
+P_MAT = np.array([[1, 0, 1, 0], [0, 1, 0, 1], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)  # eq 31
+A_MAT = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [0, 0, 0, 0], [0, 0, 0, 0]], dtype=float)
+B_MAT = np.array([[0, 0], [0, 0], [1, 0], [0, 1]], dtype=float)
+PS = P_MAT + P_MAT.T
+
+
+def best_of(fn, repeat: int) -> float:
+    """Best wall time of ``repeat`` calls of ``fn``, seconds."""
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+# --------------------------------------------------------------------------- eq 11, numpy
+def control_rows(state, target, target_rate, ue):
+    """Eq 11 for double integrators, vectorized over rows (tests/python/numpy_reference.py)."""
+    e = state - target
+    v = np.einsum("ni,ij,nj->n", e, P_MAT, e)
+    dv = e @ PS.T
+    f = state @ A_MAT.T
+    rho = np.einsum("ni,ni->n", dv, f)
+    sigma = dv @ B_MAT
+    dv_dt = -np.einsum("ni,ni->n", dv, target_rate)
+    mu = rho + GAMMA * v + dv_dt + np.einsum("ni,ni->n", sigma, ue)
+    s = np.einsum("ni,ni->n", sigma, sigma)
+    root = np.sqrt(mu**2 + s**2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gain = np.where(mu >= 0, (mu + root) / s, s / (root - mu))
+    return np.where((s > 0)[:, None], ue - (C0 + gain)[:, None] * sigma, ue)
+
+
+def control_scalar(x, p, pd, ue):
+    """Eq 11 for one follower, with small numpy arrays (the "scalar per step" baseline)."""
+    e = x - p
+    v = e @ P_MAT @ e
+    dv = PS @ e
+    rho = dv @ (A_MAT @ x)
+    sigma = B_MAT.T @ dv
+    mu = rho + GAMMA * v - dv @ pd + sigma @ ue
+    s = sigma @ sigma
+    if s == 0.0:
+        return ue
+    root = math.sqrt(mu * mu + s * s)
+    gain = (mu + root) / s if mu >= 0 else s / (root - mu)
+    return ue - (C0 + gain) * sigma
+
+
+# --------------------------------------------------------------------------- (a) paper preset
+def paper_leader(t):
+    """x_L = t, y_L = 2 sin(0.3 t): position, velocity, acceleration."""
+    s, c = math.sin(0.3 * t), math.cos(0.3 * t)
+    return np.array([t, 2 * s]), np.array([1.0, 0.6 * c]), np.array([0.0, -0.18 * s])
+
+
+def numpy_paper_nominal(t_end=80.0, dt=0.01):
+    """RK4 of the paper's two followers tracking their formation targets (no obstacles)."""
+    offsets = [np.array([-5.0, 7.0]), np.array([-12.0, 0.0])]
+    xs = [np.array([-20.0, -2.0, -1.0, -2.0]), np.array([-1.0, -10.0, 3.0, -2.0])]
+    n = int(round(t_end / dt))
+    for k in range(n):
+        t = k * dt
+        refs = [paper_leader(t), paper_leader(t + dt / 2), paper_leader(t + dt)]
+        for i, off in enumerate(offsets):
+
+            def f(x, r):
+                pos, vel, acc = r
+                p = np.concatenate([pos + off, vel])
+                pd = np.concatenate([vel, acc])
+                u = control_scalar(x, p, pd, acc)
+                return np.array([x[2], x[3], u[0], u[1]])
+
+            x = xs[i]
+            k1 = f(x, refs[0])
+            k2 = f(x + dt / 2 * k1, refs[1])
+            k3 = f(x + dt / 2 * k2, refs[1])
+            k4 = f(x + dt * k3, refs[2])
+            xs[i] = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return xs
+
+
+# --------------------------------------------------------------------------- (c) large formation
+def grid(q: int, spacing: float = 4.0):
+    side = math.ceil(math.sqrt(q))
+    i = np.arange(q)
+    r, c = i // side, i % side
+    offsets = np.stack([-(5.0 + c * spacing), (r - (side - 1) / 2) * spacing], axis=1)
+    rng = np.random.default_rng(5)
+    x0 = np.concatenate([offsets + 0.3 * (rng.random((q, 2)) - 0.5), np.zeros((q, 2))], axis=1)
+    x0[:, 2] = 1.0 + 0.2 * (rng.random(q) - 0.5)
+    x0[:, 3] = 0.2 * (rng.random(q) - 0.5)
+    return offsets, x0
+
+
+def numpy_formation(offsets, x0, steps, dt=0.01):
+    """Vectorized RK4 of a formation behind the leader p_L = (t, 0), v_L = (1, 0)."""
+    x = x0.copy()
+    q = len(x)
+    acc = np.zeros((q, 2))
+
+    def f(x, t):
+        p = np.concatenate([offsets + np.array([t, 0.0]), np.tile([1.0, 0.0], (q, 1))], axis=1)
+        pd = np.tile([1.0, 0.0, 0.0, 0.0], (q, 1))
+        u = control_rows(x, p, pd, acc)
+        return np.concatenate([x[:, 2:], u], axis=1)
+
+    for k in range(steps):
+        t = k * dt
+        k1 = f(x, t)
+        k2 = f(x + dt / 2 * k1, t + dt / 2)
+        k3 = f(x + dt / 2 * k2, t + dt / 2)
+        k4 = f(x + dt * k3, t + dt)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def formation_scenario(offsets, x0):
+    return tvset.Scenario.from_dict(
+        {
+            "leader": {"path": {"kind": "line", "start": [0.0, 0.0], "velocity": [1.0, 0.0]}},
+            "followers": [
+                {"offset": o.tolist(), "initial_state": s.tolist()} for o, s in zip(offsets, x0)
+            ],
+            "controller": {"gamma": GAMMA, "c0": C0},
+        }
+    )
+
+
+# --------------------------------------------------------------------------- main
+def row(name, target, numpy_s, tvset_s, unit="s"):
+    ratio = numpy_s / tvset_s
+    ok = "meets" if ratio >= target else "MISSES"
+    print(f"{name:<58} numpy {numpy_s:10.4g} {unit}  tvset {tvset_s:10.4g} {unit}  "
+          f"ratio {ratio:8.1f}x  (target >= {target}x: {ok})")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions, shorter (c)")
+    args = ap.parse_args()
+    rep = 2 if args.quick else 5
+
+    # (a)
+    paper = tvset.Scenario.paper()
+    t_tv = best_of(lambda: tvset.simulate(paper, t_end=80.0, dt=0.01, record_every=1), rep * 4)
+    t_np = best_of(numpy_paper_nominal, 1)
+    row("(a) paper preset, 8,000 steps (numpy: nominal only)", 1000, t_np, t_tv)
+
+    # (b)
+    n = 1_000_000
+    rng = np.random.default_rng(1)
+    state = rng.uniform(-20, 20, (n, 4))
+    target = rng.uniform(-20, 20, (n, 4))
+    ue = rng.uniform(-1, 1, (n, 2))
+    rate = np.concatenate([target[:, 2:], ue], axis=1)
+    ctrl = tvset.FormationController(GAMMA, C0)
+    u_tv = ctrl.control(state, target, rate, ue)
+    u_np = control_rows(state, target, rate, ue)
+    err = np.max(np.abs(u_tv - u_np) / np.maximum(1.0, np.abs(u_np)))
+    assert err < 1e-9, f"tvset and numpy disagree: {err:e}"
+    t_tv = best_of(lambda: ctrl.control(state, target, rate, ue), rep)
+    t_np = best_of(lambda: control_rows(state, target, rate, ue), rep)
+    row("(b) FormationController.control, 1,000,000 rows", 10, t_np, t_tv)
+
+    # (c)
+    q = 100_000
+    steps = 20 if args.quick else 50
+    offsets, x0 = grid(q)
+    scenario = formation_scenario(offsets, x0)
+    t_end = steps * 0.01
+    x_np = numpy_formation(offsets, x0, 2)
+    r = tvset.simulate(scenario, t_end=0.02, dt=0.01, record_every=1)
+    states = np.asarray(r.states)[-1].reshape(q, 4)
+    assert np.max(np.abs(states - x_np)) < 1e-9, "tvset and numpy formations disagree"
+    t_np = best_of(lambda: numpy_formation(offsets, x0, steps), max(1, rep // 2))
+    for parallel in (False, True):
+        t_tv = best_of(
+            lambda: tvset.simulate(scenario, t_end=t_end, dt=0.01, record_every=0, parallel=parallel),
+            max(1, rep // 2),
+        )
+        label = "parallel" if parallel else "sequential"
+        row(f"(c) q = 100,000, {steps} steps, no obstacles, tvset {label}", 20, t_np, t_tv)
+        print(f"    tvset {label}: {q * steps / t_tv / 1e6:.1f} M follower-steps/s; "
+              f"numpy: {q * steps / t_np / 1e6:.2f} M follower-steps/s")
+
+
+if __name__ == "__main__":
+    main()

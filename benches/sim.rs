@@ -1,0 +1,142 @@
+//! Criterion benchmarks of the simulator: the paper preset end to end (8,000 steps), and one
+//! step of formations of 100, 10,000 and 100,000 followers among 0, 10 and 1,000 obstacles,
+//! sequential and parallel.
+//!
+//! SPEC §8: a stepper that advances in place decays toward equilibrium, where eq 11 takes
+//! cheaper paths, so every iteration starts from the same prepared state: `iter_batched`
+//! clones a prepared [`Simulation`] (untimed) and times only the step (or the run).
+//! `Throughput::Elements` is the number of follower-steps, so the figures read as rates.
+//!
+//! The large scenarios are square grid formations (spacing 4) behind a leader on a line,
+//! with obstacles 2 ahead of every `q/m`-th follower in its row (the rows behind meet them as
+//! the formation moves); the prepared state is 1.5 s into the run, when the first followers
+//! are meeting their obstacles. `cargo bench -p tvset --bench sim -- <filter>` runs a subset.
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
+use tvset::scenario::{FollowerSpec, LeaderSpec, ObstacleSpec, PathSpec, Scenario};
+use tvset::sim::{SimOptions, Simulation};
+
+/// `q` followers in a square grid behind a line leader, `m` obstacles in their rows.
+fn grid_formation(q: usize, m: usize) -> Scenario {
+    let side = (q as f64).sqrt().ceil() as usize;
+    let spacing = 4.0;
+    let slot = |i: usize| {
+        let (r, c) = (i / side, i % side);
+        [-(5.0 + c as f64 * spacing), (r as f64 - (side as f64 - 1.0) / 2.0) * spacing]
+    };
+    let mut state = 0x5eed_u64;
+    let mut jitter = move || {
+        state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let mut s = Scenario::paper();
+    s.name = Some(format!("grid formation, q = {q}, m = {m}"));
+    s.leader = LeaderSpec { path: PathSpec::Line { start: [0.0, 0.0], velocity: [1.0, 0.0] } };
+    s.followers = (0..q)
+        .map(|i| {
+            let o = slot(i);
+            FollowerSpec {
+                offset: o,
+                initial_state: [o[0] + 0.3 * jitter(), o[1] + 0.3 * jitter(), 1.0 + 0.2 * jitter(), 0.2 * jitter()],
+            }
+        })
+        .collect();
+    let stride = (q / m.max(1)).max(1);
+    s.obstacles = (0..m)
+        .map(|j| {
+            let p = slot((j * stride) % q);
+            ObstacleSpec {
+                center: [p[0] + spacing / 2.0, p[1]],
+                a: 0.6,
+                b: 0.9,
+                phi: 0.3 * (j as f64).sin(),
+                omega: if j % 2 == 0 { 0.5 } else { -0.5 },
+            }
+        })
+        .collect();
+    s
+}
+
+/// A simulation of `s` that records nothing, advanced `steps` steps, with one step to go:
+/// `step_to_end` then takes exactly one step, on a rayon thread when parallel.
+fn prepared(s: &Scenario, parallel: bool, steps: usize) -> Simulation {
+    let opts = SimOptions { t_end: (steps + 1) as f64 * 0.01, dt: 0.01, record_every: 0, parallel, policy: None };
+    let mut sim = Simulation::new(&s.model().expect("valid scenario"), &opts).expect("starts clear");
+    for _ in 0..steps {
+        sim.step().expect("no divergence");
+    }
+    sim
+}
+
+fn paper_preset(c: &mut Criterion) {
+    let scenario = Scenario::paper();
+    let model = scenario.model().unwrap();
+    let mut g = c.benchmark_group("paper_preset");
+    g.sample_size(20).measurement_time(Duration::from_secs(4));
+    // t in [0, 80] at dt = 0.01: 8,000 steps of 2 followers.
+    g.throughput(Throughput::Elements(8_000 * 2));
+    for (name, record_every) in [("run_8000_steps_record_all", 1), ("run_8000_steps_record_none", 0)] {
+        let opts = SimOptions { t_end: 80.0, dt: 0.01, record_every, parallel: false, policy: None };
+        let sim = Simulation::new(&model, &opts).unwrap();
+        g.bench_function(name, |b| {
+            b.iter_batched(|| sim.clone(), |s| black_box(s.run().unwrap()), BatchSize::SmallInput)
+        });
+    }
+    // One step in the middle of the encounters (t = 30).
+    g.throughput(Throughput::Elements(2));
+    let mid = prepared(&scenario, false, 3_000);
+    g.bench_function("one_step_at_t30", |b| {
+        b.iter_batched_ref(
+            || mid.clone(),
+            |s| {
+                s.step_to_end().unwrap();
+                black_box(s.steps_taken())
+            },
+            BatchSize::SmallInput,
+        )
+    });
+    g.finish();
+}
+
+fn one_step(c: &mut Criterion) {
+    // (q, m, parallel)
+    let cases: &[(usize, usize, bool)] = &[
+        (100, 0, false),
+        (100, 10, false),
+        (10_000, 0, false),
+        (10_000, 10, false),
+        (10_000, 1_000, false),
+        (10_000, 0, true),
+        (100_000, 0, false),
+        (100_000, 0, true),
+        (100_000, 1_000, false),
+    ];
+    let mut g = c.benchmark_group("step");
+    for &(q, m, parallel) in cases {
+        let sim = prepared(&grid_formation(q, m), parallel, 150);
+        let big = q >= 10_000;
+        g.sample_size(if big { 10 } else { 30 });
+        g.warm_up_time(Duration::from_millis(if big { 500 } else { 1000 }));
+        g.measurement_time(Duration::from_secs(if q >= 100_000 { 4 } else { 2 }));
+        g.throughput(Throughput::Elements(q as u64));
+        let name = format!("q{q}_m{m}_{}", if parallel { "parallel" } else { "sequential" });
+        let batch = if big { BatchSize::PerIteration } else { BatchSize::SmallInput };
+        g.bench_function(name, |b| {
+            b.iter_batched_ref(
+                || sim.clone(),
+                |s| {
+                    s.step_to_end().unwrap();
+                    black_box(s.steps_taken())
+                },
+                batch,
+            )
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, paper_preset, one_step);
+criterion_main!(benches);

@@ -1,0 +1,148 @@
+//! Batch runs: many scenarios (Monte Carlo over initial states, gains, obstacles) on all cores.
+//!
+//! Each scenario runs sequentially inside ([`SimOptions::parallel`] is ignored); the scenarios
+//! are spread over rayon's threads. Results come back in the order of the scenarios, and each
+//! is exactly what [`simulate`] returns for that scenario alone: a failing scenario yields its
+//! error in its slot and does not stop the others.
+//!
+//! ```
+//! use tvset_core::batch::simulate_many;
+//! use tvset_core::scenario::Scenario;
+//! use tvset_core::sim::{simulate, SimOptions};
+//!
+//! let scenarios: Vec<Scenario> = (0..4)
+//!     .map(|k| {
+//!         let mut s = Scenario::paper();
+//!         s.followers[0].initial_state[0] -= k as f64;
+//!         s
+//!     })
+//!     .collect();
+//! let opts = SimOptions { t_end: 5.0, record_every: 10, ..Default::default() };
+//! let results = simulate_many(&scenarios, &opts, None);
+//! assert_eq!(results.len(), 4);
+//! assert_eq!(results[2].as_ref().unwrap(), &simulate(&scenarios[2], &opts)?);
+//! # Ok::<(), tvset_core::Error>(())
+//! ```
+
+use std::sync::Mutex;
+
+use crate::error::Result;
+use crate::scenario::Scenario;
+use crate::sim::{simulate, SimOptions, SimResult};
+
+/// A progress callback: `(done, total)`, called once per finished scenario, with `done`
+/// strictly increasing (calls are serialised), from whichever thread finished it.
+pub type Progress<'a> = &'a (dyn Fn(usize, usize) + Sync);
+
+/// Runs every scenario with `options` on `threads` threads (`None`: rayon's global pool, one
+/// thread per core; `Some(1)`: on the calling thread), each scenario sequential inside.
+/// Results are in the order of `scenarios`.
+pub fn simulate_many(scenarios: &[Scenario], options: &SimOptions, threads: Option<usize>) -> Vec<Result<SimResult>> {
+    simulate_many_with_progress(scenarios, options, threads, None)
+}
+
+/// [`simulate_many`] with an optional progress callback (see [`Progress`]).
+pub fn simulate_many_with_progress(
+    scenarios: &[Scenario],
+    options: &SimOptions,
+    threads: Option<usize>,
+    progress: Option<Progress<'_>>,
+) -> Vec<Result<SimResult>> {
+    let opts = SimOptions { parallel: false, ..*options };
+    let total = scenarios.len();
+    let done = Mutex::new(0usize);
+    let one = |s: &Scenario| {
+        let r = simulate(s, &opts);
+        if let Some(cb) = progress {
+            // A poisoned lock only means another callback panicked; keep counting.
+            let mut d = done.lock().unwrap_or_else(|e| e.into_inner());
+            *d += 1;
+            cb(*d, total);
+        }
+        r
+    };
+    run_all(scenarios, threads, &one)
+}
+
+#[cfg(feature = "parallel")]
+fn run_all(
+    scenarios: &[Scenario],
+    threads: Option<usize>,
+    one: &(dyn Fn(&Scenario) -> Result<SimResult> + Sync),
+) -> Vec<Result<SimResult>> {
+    use rayon::prelude::*;
+    let par = || scenarios.par_iter().with_max_len(1).map(one).collect::<Vec<_>>();
+    match threads {
+        Some(n) if n <= 1 || scenarios.len() <= 1 => scenarios.iter().map(one).collect(),
+        Some(n) => match rayon::ThreadPoolBuilder::new().num_threads(n).build() {
+            Ok(pool) => pool.install(par),
+            // No threads to be had: run on the global pool instead.
+            Err(_) => par(),
+        },
+        None => par(),
+    }
+}
+
+#[cfg(not(feature = "parallel"))]
+fn run_all(
+    scenarios: &[Scenario],
+    _threads: Option<usize>,
+    one: &(dyn Fn(&Scenario) -> Result<SimResult> + Sync),
+) -> Vec<Result<SimResult>> {
+    scenarios.iter().map(one).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    /// Variations of the paper preset: initial states, gains, an extra obstacle, and one
+    /// scenario that fails (a follower starts inside an obstacle).
+    fn scenarios() -> Vec<Scenario> {
+        let mut v = Vec::new();
+        for k in 0..7 {
+            let mut s = Scenario::paper();
+            s.followers[0].initial_state[0] -= 0.5 * k as f64;
+            s.followers[1].initial_state[3] += 0.2 * k as f64;
+            s.controller.gamma = 0.1 + 0.05 * k as f64;
+            s.controller.c0 = 0.2 + 0.1 * k as f64;
+            v.push(s);
+        }
+        let mut bad = Scenario::paper();
+        bad.followers[0].initial_state[..2].copy_from_slice(&bad.obstacles[0].center);
+        v.insert(3, bad);
+        v
+    }
+
+    #[test]
+    fn simulate_many_equals_individual_runs_in_order() {
+        let scenarios = scenarios();
+        let opts = SimOptions { t_end: 20.0, dt: 0.01, record_every: 5, ..Default::default() };
+        let single: Vec<_> = scenarios.iter().map(|s| simulate(s, &opts)).collect();
+        for threads in [None, Some(1), Some(2), Some(3)] {
+            let calls = AtomicUsize::new(0);
+            let last = AtomicUsize::new(0);
+            let cb = |done: usize, total: usize| {
+                assert_eq!(total, scenarios.len());
+                assert!(done > last.swap(done, Ordering::SeqCst), "done must increase");
+                calls.fetch_add(1, Ordering::SeqCst);
+            };
+            let many = simulate_many_with_progress(&scenarios, &opts, threads, Some(&cb));
+            assert_eq!(calls.load(Ordering::SeqCst), scenarios.len());
+            assert_eq!(many.len(), single.len());
+            for (k, (a, b)) in many.iter().zip(&single).enumerate() {
+                match (a, b) {
+                    (Ok(a), Ok(b)) => assert!(a == b, "scenario {k}, threads {threads:?}: results differ"),
+                    (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+                    _ => panic!("scenario {k}, threads {threads:?}: one failed, the other did not"),
+                }
+            }
+            assert!(many[3].is_err(), "the scenario starting inside an obstacle fails in its own slot");
+        }
+        // `parallel` in the options changes nothing.
+        let par = simulate_many(&scenarios[..2], &SimOptions { parallel: true, ..opts }, None);
+        assert!(par[1].as_ref().unwrap() == single[1].as_ref().unwrap());
+        assert!(simulate_many(&[], &opts, None).is_empty());
+    }
+}

@@ -1,0 +1,135 @@
+//! `Simulation::step` performs no heap allocation, sequentially and with parallel stepping
+//! (SPEC §8: a counting global allocator counts every thread, rayon's workers included), over
+//! runs that pass through every mode.
+//!
+//! A plain `main` (`harness = false` in Cargo.toml): the counter is global, and libtest's own
+//! threads allocate concurrently with a test.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+use tvset::scenario::{FollowerSpec, LeaderSpec, ObstacleSpec, PathSpec, Scenario};
+use tvset::sim::{SimOptions, Simulation};
+use tvset::supervisor::{ModeKind, Policy};
+
+struct Counting;
+
+static COUNTING: AtomicBool = AtomicBool::new(false);
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: forwards to the system allocator; the counter is a relaxed atomic.
+#[allow(unsafe_code)]
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// 400 followers in a grid behind a line leader, obstacles in their rows (as in
+/// `tests/determinism.rs`).
+fn grid_formation(q: usize, m: usize) -> Scenario {
+    let side = (q as f64).sqrt().ceil() as usize;
+    let slot = |i: usize| [-(5.0 + (i % side) as f64 * 4.0), ((i / side) as f64 - (side as f64 - 1.0) / 2.0) * 4.0];
+    let mut s = Scenario::paper();
+    s.leader = LeaderSpec { path: PathSpec::Line { start: [0.0, 0.0], velocity: [1.0, 0.0] } };
+    s.followers = (0..q)
+        .map(|i| {
+            let o = slot(i);
+            let w = (i as f64 * 0.7).sin();
+            FollowerSpec { offset: o, initial_state: [o[0] + 0.1 * w, o[1] - 0.1 * w, 1.0, 0.05 * w] }
+        })
+        .collect();
+    s.obstacles = (0..m)
+        .map(|j| {
+            let p = slot((j * (q / m)) % q);
+            ObstacleSpec { center: [p[0] + 2.0, p[1]], a: 0.6, b: 0.9, phi: 0.2, omega: 0.5 }
+        })
+        .collect();
+    s
+}
+
+/// Allocations made by `drive` on a freshly built simulation beyond the event log's growth,
+/// and the modes it went through. The event log starts with room for `8·(q + 1) + 256` events
+/// and grows by doubling past that (the paper's literal rules chatter): one allocation per
+/// doubling is expected, nothing else.
+fn count(s: &Scenario, opts: &SimOptions, drive: impl FnOnce(&mut Simulation)) -> (usize, [bool; 4]) {
+    let model = s.model().unwrap();
+    let mut sim = Simulation::new(&model, opts).unwrap();
+    ALLOCATIONS.store(0, Ordering::SeqCst);
+    COUNTING.store(true, Ordering::SeqCst);
+    drive(&mut sim);
+    COUNTING.store(false, Ordering::SeqCst);
+    let n = ALLOCATIONS.load(Ordering::SeqCst);
+    let r = sim.finish().unwrap();
+    let mut cap = 8 * (r.q + 1) + 256;
+    let mut growth = 0;
+    while cap < r.events.len() {
+        cap *= 2;
+        growth += 1;
+    }
+    let n = n.saturating_sub(growth);
+    let mut seen = [false; 4];
+    for &code in &r.modes {
+        seen[code as usize] = true;
+    }
+    (n, seen)
+}
+
+fn main() {
+    // Warm-up: the first parallel run of a process starts rayon's threads, whose start-up
+    // (thread-locals, registration) allocates once per thread.
+    let warm = grid_formation(400, 25);
+    let opts = SimOptions { t_end: 1.0, dt: 0.01, record_every: 0, parallel: true, policy: None };
+    Simulation::new(&warm.model().unwrap(), &opts).unwrap().run().unwrap();
+    let paper = Scenario::paper();
+    let grid = grid_formation(400, 25);
+    let all = [true; 4];
+    for policy in [Policy::Guarded, Policy::Paper] {
+        // The paper preset, step by step, through every mode.
+        let opts = SimOptions { t_end: 80.0, dt: 0.01, record_every: 1, parallel: false, policy: Some(policy) };
+        let (n, seen) = count(&paper, &opts, |sim| {
+            while !sim.finished() {
+                sim.step().unwrap();
+            }
+        });
+        assert_eq!(n, 0, "paper preset, {policy:?}: {n} allocations in step()");
+        if policy == Policy::Guarded {
+            assert_eq!(seen, all, "the run passes through every mode");
+        }
+        // 400 followers, sequential and parallel, recording every other step.
+        for parallel in [false, true] {
+            let opts = SimOptions { t_end: 8.0, dt: 0.01, record_every: 2, parallel, policy: Some(policy) };
+            let (n, seen) = count(&grid, &opts, |sim| sim.step_to_end().unwrap());
+            assert_eq!(n, 0, "grid, {policy:?}, parallel = {parallel}: {n} allocations in step_to_end()");
+            assert!(seen[ModeKind::OnCycle as usize], "grid, {policy:?}: some follower circles an obstacle");
+        }
+    }
+    // Individual step() calls from this (non-pool) thread with parallel stepping: sequential
+    // there (rayon's global injector would allocate a block per 63 hand-offs).
+    let opts = SimOptions { t_end: 8.0, dt: 0.01, record_every: 0, parallel: true, policy: None };
+    let (n, _) = count(&grid, &opts, |sim| {
+        while !sim.finished() {
+            sim.step().unwrap();
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations in 800 parallel step() calls from outside the pool");
+    eprintln!("step_allocations: ok");
+}
