@@ -427,6 +427,19 @@ mod tests {
     }
 
     #[test]
+    fn json_round_trip_is_bit_exact() {
+        let mut s = Scenario::paper();
+        s.obstacles[0].center = [-15.0 + 1.0 / 3.0, 0.1 + 0.2];
+        s.followers[0].offset = [1e-300, -2.0 / 7.0];
+        s.followers[0].initial_state[2] = 123456.789e-5;
+        s.followers[0].initial_state[3] = f64::MIN_POSITIVE;
+        let back = Scenario::from_json(&s.to_json()).unwrap();
+        assert_eq!(back.obstacles[0].center.map(f64::to_bits), s.obstacles[0].center.map(f64::to_bits));
+        assert_eq!(back.followers[0].offset.map(f64::to_bits), s.followers[0].offset.map(f64::to_bits));
+        assert_eq!(back.followers[0].initial_state.map(f64::to_bits), s.followers[0].initial_state.map(f64::to_bits));
+    }
+
+    #[test]
     fn toml_errors_name_the_path() {
         let t = Scenario::paper().to_toml().unwrap().replace("omega = -0.75", "omega = \"fast\"");
         let e = Scenario::from_toml(&t).unwrap_err().to_string();
