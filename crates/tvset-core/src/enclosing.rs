@@ -535,6 +535,8 @@ fn fit_point_set(name: &str, points: &[Vector2<f64>], opts: &FitOptions) -> Resu
     let hull = convex_hull(points);
     let fit = match hull.len() {
         0 => return Err(Error::invalid(name, "[] (empty)", "at least 3 distinct points not all on one line")),
+        // Two hull vertices: two distinct points, or more points on one segment.
+        2 if points.iter().any(|p| *p != hull[0] && *p != hull[1]) => Err(Degenerate::Collinear(0.0)),
         1 | 2 => Err(Degenerate::Few(hull.len())),
         _ => mvee(&hull, opts.tolerance, opts.max_iterations),
     };
@@ -1315,6 +1317,9 @@ mod tests {
         expect_points_error(enclosing_ellipse(&[], &o), "3 distinct");
         expect_points_error(enclosing_ellipse(&[v(1.0, 2.0)], &o), "1 distinct");
         expect_points_error(enclosing_ellipse(&[v(1.0, 2.0), v(1.0, 2.0), v(1.0, 2.0)], &o), "1 distinct");
+        // Four points on a segment: reported as collinear, not as "2 distinct".
+        let line = [v(0.0, 0.0), v(1.0, 0.0), v(2.0, 0.0), v(3.0, 0.0)];
+        expect_points_error(enclosing_ellipse(&line, &o), "on one line");
         expect_points_error(enclosing_ellipse(&[v(1.0, 2.0), v(3.0, 2.0), v(1.0, 2.0)], &o), "2 distinct");
     }
 
