@@ -1,6 +1,8 @@
-//! The paper's scenario end to end: `cargo run --release --example paper [-- paper|guarded]`.
+//! The paper's scenario end to end: `cargo run --release --example paper [-- paper|guarded [REPEATS]]`.
 //!
-//! Prints the event log and the metrics of the `paper` preset over t ∈ [0, 80] at dt = 0.01.
+//! Prints the event log and the metrics of the `paper` preset over t ∈ [0, 80] at dt = 0.01
+//! (recording every step), and the fastest of `REPEATS` (default 1) whole `simulate` calls —
+//! the same call `tvset.simulate` makes, for a side-by-side comparison with Python.
 use tvset_core::scenario::Scenario;
 use tvset_core::sim::{simulate, SimOptions};
 use tvset_core::supervisor::Policy;
@@ -10,11 +12,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Some(p) => Policy::parse(&p)?,
         None => Policy::Guarded,
     };
+    let repeats: usize = std::env::args().nth(2).map(|s| s.parse()).transpose()?.unwrap_or(1).max(1);
     let scenario = Scenario::paper();
-    let opts = SimOptions { t_end: 80.0, dt: 0.01, record_every: 10, policy: Some(policy), ..Default::default() };
-    let start = std::time::Instant::now();
-    let r = simulate(&scenario, &opts)?;
-    let elapsed = start.elapsed();
+    let opts = SimOptions { t_end: 80.0, dt: 0.01, record_every: 1, policy: Some(policy), ..Default::default() };
+    let mut elapsed = std::time::Duration::MAX;
+    let mut r = simulate(&scenario, &opts)?;
+    for _ in 0..repeats {
+        let start = std::time::Instant::now();
+        r = simulate(&scenario, &opts)?;
+        elapsed = elapsed.min(start.elapsed());
+    }
     println!(
         "paper preset, policy = {}, t in [0, 80], dt = 0.01 ({:.2} ms)",
         policy.as_str(),
