@@ -23,8 +23,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         elapsed = elapsed.min(start.elapsed());
     }
     println!(
-        "paper preset, policy = {}, t in [0, 80], dt = 0.01 ({:.2} ms)",
+        "paper preset, policy = {}, t in [0, 80], dt = 0.01 (fastest of {}: {:.3} ms)",
         policy.as_str(),
+        repeats,
         elapsed.as_secs_f64() * 1e3
     );
     println!("\nevents:");
