@@ -92,3 +92,22 @@ fn recording_stride_and_no_recording() {
     assert_eq!(strided.metrics, full.metrics);
     assert_eq!(none.events, full.events);
 }
+
+#[test]
+fn divergence_stops_with_an_error_naming_time_vehicle_and_value() {
+    let mut s = Scenario::paper();
+    s.followers[0].initial_state = [-20.0, -2.0, 1e110, 0.0];
+    let err = simulate(&s, &SimOptions { t_end: 1.0, ..Default::default() }).unwrap_err();
+    match &err {
+        tvset::Error::Diverged { t, vehicle, quantity, value } => {
+            assert_eq!(*vehicle, VehicleId::Follower(0));
+            assert!(*t > 0.0 && *t <= 1.0, "t = {t}");
+            assert!(quantity.starts_with("state[") || quantity == "control", "{quantity}");
+            assert!(value.is_finite() && value.abs() > tvset::sim::DIVERGENCE_LIMIT, "{value}");
+        }
+        other => panic!("expected Diverged, got {other:?}"),
+    }
+    let msg = err.to_string();
+    // A finite but exploding value is printed in scientific notation, not as 108 digits.
+    assert!(msg.contains("follower 0") && msg.contains("e107") && msg.len() < 100, "{msg}");
+}

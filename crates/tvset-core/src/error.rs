@@ -62,7 +62,7 @@ pub enum Error {
         level: f64,
     },
     /// The simulation produced a non-finite or exploding state.
-    #[error("simulation diverged at t = {t}: {vehicle} has {quantity} = {value}")]
+    #[error("simulation diverged at t = {t}: {vehicle} has {quantity} = {value:e}")]
     Diverged {
         /// Simulation time of the step that failed.
         t: f64,
