@@ -741,16 +741,13 @@ fn mvee(pts: &[Vector2<f64>], tol: f64, max_iter: usize) -> std::result::Result<
             }
             phase.steps = steps;
         }
-        if !phase.converged && phase.steps < max_iter {
-            let more = dual_newton(&q, &mut u, &mut delta, tol, max_iter - phase.steps);
-            let steps = phase.steps + more.steps;
-            if more.gap < phase.gap {
-                phase = more;
+        // Then the dual Newton polish and Todd–Yildirim again, sharing what is left of the budget.
+        type Refine = fn(&[Vector2<f64>], &mut [f64], &mut [f64], f64, usize) -> Phase;
+        for refine in [dual_newton as Refine, todd_yildirim] {
+            if phase.converged || phase.steps >= max_iter {
+                break;
             }
-            phase.steps = steps;
-        }
-        if !phase.converged && phase.steps < max_iter {
-            let more = todd_yildirim(&q, &mut u, &mut delta, tol, max_iter - phase.steps);
+            let more = refine(&q, &mut u, &mut delta, tol, max_iter - phase.steps);
             let steps = phase.steps + more.steps;
             if more.gap < phase.gap {
                 phase = more;

@@ -999,14 +999,6 @@ pub fn plan_min_level(field: &ObstacleField, dt: f64, n: usize, mut sample: impl
     min
 }
 
-/// A vehicle identity, for the event log.
-pub fn vehicle_of(index: Option<usize>) -> VehicleId {
-    match index {
-        None => VehicleId::Leader,
-        Some(i) => VehicleId::Follower(i),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
