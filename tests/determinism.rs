@@ -34,13 +34,13 @@ fn grid_formation(q: usize, m: usize) -> Scenario {
     let obstacles = (0..m)
         .map(|j| {
             let p = slot((j * stride) % q);
-            ObstacleSpec {
-                center: [p[0] + spacing / 2.0, p[1]],
-                a: 0.6,
-                b: 0.9,
-                phi: 0.3 * (j as f64).sin(),
-                omega: if j % 2 == 0 { 0.5 } else { -0.5 },
-            }
+            ObstacleSpec::new(
+                [p[0] + spacing / 2.0, p[1]],
+                0.6,
+                0.9,
+                0.3 * (j as f64).sin(),
+                if j % 2 == 0 { 0.5 } else { -0.5 },
+            )
         })
         .collect();
     let mut s = Scenario::paper();

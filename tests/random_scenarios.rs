@@ -16,9 +16,19 @@ fn first_seed() -> u64 {
     std::env::var("TVSET_RANDOM_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(1)
 }
 
-/// Checks one scenario; returns a description of the first violated guarantee.
-fn check(seed: u64) -> Result<(), String> {
-    let g = common::random_scenario(seed);
+/// The sign of the angular momentum `(p − c) × v` of a vehicle about obstacle `j`'s centre.
+fn turning_sign(model: &tvset::sim::Model, j: usize, p: [f64; 2], v: [f64; 2]) -> f64 {
+    let c = model.obstacles.get(j).ellipse().center();
+    ((p[0] - c.x) * v[1] - (p[1] - c.y) * v[0]).signum()
+}
+
+/// Checks one scenario (every obstacle's direction `auto` if asked); returns a description of
+/// the first violated guarantee.
+fn check(seed: u64, auto: bool) -> Result<(), String> {
+    let mut g = common::random_scenario(seed);
+    if auto {
+        g.scenario.obstacles = g.scenario.obstacles.iter().map(|o| o.auto()).collect();
+    }
     let model = g.scenario.model().map_err(|e| format!("invalid scenario: {e}"))?;
     let q = model.offsets.len();
     let m = model.obstacles.len();
@@ -58,6 +68,44 @@ fn check(seed: u64) -> Result<(), String> {
         let d: u32 = detections[v * m..(v + 1) * m].iter().sum();
         if r.metrics.switches[v] > 4 * d {
             return Err(format!("vehicle row {v}: {} switches for {d} detections", r.metrics.switches[v]));
+        }
+    }
+    // One direction per encounter: while a vehicle is on a cycle, it turns about the obstacle's
+    // centre the same way from the detection to the rejoin (the sign of (p − c) × v, recorded
+    // positions and velocities: the leader's reference, the followers' states).
+    for v in 0..=q {
+        let mut current: Option<(i32, f64)> = None;
+        for k in 0..r.t.len() {
+            let mode = r.modes[k * (q + 1) + v];
+            let j = r.mode_obstacles[k * (q + 1) + v];
+            if mode == ModeKind::Nominal as u8 {
+                current = None;
+                continue;
+            }
+            if current.is_some_and(|(cj, _)| cj != j) {
+                current = None;
+            }
+            if mode != ModeKind::OnCycle as u8 {
+                continue;
+            }
+            let (p, vel) = if v == 0 {
+                let l = &r.leader[k * 6..k * 6 + 4];
+                ([l[0], l[1]], [l[2], l[3]])
+            } else {
+                let s = &r.states[(k * q + v - 1) * 4..(k * q + v) * 4];
+                ([s[0], s[1]], [s[2], s[3]])
+            };
+            let sign = turning_sign(&model, j as usize, p, vel);
+            match current {
+                Some((_, s0)) if s0 != sign => {
+                    return Err(format!(
+                        "vehicle row {v} changed direction around obstacle {j} at t = {} within one encounter",
+                        r.t[k]
+                    ))
+                }
+                Some(_) => {}
+                None => current = Some((j, sign)),
+            }
         }
     }
     // Liveness: every vehicle is back on its nominal reference at the end, or flagged blocked.
@@ -106,20 +154,32 @@ fn check(seed: u64) -> Result<(), String> {
 /// (so the list shrinks when the supervisor learns to handle them) and that all others pass.
 const KNOWN_FAILURES: [u64; 2] = [172, 252];
 
-#[test]
-fn random_scenarios_keep_the_guarantees() {
+/// The same with `"direction": "auto"` on every obstacle.
+const KNOWN_FAILURES_AUTO: [u64; 0] = [];
+
+fn run_suite(auto: bool, known: &[u64]) {
     let n = count();
     let s0 = first_seed();
     let mut failures = Vec::new();
     let mut fixed = Vec::new();
     for seed in s0..s0 + n {
-        match (check(seed), KNOWN_FAILURES.contains(&seed)) {
-            (Err(e), false) => failures.push(format!("seed {seed}: {e}")),
+        match (check(seed, auto), known.contains(&seed)) {
+            (Err(e), false) => failures.push(format!("seed {seed}{}: {e}", if auto { " (auto)" } else { "" })),
             (Ok(()), true) => fixed.push(seed),
             (Err(e), true) => eprintln!("known failure, seed {seed}: {e}"),
             (Ok(()), false) => {}
         }
     }
     assert!(failures.is_empty(), "{} of {n} scenarios failed:\n{}", failures.len(), failures.join("\n"));
-    assert!(fixed.is_empty(), "known failures now pass (remove them from KNOWN_FAILURES): {fixed:?}");
+    assert!(fixed.is_empty(), "known failures now pass (remove them from the list): {fixed:?}");
+}
+
+#[test]
+fn random_scenarios_keep_the_guarantees() {
+    run_suite(false, &KNOWN_FAILURES);
+}
+
+#[test]
+fn random_scenarios_with_auto_direction_keep_the_guarantees() {
+    run_suite(true, &KNOWN_FAILURES_AUTO);
 }

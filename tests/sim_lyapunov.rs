@@ -25,11 +25,7 @@ fn scenario(
             .map(|(offset, initial_state)| FollowerSpec { offset, initial_state })
             .collect(),
         controller: ControllerSpec { gamma, c0 },
-        obstacles: if with_obstacle {
-            vec![ObstacleSpec { center: [30.0, 0.0], a: 2.0, b: 3.0, phi: 0.4, omega: -0.5 }]
-        } else {
-            vec![]
-        },
+        obstacles: if with_obstacle { vec![ObstacleSpec::new([30.0, 0.0], 2.0, 3.0, 0.4, -0.5)] } else { vec![] },
         avoidance: AvoidanceConfig::default(),
         simulation: SimulationSpec::default(),
     }

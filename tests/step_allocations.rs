@@ -60,7 +60,7 @@ fn grid_formation(q: usize, m: usize) -> Scenario {
     s.obstacles = (0..m)
         .map(|j| {
             let p = slot((j * (q / m)) % q);
-            ObstacleSpec { center: [p[0] + 2.0, p[1]], a: 0.6, b: 0.9, phi: 0.2, omega: 0.5 }
+            ObstacleSpec::new([p[0] + 2.0, p[1]], 0.6, 0.9, 0.2, 0.5)
         })
         .collect();
     s

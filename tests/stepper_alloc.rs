@@ -46,13 +46,13 @@ fn big_scenario() -> Scenario {
     let obstacles = (0..100)
         .map(|k| {
             let (i, j) = ((k % 10) as f64, (k / 10) as f64);
-            ObstacleSpec {
-                center: [20.0 + 9.0 * j, -72.0 + 15.0 * i + 4.0 * (j % 2.0)],
-                a: 1.2,
-                b: 0.8,
-                phi: 0.3 * i,
-                omega: if k % 2 == 0 { 0.6 } else { -0.6 },
-            }
+            ObstacleSpec::new(
+                [20.0 + 9.0 * j, -72.0 + 15.0 * i + 4.0 * (j % 2.0)],
+                1.2,
+                0.8,
+                0.3 * i,
+                if k % 2 == 0 { 0.6 } else { -0.6 },
+            )
         })
         .collect();
     Scenario {

@@ -103,13 +103,13 @@ pub fn random_scenario(seed: u64) -> Generated {
         let lateral = rng.range(-2.0, 2.0);
         let a = rng.range(1.0, 3.5);
         let b = rng.range(1.0, 3.5);
-        let o = ObstacleSpec {
-            center: [base.x + off[0] + lateral * 0.3, base.y + off[1] + lateral],
+        let o = ObstacleSpec::new(
+            [base.x + off[0] + lateral * 0.3, base.y + off[1] + lateral],
             a,
             b,
-            phi: rng.range(-std::f64::consts::PI, std::f64::consts::PI),
-            omega: rng.sign() * rng.range(0.2, 1.0),
-        };
+            rng.range(-std::f64::consts::PI, std::f64::consts::PI),
+            rng.sign() * rng.range(0.2, 1.0),
+        );
         let mut candidate = scenario.clone();
         candidate.obstacles.push(o);
         // Keep the leader's start (and a margin around it) clear.

@@ -86,6 +86,29 @@ impl Ellipse {
     pub fn area(&self) -> f64 {
         std::f64::consts::PI * self.a * self.b
     }
+    /// Perimeter `4a E(e)` (complete elliptic integral of the second kind), by the
+    /// arithmetic–geometric mean: with `a₀ = a`, `b₀ = b`, `c₀² = a² − b²`,
+    /// `a_{n+1} = (a_n + b_n)/2`, `b_{n+1} = √(a_n b_n)`, `c_{n+1} = (a_n − b_n)/2`,
+    /// `C = (2π / M(a, b)) (a² − Σ_{n≥0} 2^{n−1} c_n²)`, `M` the common limit. Quadratic
+    /// convergence: to rounding in at most a few iterations.
+    pub fn perimeter(&self) -> f64 {
+        let (mut an, mut bn) = (self.a.max(self.b), self.a.min(self.b));
+        let a2 = an * an;
+        let mut sum = 0.5 * (an - bn) * (an + bn);
+        let mut weight = 0.5;
+        for _ in 0..64 {
+            let c = 0.5 * (an - bn);
+            if c <= f64::EPSILON * an {
+                break;
+            }
+            let next = 0.5 * (an + bn);
+            bn = (an * bn).sqrt();
+            an = next;
+            weight *= 2.0;
+            sum += weight * c * c;
+        }
+        2.0 * std::f64::consts::PI / an * (a2 - sum)
+    }
     /// Largest semi-axis, `max(a, b)`: every point of the ellipse lies within this distance of
     /// the centre.
     pub fn bounding_radius(&self) -> f64 {

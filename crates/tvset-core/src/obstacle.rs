@@ -11,32 +11,128 @@ use crate::ellipse::Ellipse;
 use crate::error::{Error, Result};
 use crate::limit_cycle::LimitCycle;
 
-/// One obstacle: its avoidance ellipse and the limit cycle around it.
+/// Which way vehicles circulate around an obstacle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub enum Rotation {
+    /// Counter-clockwise (`ω > 0`), scenario name `"ccw"`.
+    #[serde(rename = "ccw")]
+    CounterClockwise,
+    /// Clockwise (`ω < 0`), scenario name `"cw"`.
+    #[serde(rename = "cw")]
+    Clockwise,
+    /// Chosen by the supervisor at each detection, per vehicle and encounter: the side whose
+    /// detour deviates less from the vehicle's nominal path (see
+    /// [`crate::supervisor`]), kept for the whole encounter. Scenario name `"auto"`.
+    #[serde(rename = "auto")]
+    Auto,
+}
+
+impl Rotation {
+    /// `"ccw"`, `"cw"` or `"auto"`.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Rotation::CounterClockwise => "ccw",
+            Rotation::Clockwise => "cw",
+            Rotation::Auto => "auto",
+        }
+    }
+    /// Parses `"ccw"`, `"cw"` or `"auto"`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `direction`.
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "ccw" => Ok(Rotation::CounterClockwise),
+            "cw" => Ok(Rotation::Clockwise),
+            "auto" => Ok(Rotation::Auto),
+            other => Err(Error::invalid("direction", format!("{other:?}"), "\"ccw\", \"cw\" or \"auto\"")),
+        }
+    }
+}
+
+/// One obstacle: its avoidance ellipse and the limit cycle around it, turning one way or, with
+/// [`Rotation::Auto`], either way.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Obstacle {
+    /// The cycle turning at `ω` as given (for `Auto`: counter-clockwise, `ω = |rate|`).
     cycle: LimitCycle,
+    /// The cycle turning the other way, `−ω` (used only when `auto`).
+    reverse: LimitCycle,
+    auto: bool,
 }
 
 impl Obstacle {
     /// An obstacle enclosed by `ellipse`, bypassed at angular rate `omega`
-    /// (`> 0` counter-clockwise).
+    /// (`> 0` counter-clockwise, `< 0` clockwise).
     ///
     /// # Errors
     /// As [`LimitCycle::new`].
     pub fn new(ellipse: Ellipse, omega: f64) -> Result<Self> {
-        Ok(Obstacle { cycle: LimitCycle::new(ellipse, omega)? })
+        let cycle = LimitCycle::new(ellipse, omega)?;
+        Ok(Obstacle { cycle, reverse: LimitCycle::new(ellipse, -omega)?, auto: false })
     }
+
+    /// An obstacle bypassed at the angular rate `|rate|` (rad/s) in the direction `rotation`
+    /// (for [`Rotation::Auto`], the supervisor chooses per encounter).
+    ///
+    /// # Errors
+    /// As [`LimitCycle::new`]; `rate` must be finite and `> 0`.
+    pub fn with_rotation(ellipse: Ellipse, rate: f64, rotation: Rotation) -> Result<Self> {
+        crate::error::positive("omega", rate)?;
+        match rotation {
+            Rotation::CounterClockwise => Obstacle::new(ellipse, rate),
+            Rotation::Clockwise => Obstacle::new(ellipse, -rate),
+            Rotation::Auto => Ok(Obstacle { auto: true, ..Obstacle::new(ellipse, rate)? }),
+        }
+    }
+
+    /// The angular rate `ω = 2π v / C` at which the mean speed along the cycle (its perimeter
+    /// `C`, [`Ellipse::perimeter`], over the period `2π/ω`) is `speed`. The speed along eq 17
+    /// varies around the ellipse between `|ω| min(a, b)` and `|ω| max(a, b)`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `speed` unless it is finite and `> 0`.
+    pub fn rate_for_speed(ellipse: &Ellipse, speed: f64) -> Result<f64> {
+        crate::error::positive("speed", speed)?;
+        Ok(std::f64::consts::TAU * speed / ellipse.perimeter())
+    }
+
     /// The avoidance ellipse.
     #[inline]
     pub fn ellipse(&self) -> &Ellipse {
         self.cycle.ellipse()
     }
-    /// The limit cycle around the obstacle.
+    /// The limit cycle around the obstacle (for [`Rotation::Auto`], the counter-clockwise one).
     #[inline]
     pub fn cycle(&self) -> &LimitCycle {
         &self.cycle
     }
-    /// The same obstacle circulated at `omega` instead.
+    /// The limit cycle turning counter-clockwise (`ccw = true`) or clockwise, when the obstacle
+    /// lets the supervisor choose; otherwise the one cycle, whatever `ccw`.
+    #[inline]
+    pub fn cycle_turning(&self, ccw: bool) -> &LimitCycle {
+        if self.auto && !ccw {
+            &self.reverse
+        } else {
+            &self.cycle
+        }
+    }
+    /// Whether the supervisor chooses the direction per encounter ([`Rotation::Auto`]).
+    #[inline]
+    pub fn is_auto(&self) -> bool {
+        self.auto
+    }
+    /// The rotation: `Auto`, or the sign of `ω`.
+    pub fn rotation(&self) -> Rotation {
+        if self.auto {
+            Rotation::Auto
+        } else if self.cycle.omega() > 0.0 {
+            Rotation::CounterClockwise
+        } else {
+            Rotation::Clockwise
+        }
+    }
+    /// The same obstacle circulated at `omega` instead (a fixed direction).
     ///
     /// # Errors
     /// As [`LimitCycle::new`].

@@ -17,8 +17,10 @@
 //!   `frequency` = 0.3 by default: `x = x0 + speed·t`, `y = y0 + amplitude·sin(frequency·t)`),
 //!   `"line"` (`start`, `velocity`), `"waypoints"` (`times`, `points`: a natural cubic spline).
 //! * `controller`: `gamma ∈ (0, 1]` (default 0.2), `c0 > 0` (default 0.2).
-//! * `obstacles[i]`: `center`, `a`, `b` (> 0), `phi` (default 0), `omega` (≠ 0, rad/s,
-//!   `> 0` counter-clockwise).
+//! * `obstacles[i]`: `center`, `a`, `b` (> 0), `phi` (default 0), and the rotation: `omega`
+//!   (≠ 0, rad/s, `> 0` counter-clockwise), or a magnitude (`omega > 0` or a mean `speed`
+//!   along the cycle) with `"direction"`: `"ccw"`, `"cw"` or `"auto"` (the supervisor picks
+//!   the side per vehicle and encounter); `speed` alone means `"auto"` ([`ObstacleSpec`]).
 //! * `avoidance`: the fields of [`AvoidanceConfig`], each optional.
 //! * `simulation`: `t_end` (default 80), `dt` (default 0.01), `record_every` (default 1).
 //!
@@ -39,7 +41,7 @@ use serde::{Deserialize, Serialize};
 use crate::control::FormationController;
 use crate::ellipse::Ellipse;
 use crate::error::{Error, Result};
-use crate::obstacle::{Obstacle, ObstacleField};
+use crate::obstacle::{Obstacle, ObstacleField, Rotation};
 use crate::path::{LeaderPath, Line, Sinusoid, Waypoints};
 use crate::sim::{Model, SimOptions};
 use crate::supervisor::AvoidanceConfig;
@@ -149,6 +151,15 @@ impl Default for ControllerSpec {
 }
 
 /// An obstacle: its avoidance ellipse (eq 14) and the rotation of its limit cycle (eq 20).
+///
+/// The rotation is given by exactly one of `omega` (an angular rate, rad/s) and `speed` (the
+/// mean speed along the cycle, [`Obstacle::rate_for_speed`]), and optionally `direction`:
+///
+/// * no `direction`: `omega` is signed (`> 0` counter-clockwise, `< 0` clockwise); `speed`
+///   alone means `"direction": "auto"`;
+/// * `"direction": "ccw"`, `"cw"` or `"auto"`: `omega` (or `speed`) is a magnitude, `> 0`; with
+///   `"auto"` the supervisor chooses the side per vehicle and encounter
+///   ([`crate::supervisor`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObstacleSpec {
@@ -161,8 +172,56 @@ pub struct ObstacleSpec {
     /// Orientation, radians. Default 0.
     #[serde(default)]
     pub phi: f64,
-    /// Angular rate on the cycle, rad/s (`> 0` counter-clockwise).
-    pub omega: f64,
+    /// Angular rate on the cycle, rad/s: signed (`> 0` counter-clockwise) without
+    /// `direction`, a magnitude `> 0` with it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub omega: Option<f64>,
+    /// Mean speed along the cycle (perimeter over period), instead of `omega`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed: Option<f64>,
+    /// The direction of rotation; see the type's docs for the default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub direction: Option<Rotation>,
+}
+
+impl ObstacleSpec {
+    /// An obstacle with the signed angular rate `omega` (no `speed`, no `direction`).
+    pub fn new(center: [f64; 2], a: f64, b: f64, phi: f64, omega: f64) -> Self {
+        ObstacleSpec { center, a, b, phi, omega: Some(omega), speed: None, direction: None }
+    }
+
+    /// The same obstacle, its direction chosen by the supervisor (`"direction": "auto"`, the
+    /// magnitude of its rate or speed kept).
+    pub fn auto(self) -> Self {
+        ObstacleSpec { omega: self.omega.map(f64::abs), direction: Some(Rotation::Auto), ..self }
+    }
+
+    /// The validated obstacle. Errors name the field (`center`, `a`, `omega`, `speed`, …)
+    /// without the `obstacles[i]` prefix.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] / [`Error::NonFinite`].
+    pub fn obstacle(&self) -> Result<Obstacle> {
+        crate::error::finite_all("center", &self.center)?;
+        let e = Ellipse::new(Vector2::from(self.center), self.a, self.b, self.phi)?;
+        let rate = match (self.omega, self.speed) {
+            (Some(_), Some(s)) => return Err(Error::invalid("speed", s, "either omega or speed, not both")),
+            (None, None) => return Err(Error::invalid("omega", "missing", "an angular rate omega (rad/s) or a speed")),
+            (Some(w), None) => w,
+            (None, Some(s)) => Obstacle::rate_for_speed(&e, s)?,
+        };
+        match (self.direction, self.speed.is_some()) {
+            (None, false) => Obstacle::new(e, rate),
+            (None, true) => Obstacle::with_rotation(e, rate, Rotation::Auto),
+            (Some(d), _) => {
+                crate::error::finite("omega", rate)?;
+                if rate <= 0.0 {
+                    return Err(Error::invalid("omega", rate, "a rate magnitude > 0 (direction gives the sign)"));
+                }
+                Obstacle::with_rotation(e, rate, d)
+            }
+        }
+    }
 }
 
 /// Default run options of a scenario.
@@ -218,8 +277,7 @@ impl Scenario {
     /// uses the [`AvoidanceConfig`] defaults (safety level `k = 1`, transitions of 1 s in and 2 s
     /// out, 6 s look-ahead, blocked after 2 turns); the run covers `t ∈ [0, 80]` at `dt = 0.01`.
     pub fn paper() -> Self {
-        let obstacle =
-            |x: f64, y: f64, phi: f64, omega: f64| ObstacleSpec { center: [x, y], a: 2.0, b: 4.0, phi, omega };
+        let obstacle = |x: f64, y: f64, phi: f64, omega: f64| ObstacleSpec::new([x, y], 2.0, 4.0, phi, omega);
         Scenario {
             name: Some("paper".to_string()),
             leader: LeaderSpec {
@@ -366,9 +424,7 @@ impl Scenario {
         let mut obstacles = Vec::with_capacity(self.obstacles.len());
         for (j, o) in self.obstacles.iter().enumerate() {
             let prefix = format!("obstacles[{j}]");
-            crate::error::finite_all("center", &o.center).map_err(|e| at(&prefix, e))?;
-            let e = Ellipse::new(Vector2::from(o.center), o.a, o.b, o.phi).map_err(|e| at(&prefix, e))?;
-            obstacles.push(Obstacle::new(e, o.omega).map_err(|e| at(&prefix, e))?);
+            obstacles.push(o.obstacle().map_err(|e| at(&prefix, e))?);
         }
         let field = ObstacleField::new(obstacles, self.avoidance.safety_level)?;
         Ok(Model { path, offsets, initial_states: states, controller, obstacles: field, avoidance: self.avoidance })

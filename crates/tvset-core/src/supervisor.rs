@@ -67,6 +67,15 @@
 //! * **Liveness**: the angle travelled on the cycle is accumulated in the ellipse's unit-circle
 //!   frame; past `max_revolutions` full turns a [`EventKind::Blocked`] event is emitted once and
 //!   the vehicle is flagged. It keeps circulating safely and keeps trying to exit.
+//! * **Direction** ([`Rotation::Auto`] obstacles): at detection the supervisor picks the side
+//!   whose detour deviates less from the nominal path ([`preferred_side`]): for each direction
+//!   it integrates the cycle solution from the vehicle's position against the virtual
+//!   reference's future until the exit's line-of-sight tests would pass, and compares
+//!   `∫ |x − v| dt` ([`detour_cost`]). It plans onto the cheaper cycle; if no clear plan exists on
+//!   that side, it tries the other. The side is stored with the encounter and used by the cycle,
+//!   the exit checks and the transition out until the vehicle rejoins (going back onto a cycle
+//!   being left keeps it too, and so does meeting the same obstacle again within the look-ahead
+//!   horizon after rejoining): no flip-flopping. Both policies choose the side this way.
 //! * Detection of *another* obstacle is active in nominal mode and during a transition out
 //!   (which it then replaces); the transitions in and the cycle are clear of all other
 //!   obstacles by the checks above and because avoidance ellipses do not overlap.
@@ -86,7 +95,7 @@ use crate::ellipse::Ellipse;
 use crate::error::{finite, positive, Error, Result, VehicleId};
 use crate::kinematics::Kinematics;
 use crate::limit_cycle::LimitCycle;
-use crate::obstacle::ObstacleField;
+use crate::obstacle::{ObstacleField, Rotation};
 use crate::quintic::Quintic;
 
 /// Which switching rules the supervisor applies (see the [module docs](self)).
@@ -338,6 +347,8 @@ pub struct Supervisor {
     blend_t0: f64,
     blend_duration: f64,
     verified_until: u64,
+    /// The direction of the current encounter (meaningful for [`Rotation::Auto`] obstacles).
+    ccw: bool,
 }
 
 impl Default for Supervisor {
@@ -356,6 +367,7 @@ impl Default for Supervisor {
             blend_t0: 0.0,
             blend_duration: 1.0,
             verified_until: 0,
+            ccw: true,
         }
     }
 }
@@ -413,6 +425,18 @@ impl Supervisor {
     pub fn switches(&self) -> u32 {
         self.switches
     }
+    /// The direction of the current encounter (`None` in nominal mode): for an obstacle with
+    /// [`Rotation::Auto`], the side chosen at detection, kept until the vehicle rejoins.
+    #[inline]
+    pub fn rotation(&self, field: &ObstacleField) -> Option<Rotation> {
+        (self.kind != ModeKind::Nominal).then(|| {
+            if field.get(self.obstacle).cycle_turning(self.ccw).omega() > 0.0 {
+                Rotation::CounterClockwise
+            } else {
+                Rotation::Clockwise
+            }
+        })
+    }
     /// The quintic of the current transition, if any.
     #[inline]
     pub fn quintic(&self) -> Option<&Quintic> {
@@ -432,12 +456,14 @@ impl Supervisor {
                 Some(q) => Reference::Quintic(q),
                 None => Reference::Blend {
                     z: self.z,
-                    cycle: *field.get(self.obstacle).cycle(),
+                    cycle: *field.get(self.obstacle).cycle_turning(self.ccw),
                     t0: self.blend_t0,
                     duration: self.blend_duration,
                 },
             },
-            ModeKind::OnCycle => Reference::Cycle { z: self.z, cycle: *field.get(self.obstacle).cycle() },
+            ModeKind::OnCycle => {
+                Reference::Cycle { z: self.z, cycle: *field.get(self.obstacle).cycle_turning(self.ccw) }
+            }
         }
     }
 
@@ -522,6 +548,7 @@ impl Supervisor {
                     ExitPlan::Direct => {
                         self.kind = ModeKind::Nominal;
                         self.quintic = None;
+                        self.end_step = step;
                     }
                     ExitPlan::Quintic(q, n) => {
                         self.kind = ModeKind::TransitionOut;
@@ -591,10 +618,22 @@ impl Supervisor {
             let mut best: Option<(usize, InPlan)> = None;
             // While leaving a cycle, going back onto it is the last resort when no plan onto the
             // newly detected obstacles is clear.
-            let back = current.map(|j| (j, f64::INFINITY));
-            let candidates = found.iter().copied().take_while(|c| c.0 != usize::MAX).chain(back);
-            for (j, _) in candidates {
-                let Some(plan) = self.plan_in(params, field, t, now, j) else { continue };
+            // An `auto` obstacle is tried on its preferred side first ([`preferred_side`]), then
+            // on the other; the current one (going back) only on the side it was left by.
+            let back = current.map(|j| (j, Some(self.ccw)));
+            let candidates = found
+                .iter()
+                .take_while(|c| c.0 != usize::MAX)
+                .flat_map(|&(j, _)| {
+                    let obs = field.get(j);
+                    let first = obs.is_auto().then(|| self.side_for(params, step, field, j, &now.pos, virt));
+                    let sides = if obs.is_auto() { 2 } else { 1 };
+                    [(j, first), (j, first.map(|ccw| !ccw))].into_iter().take(sides)
+                })
+                .chain(back);
+            for (j, side) in candidates {
+                let ccw = side.unwrap_or(true);
+                let Some(plan) = self.plan_in(params, field, t, now, j, ccw) else { continue };
                 let clear = plan.clear >= -PLAN_TOLERANCE || !guarded;
                 if best.as_ref().is_none_or(|b| plan.clear > b.1.clear) {
                     best = Some((j, plan));
@@ -622,6 +661,7 @@ impl Supervisor {
                 }
                 Some((j, plan)) => {
                     self.obstacle = j;
+                    self.ccw = plan.ccw;
                     self.switches += 1;
                     self.kind = ModeKind::TransitionIn;
                     self.quintic = Some(plan.quintic);
@@ -632,7 +672,8 @@ impl Supervisor {
                 None => {
                     // Non-finite data cannot be planned; fall back on the cycle itself.
                     let j = found[0].0;
-                    self.enter_cycle_directly(field, now, j);
+                    let ccw = self.side_for(params, step, field, j, &now.pos, virt);
+                    self.enter_cycle_directly(field, now, j, ccw);
                     Some(j)
                 }
             }
@@ -640,7 +681,8 @@ impl Supervisor {
             // Eqs 36–38 literally: the target set becomes the cycle solution through the
             // follower's position, whatever its velocity.
             let j = found[0].0;
-            self.enter_cycle_directly(field, now, j);
+            let ccw = self.side_for(params, step, field, j, &now.pos, virt);
+            self.enter_cycle_directly(field, now, j, ccw);
             Some(j)
         };
         if let Some(j) = entered {
@@ -651,8 +693,29 @@ impl Supervisor {
         }
     }
 
-    fn enter_cycle_directly(&mut self, field: &ObstacleField, now: &Kinematics, j: usize) {
+    /// The side to go round obstacle `j`: the side of the previous encounter when `j` is its
+    /// obstacle and the vehicle rejoined less than the look-ahead horizon ago (or has not yet),
+    /// else [`preferred_side`].
+    fn side_for<V: VirtualFuture + ?Sized>(
+        &self,
+        params: &SupervisorParams,
+        step: u64,
+        field: &ObstacleField,
+        j: usize,
+        p: &Vector2<f64>,
+        virt: &V,
+    ) -> bool {
+        let recent = self.kind != ModeKind::Nominal || step <= self.end_step + params.horizon_steps as u64;
+        if self.obstacle == j && recent {
+            self.ccw
+        } else {
+            preferred_side(params, field.get(j), p, virt)
+        }
+    }
+
+    fn enter_cycle_directly(&mut self, field: &ObstacleField, now: &Kinematics, j: usize, ccw: bool) {
         self.obstacle = j;
+        self.ccw = ccw;
         self.switches += 1;
         self.kind = ModeKind::OnCycle;
         self.quintic = None;
@@ -677,8 +740,9 @@ impl Supervisor {
         t: f64,
         now: &Kinematics,
         j: usize,
+        ccw: bool,
     ) -> Option<InPlan> {
-        let cycle = field.get(j).cycle();
+        let cycle = field.get(j).cycle_turning(ccw);
         let guarded = params.cfg.policy == Policy::Guarded;
         let dt = params.dt;
         // l decays as K e^{-2t}: about 0.5 ln(1 + k) + 3.5 s from l = k to below 1e-3.
@@ -691,7 +755,7 @@ impl Supervisor {
             let end = Kinematics::new(z_end, f, a);
             if let Ok(q) = Quintic::new(t, t + n as f64 * dt, now, &end) {
                 if !guarded {
-                    return Some(InPlan { clear: 0.0, quintic: q, z_end, steps: n });
+                    return Some(InPlan { clear: 0.0, quintic: q, z_end, steps: n, ccw });
                 }
                 let mut clear = plan_min_level(field, dt, n, |i| q.eval(t + i as f64 * dt));
                 if clear >= -PLAN_TOLERANCE {
@@ -707,7 +771,7 @@ impl Supervisor {
                     }));
                 }
                 if best.as_ref().is_none_or(|b| clear > b.clear) {
-                    best = Some(InPlan { clear, quintic: q, z_end, steps: n });
+                    best = Some(InPlan { clear, quintic: q, z_end, steps: n, ccw });
                 }
                 if clear >= -PLAN_TOLERANCE {
                     break;
@@ -769,7 +833,7 @@ impl Supervisor {
         }
         // T_out first; then longer (gentler, and catching up with a virtual reference that has
         // run ahead while the vehicle circled) and shorter ones, within the horizon.
-        let cycle = field.get(self.obstacle).cycle();
+        let cycle = field.get(self.obstacle).cycle_turning(self.ccw);
         let dt = params.dt;
         let out = params.out_steps;
         // A blend is accepted when it is clear of every obstacle and not much faster than the
@@ -842,6 +906,8 @@ struct InPlan {
     quintic: Quintic,
     z_end: Vector2<f64>,
     steps: usize,
+    /// The direction of the cycle planned onto.
+    ccw: bool,
 }
 
 /// How a vehicle leaves a cycle.
@@ -876,6 +942,70 @@ pub fn blend(c: &Kinematics, p: &Kinematics, tau: f64, duration: f64) -> Kinemat
     let dv = p.vel - c.vel;
     let da = p.acc - c.acc;
     Kinematics { pos: c.pos + s * d, vel: c.vel + ds * d + s * dv, acc: c.acc + dds * d + 2.0 * ds * dv + s * da }
+}
+
+/// The cost of going round obstacle `obstacle`'s `cycle` from `p`, for a vehicle whose virtual
+/// reference's future is `virt`: `∫ |x(τ) − v(τ)| dτ` between the cycle solution `x` started at
+/// `p` (integrated by RK4 with steps of the exit-check stride) and the virtual position `v`,
+/// until the guarded exit's first two tests would pass (the segment from `x` to `v` clear of
+/// the ellipse, and `v`'s velocity ray over the look-ahead horizon clear of it), plus
+/// `T_out |x − v| / 2` for the transition out. Beyond the look-ahead horizon `v` is
+/// extrapolated along its last velocity. Gives up after two revolutions plus the horizon.
+pub fn detour_cost<V: VirtualFuture + ?Sized>(
+    params: &SupervisorParams,
+    cycle: &LimitCycle,
+    p: &Vector2<f64>,
+    virt: &V,
+) -> f64 {
+    let e = cycle.ellipse();
+    let stride = params.future_stride;
+    let h = stride as f64 * params.dt;
+    let horizon = params.horizon_steps;
+    let last = virt.at_step(horizon);
+    let virtual_at = |k: usize| {
+        if k <= horizon {
+            let v = virt.at_step(k);
+            (v.pos, v.vel)
+        } else {
+            (last.pos + last.vel * ((k - horizon) as f64 * params.dt), last.vel)
+        }
+    };
+    let max_k = ((2.0 * cycle.period() + params.cfg.lookahead) / params.dt).ceil() as usize;
+    let mut z = *p;
+    let mut cost = 0.0;
+    let mut k = 0;
+    loop {
+        let (v, vel) = virtual_at(k);
+        let gap = (z - v).norm();
+        // The coarse steps leave the solution a little inside the cycle (O(h⁴)): judge the line
+        // of sight from its radial projection onto the ellipse, as the simulation's own
+        // solution lies there to rounding.
+        let l = e.level(&z);
+        let zc = if l < 0.0 { e.center() + (z - e.center()) / (1.0 + l).sqrt() } else { z };
+        let clear = !e.contains(&v)
+            && !blocks_line_of_sight(e, &zc, &v)
+            && !e.segment_hits_interior(&v, &(v + vel * params.cfg.lookahead));
+        if clear || k >= max_k || !gap.is_finite() {
+            return cost + 0.5 * params.cfg.transition_out * gap;
+        }
+        cost += gap * h;
+        z = rk4_cycle_step(cycle, &z, h);
+        k += stride;
+    }
+}
+
+/// The side of a [`Rotation::Auto`] obstacle that a vehicle at `p` goes round (`true`:
+/// counter-clockwise): the one with the smaller [`detour_cost`], the detour that deviates less
+/// from the nominal path. A tie (within `1e-9` relative) goes counter-clockwise.
+pub fn preferred_side<V: VirtualFuture + ?Sized>(
+    params: &SupervisorParams,
+    obstacle: &crate::obstacle::Obstacle,
+    p: &Vector2<f64>,
+    virt: &V,
+) -> bool {
+    let ccw = detour_cost(params, obstacle.cycle_turning(true), p, virt);
+    let cw = detour_cost(params, obstacle.cycle_turning(false), p, virt);
+    !(ccw.is_finite() && cw.is_finite()) || ccw <= cw * (1.0 + 1e-9)
 }
 
 /// RK4 integration of the cycle ODE from `z0` over `n` steps of `dt` (the same scheme and

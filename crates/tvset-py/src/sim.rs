@@ -313,7 +313,10 @@ impl Scenario {
         self.inner.obstacles.len()
     }
 
-    /// The obstacles as dicts with keys ``center``, ``a``, ``b``, ``phi``, ``omega``.
+    /// The obstacles as dicts with keys ``center``, ``a``, ``b``, ``phi``, ``omega``,
+    /// ``speed`` and ``direction`` (``None`` where the file leaves them out; see the scenario
+    /// schema: ``omega`` signed, or a magnitude with ``direction`` ``"ccw"``, ``"cw"`` or
+    /// ``"auto"``, or a mean ``speed`` along the cycle).
     #[getter]
     fn obstacles<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let list = PyList::empty(py);
@@ -324,6 +327,8 @@ impl Scenario {
             d.set_item(intern!(py, "b"), o.b)?;
             d.set_item(intern!(py, "phi"), o.phi)?;
             d.set_item(intern!(py, "omega"), o.omega)?;
+            d.set_item(intern!(py, "speed"), o.speed)?;
+            d.set_item(intern!(py, "direction"), o.direction.map(|r| r.as_str()))?;
             list.append(d)?;
         }
         Ok(list)
