@@ -45,7 +45,7 @@ impl Ellipse {
         if !(ia2.is_finite() && ib2.is_finite() && ia2 > 0.0 && ib2 > 0.0) {
             return Err(crate::Error::invalid(
                 "a, b",
-                format!("({a}, {b})"),
+                format!("({}, {})", crate::error::num(a), crate::error::num(b)),
                 "semi-axes whose inverse squares are finite and non-zero",
             ));
         }
@@ -145,7 +145,8 @@ impl Ellipse {
     /// interior (or only touches it). `p0 = p1` gives `None`.
     ///
     /// In the unit-circle frame the condition is `A s² + 2 B s + C < 0` with `A = |d|²`,
-    /// `B = u0·d`, `C = |u0|² − 1`; the roots are taken in the cancellation-free form
+    /// `B = u0·d`, `C = |u0|² − 1`; the discriminant as `B² − A C = A − (d × u0)²` and the
+    /// roots in the cancellation-free form
     /// `q = −(B + sign(B) √(B² − A C))`, `s = q/A` and `s = C/q`.
     #[inline]
     pub fn line_interior_interval(&self, p0: &Vector2<f64>, p1: &Vector2<f64>) -> Option<(f64, f64)> {
@@ -158,7 +159,10 @@ impl Ellipse {
         }
         let b = u0.dot(&d);
         let c = u0.norm_squared() - 1.0;
-        let disc = b * b - a * c;
+        // `B² − A C = |d|² − (d × u0)²` (Lagrange's identity): no cancellation between two
+        // huge squares when the line starts many radii away.
+        let cross = d.x * u0.y - d.y * u0.x;
+        let disc = a - cross * cross;
         if disc <= 0.0 || !disc.is_finite() {
             return None;
         }

@@ -116,7 +116,19 @@ pub fn positive(name: &str, value: f64) -> Result<f64> {
     if value > 0.0 {
         Ok(value)
     } else {
-        Err(Error::invalid(name, value, "a finite number > 0"))
+        Err(Error::invalid(name, num(value), "a finite number > 0"))
+    }
+}
+
+/// A number as error messages show it: plain (`-0.5`, `80`) for moderate magnitudes, in
+/// scientific notation (`1e300`, `-2.5e-12`) for very large or very small ones, so a message
+/// never spells out hundreds of digits.
+pub fn num(value: f64) -> String {
+    let a = value.abs();
+    if a == 0.0 || !a.is_finite() || (1e-5..1e16).contains(&a) {
+        format!("{value}")
+    } else {
+        format!("{value:e}")
     }
 }
 

@@ -204,6 +204,19 @@ fn at(prefix: &str, e: Error) -> Error {
     }
 }
 
+/// [`at`] for errors whose name already is the full field path (`avoidance.lookahead`).
+fn at_own_path(e: Error) -> Error {
+    match e {
+        Error::InvalidParameter { name, value, expected } => {
+            Error::Scenario { path: name, message: format!("invalid value {value}: expected {expected}") }
+        }
+        Error::NonFinite { name, value } => {
+            Error::Scenario { path: name, message: format!("non-finite value {value}") }
+        }
+        other => other,
+    }
+}
+
 impl Scenario {
     /// The paper's scenario (SPEC §7, the paper's Section IV).
     ///
@@ -314,8 +327,16 @@ impl Scenario {
         crate::error::positive("dt", opts.dt).map_err(|e| at("simulation", e))?;
         crate::error::finite("t_end", opts.t_end).map_err(|e| at("simulation", e))?;
         if opts.t_end < 0.0 {
-            return Err(at("simulation", Error::invalid("t_end", opts.t_end, "an end time >= 0")));
+            return Err(at("simulation", Error::invalid("t_end", crate::error::num(opts.t_end), "an end time >= 0")));
         }
+        // The supervisor's durations in steps of this `dt` (bounded: the look-ahead is a buffer).
+        crate::supervisor::SupervisorParams::new(self.avoidance, opts.dt).map_err(|e| {
+            if matches!(&e, Error::InvalidParameter { name, .. } if name == "dt") {
+                at("simulation", e)
+            } else {
+                at_own_path(e)
+            }
+        })?;
         Ok(())
     }
 
@@ -340,7 +361,9 @@ impl Scenario {
         if self.followers.is_empty() {
             return Err(Error::Scenario {
                 path: "followers".into(),
-                message: "at least one follower is needed".into(),
+                message: "invalid value [] (0 followers): expected at least one follower (the leader is virtual; \
+                          with no follower there is nothing to simulate)"
+                    .into(),
             });
         }
         let mut offsets = Vec::with_capacity(self.followers.len());
@@ -354,15 +377,7 @@ impl Scenario {
         }
         let controller =
             FormationController::new(self.controller.gamma, self.controller.c0).map_err(|e| at("controller", e))?;
-        self.avoidance.validate().map_err(|e| match e {
-            Error::InvalidParameter { name, value, expected } => {
-                Error::Scenario { path: name, message: format!("invalid value {value}: expected {expected}") }
-            }
-            Error::NonFinite { name, value } => {
-                Error::Scenario { path: name, message: format!("non-finite value {value}") }
-            }
-            other => other,
-        })?;
+        self.avoidance.validate().map_err(at_own_path)?;
         let mut obstacles = Vec::with_capacity(self.obstacles.len());
         for (j, o) in self.obstacles.iter().enumerate() {
             let prefix = format!("obstacles[{j}]");

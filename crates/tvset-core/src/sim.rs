@@ -231,7 +231,7 @@ impl Leader {
         let (at_t, at_mid) = (OnceCell::new(), OnceCell::new());
         let sample_t = || *at_t.get_or_init(|| path.sample(t));
         let now = self.kinematics_now(t, field, sample_t);
-        if !now.is_finite() {
+        if !reference_ok(&now) {
             return Err(diverged(t, VehicleId::Leader, "reference", &now));
         }
         let mut step = LeaderStep::default();
@@ -584,9 +584,59 @@ fn reference_stages(
     }
 }
 
+/// The size of one recording buffer: `n_records × per_record` values (for the error message:
+/// the run's `t_end / dt` in steps and its `record_every`).
+struct RecordingSize {
+    n_records: usize,
+    per_record: usize,
+    steps: f64,
+    record_every: usize,
+}
+
+impl RecordingSize {
+    /// An empty buffer with this capacity, or (with `fill`) this many copies of the value;
+    /// allocated fallibly.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `t_end / dt` when the size overflows or the
+    /// allocation fails.
+    fn buffer<T: Clone>(&self, fill: Option<T>) -> Result<Vec<T>> {
+        let too_big = || {
+            Error::invalid(
+                "t_end / dt",
+                crate::error::num(self.steps),
+                format!(
+                    "a recording that fits in memory ({} records of {} values with record_every = {}; \
+                     raise record_every, or set it to 0 to record nothing)",
+                    self.n_records, self.per_record, self.record_every
+                ),
+            )
+        };
+        let len = self.n_records.checked_mul(self.per_record).ok_or_else(too_big)?;
+        let mut v = Vec::new();
+        v.try_reserve_exact(len).map_err(|_| too_big())?;
+        if let Some(x) = fill {
+            v.resize(len, x);
+        }
+        Ok(v)
+    }
+}
+
+/// Whether the leader's reference `k` is finite and within [`DIVERGENCE_LIMIT`].
+#[inline]
+fn reference_ok(k: &Kinematics) -> bool {
+    k.pos.iter().chain(k.vel.iter()).chain(k.acc.iter()).all(|v| v.abs() <= DIVERGENCE_LIMIT)
+}
+
 fn diverged(t: f64, vehicle: VehicleId, quantity: &str, k: &Kinematics) -> Error {
-    let value =
-        k.pos.iter().chain(k.vel.iter()).chain(k.acc.iter()).copied().find(|v| !v.is_finite()).unwrap_or(f64::NAN);
+    let value = k
+        .pos
+        .iter()
+        .chain(k.vel.iter())
+        .chain(k.acc.iter())
+        .copied()
+        .find(|v| v.is_nan() || v.abs() > DIVERGENCE_LIMIT)
+        .unwrap_or(f64::NAN);
     Error::Diverged { t, vehicle, quantity: quantity.to_string(), value }
 }
 
@@ -635,7 +685,7 @@ impl Simulation {
         }
         let steps_f = (options.t_end / options.dt).round();
         if steps_f > 1e12 {
-            return Err(Error::invalid("t_end / dt", steps_f, "at most 1e12 steps"));
+            return Err(Error::invalid("t_end / dt", crate::error::num(steps_f), "at most 1e12 steps"));
         }
         let n_steps = steps_f as u64;
         let mut avoidance = model.avoidance;
@@ -690,18 +740,26 @@ impl Simulation {
             None => 0,
             Some(full) => full as usize + 1 + usize::from(n_steps % record_every != 0),
         };
+        // The recording buffers, allocated fallibly: a huge `t_end / dt` with recording on is
+        // an error naming the run's size, not an abort.
+        let rec = |per_record: usize| RecordingSize {
+            n_records,
+            per_record,
+            steps: steps_f,
+            record_every: options.record_every,
+        };
         let result = SimResult {
             q,
             m,
             dt: options.dt,
             policy: params.cfg.policy,
-            t: Vec::with_capacity(n_records),
-            states: vec![0.0; n_records * q * 4],
-            leader: Vec::with_capacity(n_records * 6),
-            controls: vec![0.0; n_records * q * 2],
-            modes: vec![0; n_records * (q + 1)],
-            mode_obstacles: vec![-1; n_records * (q + 1)],
-            formation_error: Vec::with_capacity(n_records),
+            t: rec(1).buffer(None)?,
+            states: rec(q * 4).buffer(Some(0.0))?,
+            leader: rec(6).buffer(None)?,
+            controls: rec(q * 2).buffer(Some(0.0))?,
+            modes: rec(q + 1).buffer(Some(0))?,
+            mode_obstacles: rec(q + 1).buffer(Some(-1))?,
+            formation_error: rec(1).buffer(None)?,
             events: Vec::with_capacity(8 * (q + 1) + 256),
             metrics: Metrics {
                 min_level,
@@ -734,17 +792,27 @@ impl Simulation {
         }
         // Initial accelerations: the control the nominal reference asks for at t = 0.
         let s0 = sim.leader.ring[0].stages[0];
-        for f in &mut sim.followers {
+        for (i, f) in sim.followers.iter_mut().enumerate() {
             let kin = Kinematics { pos: s0.pos + f.offset, ..s0 };
             let (p, pd, ue) = reference_terms(&kin);
             f.acc = sim.controller.control(&f.x, &p, &pd, &ue);
+            // As in a step: a non-finite control is a divergence (a run of zero steps would
+            // otherwise record it).
+            if let Some(&v) = f.acc.iter().find(|v| !v.is_finite()) {
+                return Err(Error::Diverged {
+                    t: 0.0,
+                    vehicle: VehicleId::Follower(i),
+                    quantity: "control".into(),
+                    value: v,
+                });
+            }
         }
         Ok(sim)
     }
 
     fn start_positions(model: &Model) -> Result<impl Iterator<Item = Vector2<f64>> + '_> {
         let start = model.path.sample(0.0);
-        if !start.is_finite() {
+        if !reference_ok(&start) {
             return Err(diverged(0.0, VehicleId::Leader, "reference", &start));
         }
         Ok(std::iter::once(start.pos).chain(model.initial_states.iter().map(|x| Vector2::new(x[0], x[1]))))

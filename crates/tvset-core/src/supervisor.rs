@@ -268,6 +268,9 @@ pub trait VirtualFuture {
     fn at_step(&self, k: usize) -> Kinematics;
 }
 
+/// Bound on each of the supervisor's durations (transitions, look-ahead) in steps of `dt`.
+pub const MAX_PLAN_STEPS: usize = 1_000_000;
+
 /// The fixed numbers a supervisor needs, derived once from the configuration and `dt`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SupervisorParams {
@@ -289,15 +292,34 @@ impl SupervisorParams {
     /// Derives the step counts.
     ///
     /// # Errors
-    /// As [`AvoidanceConfig::validate`]; `dt` must be finite and > 0.
+    /// As [`AvoidanceConfig::validate`]; [`Error::InvalidParameter`] naming `dt` unless it is
+    /// finite and > 0, or naming the `avoidance.*` duration that is more than
+    /// [`MAX_PLAN_STEPS`] steps of `dt` (the leader's look-ahead is a buffer of that many
+    /// planned steps, computed up front).
     pub fn new(cfg: AvoidanceConfig, dt: f64) -> Result<Self> {
         cfg.validate()?;
         positive("dt", dt)?;
-        let steps = |t: f64| ((t / dt).round() as usize).max(1);
-        let in_steps = steps(cfg.transition_in);
-        let out_steps = steps(cfg.transition_out);
-        let horizon_steps = steps(cfg.lookahead).max(out_steps);
-        let future_stride = steps(0.05);
+        let steps = |name: &str, t: f64| {
+            let n = (t / dt).round();
+            if n <= MAX_PLAN_STEPS as f64 {
+                Ok((n as usize).max(1))
+            } else {
+                Err(Error::invalid(
+                    name,
+                    crate::error::num(t),
+                    format!(
+                        "at most {MAX_PLAN_STEPS} steps of dt = {} (this is {} steps)",
+                        crate::error::num(dt),
+                        crate::error::num(n)
+                    ),
+                ))
+            }
+        };
+        let horizon_steps = steps("avoidance.lookahead", cfg.lookahead)?;
+        let out_steps = steps("avoidance.transition_out", cfg.transition_out)?;
+        let in_steps = steps("avoidance.transition_in", cfg.transition_in)?;
+        let horizon_steps = horizon_steps.max(out_steps);
+        let future_stride = steps("dt", 0.05)?;
         Ok(SupervisorParams { cfg, dt, in_steps, out_steps, horizon_steps, future_stride })
     }
 }

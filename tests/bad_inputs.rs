@@ -1,0 +1,386 @@
+//! The bad-input table of `docs/bad_inputs.md`, Rust side: one test per row. Each test feeds one
+//! class of bad input to the public API and asserts the error variant, the field path and the
+//! offending value in the message (and that nothing panics).
+
+use serde_json::json;
+use tvset::error::{Error, VehicleId};
+use tvset::scenario::{PathSpec, Scenario};
+use tvset::sim::{simulate, SimOptions};
+
+/// A small valid scenario: a line leader, one follower, one obstacle far from everyone.
+const BASE: &str = r#"{
+  "leader": {"path": {"kind": "line", "start": [0, 0], "velocity": [1, 0]}},
+  "followers": [{"offset": [-2, 0], "initial_state": [0, 1, 0, 0]}],
+  "obstacles": [{"center": [40, 10], "a": 2, "b": 1, "phi": 0.3, "omega": 0.5}],
+  "simulation": {"t_end": 2.0, "dt": 0.01}
+}"#;
+
+/// `BASE` with the first occurrence of `from` replaced by `to` (which must occur).
+fn base_with(from: &str, to: &str) -> String {
+    assert!(BASE.contains(from), "BASE has no {from:?}");
+    BASE.replacen(from, to, 1)
+}
+
+/// The message of a scenario error; panics unless `err` is [`Error::Scenario`] at exactly `path`.
+fn scenario_error_at(err: &Error, path: &str) -> String {
+    match err {
+        Error::Scenario { path: p, .. } => assert_eq!(p, path, "wrong path in {err}"),
+        other => panic!("expected Error::Scenario at `{path}`, got {other:?}"),
+    }
+    err.to_string()
+}
+
+/// `BASE` with the value at the JSON pointer `pointer` set to `value` (objects on the way are
+/// created).
+fn base_set(pointer: &str, value: serde_json::Value) -> String {
+    let mut doc: serde_json::Value = serde_json::from_str(BASE).unwrap();
+    let mut at = &mut doc;
+    for key in pointer.trim_start_matches('/').split('/') {
+        at = match at {
+            serde_json::Value::Array(a) => &mut a[key.parse::<usize>().unwrap()],
+            other => other.as_object_mut().unwrap().entry(key).or_insert_with(|| json!({})),
+        };
+    }
+    *at = value;
+    doc.to_string()
+}
+
+/// Asserts that `msg` contains every needle.
+fn assert_mentions(msg: &str, needles: &[&str]) {
+    for n in needles {
+        assert!(msg.contains(n), "message {msg:?} does not mention {n:?}");
+    }
+}
+
+#[test]
+fn base_scenario_is_valid() {
+    // The rows below change one thing each; the base itself must pass in JSON and TOML.
+    let s = Scenario::from_json(BASE).unwrap();
+    Scenario::from_toml(&s.to_toml().unwrap()).unwrap();
+    simulate(&s, &SimOptions { t_end: 0.5, ..s.simulation.options() }).unwrap();
+}
+
+#[test]
+fn malformed_json_names_line_and_column() {
+    let err = Scenario::from_json(&base_with("\"followers\":", "\"followers\" ")).unwrap_err();
+    let msg = scenario_error_at(&err, "<root>");
+    assert_mentions(&msg, &["expected `:`", "line 3 column"]);
+}
+
+#[test]
+fn truncated_json_says_eof() {
+    // The path is where the text stops (here inside the follower's initial state).
+    let cut = BASE.find("[0, 1, 0, 0]").unwrap() + 3;
+    let err = Scenario::from_json(&BASE[..cut]).unwrap_err();
+    let msg = scenario_error_at(&err, "followers[0].initial_state");
+    assert_mentions(&msg, &["EOF while parsing", "line 3 column"]);
+    let err = Scenario::from_json("").unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "<root>"), &["EOF"]);
+}
+
+#[test]
+fn trailing_garbage_after_json_is_rejected() {
+    let err = Scenario::from_json(&format!("{BASE} {{}}")).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "<root>"), &["trailing characters", "line 6"]);
+}
+
+#[test]
+fn malformed_toml_names_line_and_column() {
+    let err = Scenario::from_toml("[leader\npath = 3\n").unwrap_err();
+    let msg = scenario_error_at(&err, "<root>");
+    assert_mentions(&msg, &["line 1"]);
+    let err = Scenario::from_toml("[simulation]\ndt = = 3\n").unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "<root>"), &["line 2"]);
+}
+
+#[test]
+fn truncated_toml_names_the_missing_field() {
+    let toml = Scenario::from_json(BASE).unwrap().to_toml().unwrap();
+    // Cut right after the leader's table: followers are missing.
+    let cut = toml.find("[[followers]]").expect("followers table in TOML");
+    let err = Scenario::from_toml(&toml[..cut]).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "<root>"), &["missing field `followers`"]);
+    // Cut in the middle of a value.
+    let mid = toml.find("velocity = [").unwrap() + "velocity = [1".len();
+    let err = Scenario::from_toml(&toml[..mid]).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "<root>"), &["line"]);
+}
+
+#[test]
+fn unknown_field_is_named_with_its_path() {
+    let err = Scenario::from_json(&base_with("\"dt\": 0.01", "\"dt\": 0.01, \"d_t\": 1")).unwrap_err();
+    let msg = scenario_error_at(&err, "simulation.d_t");
+    assert_mentions(&msg, &["unknown field `d_t`", "expected one of", "`dt`"]);
+    let toml = Scenario::from_json(BASE).unwrap().to_toml().unwrap().replace("omega =", "omegaa =");
+    let err = Scenario::from_toml(&toml).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "obstacles[0].omegaa"), &["unknown field `omegaa`"]);
+}
+
+#[test]
+fn wrong_type_is_named_with_its_path_and_value() {
+    let err = Scenario::from_json(&base_with("\"t_end\": 2.0", "\"t_end\": \"two\"")).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "simulation.t_end"), &["invalid type: string \"two\"", "f64"]);
+    let err = Scenario::from_json(&base_with("\"offset\": [-2, 0]", "\"offset\": [-2, 0, 5]")).unwrap_err();
+    // serde's fixed-size arrays report an extra element as trailing characters, at the field.
+    assert_mentions(&scenario_error_at(&err, "followers[0].offset"), &["trailing characters", "line 3 column"]);
+    let err = Scenario::from_json(&base_with("\"kind\": \"line\"", "\"kind\": \"spiral\"")).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "leader.path.kind"), &["unknown variant `spiral`"]);
+}
+
+#[test]
+fn missing_field_is_named_with_its_path() {
+    let err = Scenario::from_json(&base_with("\"a\": 2, ", "")).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "obstacles[0]"), &["missing field `a`"]);
+    let err = Scenario::from_json(&base_with(", \"velocity\": [1, 0]", "")).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "leader.path"), &["missing field `velocity`"]);
+}
+
+#[test]
+fn out_of_range_numbers_name_field_and_value() {
+    let cases = [
+        ("/controller/gamma", json!(-0.5), "controller.gamma", "-0.5"),
+        ("/controller/gamma", json!(1.5), "controller.gamma", "1.5"),
+        ("/controller/c0", json!(0), "controller.c0", "0"),
+        ("/obstacles/0/a", json!(0), "obstacles[0].a", "0"),
+        ("/obstacles/0/b", json!(-2), "obstacles[0].b", "-2"),
+        ("/obstacles/0/omega", json!(0), "obstacles[0].omega", "0"),
+        ("/avoidance/safety_level", json!(-1), "avoidance.safety_level", "-1"),
+        ("/avoidance/lookahead", json!(1), "avoidance.lookahead", "1"),
+    ];
+    for (pointer, value, path, shown) in cases {
+        let err = match Scenario::from_json(&base_set(pointer, value)) {
+            Err(e) => e,
+            Ok(_) => panic!("{path} = {shown} accepted"),
+        };
+        let msg = scenario_error_at(&err, path);
+        assert_mentions(&msg, &[&format!("invalid value {shown}"), "expected"]);
+    }
+}
+
+#[test]
+fn json_cannot_hold_nan_and_overflowing_literals_are_rejected() {
+    // JSON has no NaN: the string "NaN" is a type error. Inside the tagged `leader.path` the
+    // path stops at the tagged object (serde buffers its content), the line and column point
+    // at the value.
+    let err = Scenario::from_json(&base_with("\"velocity\": [1, 0]", "\"velocity\": [\"NaN\", 0]")).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "leader.path"), &["invalid type: string \"NaN\", expected f64", "line 2"]);
+    let err = Scenario::from_json(&base_with("\"t_end\": 2.0", "\"t_end\": \"NaN\"")).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "simulation.t_end"), &["invalid type: string \"NaN\""]);
+    // A literal beyond f64's range is a parse error, not infinity.
+    let err = Scenario::from_json(&base_with("\"velocity\": [1, 0]", "\"velocity\": [1e999, 0]")).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "leader.path.velocity[0]"), &["number out of range", "line 2"]);
+    let err = Scenario::from_json(&base_with("\"t_end\": 2.0", "\"t_end\": -1e999")).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "simulation.t_end"), &["number out of range"]);
+    // Bare NaN / Infinity tokens are syntax errors.
+    let err = Scenario::from_json(&base_with("\"velocity\": [1, 0]", "\"velocity\": [NaN, 0]")).unwrap_err();
+    assert!(matches!(err, Error::Scenario { .. }), "{err:?}");
+}
+
+#[test]
+fn toml_nan_and_inf_are_rejected_naming_the_field() {
+    let toml = Scenario::from_json(BASE).unwrap().to_toml().unwrap();
+    let nan = toml.replacen("velocity = [1.0, 0.0]", "velocity = [nan, 0.0]", 1);
+    assert_ne!(nan, toml, "TOML layout changed: {toml}");
+    let err = Scenario::from_toml(&nan).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "leader.path.velocity[0]"), &["non-finite value NaN"]);
+    let inf = toml.replacen("initial_state = [0.0, 1.0, 0.0, 0.0]", "initial_state = [0.0, -inf, 0.0, 0.0]", 1);
+    assert_ne!(inf, toml, "TOML layout changed: {toml}");
+    let err = Scenario::from_toml(&inf).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "followers[0].initial_state[1]"), &["non-finite value -inf"]);
+    let inf = toml.replacen("dt = 0.01", "dt = +inf", 1);
+    assert_ne!(inf, toml, "TOML layout changed: {toml}");
+    let err = Scenario::from_toml(&inf).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "simulation.dt"), &["non-finite value inf"]);
+}
+
+#[test]
+fn degenerate_ellipses_name_field_and_value() {
+    use nalgebra::Vector2;
+    use tvset::ellipse::Ellipse;
+    let e = Ellipse::new(Vector2::zeros(), 0.0, 1.0, 0.0).unwrap_err();
+    assert!(matches!(&e, Error::InvalidParameter { name, value, .. } if name == "a" && value == "0"), "{e:?}");
+    let e = Ellipse::new(Vector2::zeros(), 1.0, -3.0, 0.0).unwrap_err();
+    assert!(matches!(&e, Error::InvalidParameter { name, value, .. } if name == "b" && value == "-3"), "{e:?}");
+    let e = Ellipse::new(Vector2::zeros(), 1.0, 1.0, f64::NAN).unwrap_err();
+    assert!(matches!(&e, Error::NonFinite { name, value } if name == "phi" && value.is_nan()), "{e:?}");
+    let e = Ellipse::new(Vector2::zeros(), 1e-200, 1.0, 0.0).unwrap_err();
+    assert_mentions(&e.to_string(), &["a, b", "1e-200"]);
+    // The same through a scenario (TOML can hold inf).
+    let toml = Scenario::from_json(BASE).unwrap().to_toml().unwrap().replacen("phi = 0.3", "phi = inf", 1);
+    let err = Scenario::from_toml(&toml).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "obstacles[0].phi"), &["non-finite value inf"]);
+}
+
+#[test]
+fn degenerate_waypoint_paths_name_field_and_value() {
+    let with_path = |path: &str| base_with("{\"kind\": \"line\", \"start\": [0, 0], \"velocity\": [1, 0]}", path);
+    let err =
+        Scenario::from_json(&with_path(r#"{"kind": "waypoints", "times": [0], "points": [[0, 0]]}"#)).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "leader.path.points"), &["invalid value 1 points", "at least 2"]);
+    let err = Scenario::from_json(&with_path(
+        r#"{"kind": "waypoints", "times": [0, 2, 1], "points": [[0, 0], [1, 1], [2, 0]]}"#,
+    ))
+    .unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "leader.path.times[2]"), &["invalid value 1", "times[1] = 2"]);
+    let err = Scenario::from_json(&with_path(
+        r#"{"kind": "waypoints", "times": [0, 1, 1], "points": [[0, 0], [1, 1], [2, 0]]}"#,
+    ))
+    .unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "leader.path.times[2]"), &["invalid value 1", "strictly increasing"]);
+    let err = Scenario::from_json(&with_path(
+        r#"{"kind": "waypoints", "times": [0, 1], "points": [[0, 0], [1, 1], [2, 0]]}"#,
+    ))
+    .unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "leader.path.times"), &["2 entries", "as many times as points (3)"]);
+    // Non-finite waypoints (through TOML, which can hold them).
+    let mut s = Scenario::from_json(BASE).unwrap();
+    s.leader.path = PathSpec::Waypoints { times: vec![0.0, 1.0], points: vec![[0.0, 0.0], [1.0, 1.0]] };
+    let toml = s.to_toml().unwrap().replacen("[1.0, 1.0]", "[1.0, nan]", 1);
+    let err = Scenario::from_toml(&toml).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "leader.path.points[1][1]"), &["non-finite value NaN"]);
+}
+
+#[test]
+fn overlapping_obstacles_name_both() {
+    let text = base_with(
+        r#"[{"center": [40, 10], "a": 2, "b": 1, "phi": 0.3, "omega": 0.5}]"#,
+        r#"[{"center": [40, 10], "a": 2, "b": 1, "omega": 0.5}, {"center": [60, 0], "a": 1, "b": 1, "omega": 1},
+            {"center": [41.5, 10.5], "a": 1, "b": 1, "omega": 0.5}]"#,
+    );
+    let err = Scenario::from_json(&text).unwrap_err();
+    assert_eq!(err, Error::OverlappingObstacles { first: 0, second: 2 });
+    assert_mentions(&err.to_string(), &["obstacles 0 and 2 overlap"]);
+}
+
+#[test]
+fn start_inside_an_obstacle_names_the_vehicle() {
+    // The follower starts at (0, 1), 0.2 from the centre of a disk of radius 0.5; the leader at
+    // (0, 0) is outside.
+    let err =
+        Scenario::from_json(&base_set("/obstacles/0", json!({"center": [0, 1.2], "a": 0.5, "b": 0.5, "omega": 1})))
+            .unwrap_err();
+    match &err {
+        Error::StartsInsideObstacle { vehicle, obstacle, level } => {
+            assert_eq!((*vehicle, *obstacle), (VehicleId::Follower(0), 0));
+            assert!(*level < 0.0, "{level}");
+        }
+        other => panic!("expected StartsInsideObstacle, got {other:?}"),
+    }
+    assert_mentions(&err.to_string(), &["follower 0 starts inside", "obstacle 0", "level l = -"]);
+    // The leader is checked too (it starts at the path's t = 0 position).
+    let err = Scenario::from_json(&base_with("\"center\": [40, 10]", "\"center\": [0, 0.5]")).unwrap_err();
+    assert!(matches!(err, Error::StartsInsideObstacle { vehicle: VehicleId::Leader, obstacle: 0, .. }), "{err:?}");
+}
+
+#[test]
+fn empty_formation_is_an_error_naming_followers() {
+    // A formation needs at least one follower: the leader is virtual, so with none there is
+    // nothing to simulate.
+    let err =
+        Scenario::from_json(&base_with(r#"[{"offset": [-2, 0], "initial_state": [0, 1, 0, 0]}]"#, "[]")).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "followers"), &["at least one follower", "0 followers"]);
+}
+
+#[test]
+fn huge_initial_state_diverges_at_the_start_naming_vehicle_and_quantity() {
+    // 1e300 squared overflows in the first control: an error at t = 0, also for a run of zero
+    // steps (which used to return a recording holding that NaN control).
+    for t_end in [2.0, 0.0] {
+        let mut s =
+            Scenario::from_json(&base_with("\"initial_state\": [0, 1, 0, 0]", "\"initial_state\": [1e300, 1, 0, 0]"))
+                .unwrap();
+        s.simulation.t_end = t_end;
+        let err = simulate(&s, &s.simulation.options()).unwrap_err();
+        assert!(
+            matches!(&err, Error::Diverged { t, vehicle: VehicleId::Follower(0), quantity, value }
+                if *t == 0.0 && quantity == "control" && value.is_nan()),
+            "{err:?}"
+        );
+        assert_mentions(&err.to_string(), &["diverged at t = 0: follower 0 has control = NaN"]);
+    }
+    // 1e110 is finite through the first control and leaves the divergence limit in the step.
+    let s = Scenario::from_json(&base_with("\"initial_state\": [0, 1, 0, 0]", "\"initial_state\": [0, 1, 1e110, 0]"))
+        .unwrap();
+    let err = simulate(&s, &s.simulation.options()).unwrap_err();
+    assert!(
+        matches!(&err, Error::Diverged { t, vehicle: VehicleId::Follower(0), quantity, value }
+            if *t == 0.01 && quantity.starts_with("state[") && value.abs() > tvset::sim::DIVERGENCE_LIMIT),
+        "{err:?}"
+    );
+}
+
+#[test]
+fn huge_gain_diverges_with_time_vehicle_quantity_and_value() {
+    let s = Scenario::from_json(&base_set("/controller", json!({"gamma": 1, "c0": 1e300}))).unwrap();
+    let err = simulate(&s, &s.simulation.options()).unwrap_err();
+    match &err {
+        Error::Diverged { t, vehicle, quantity, value } => {
+            assert_eq!(*vehicle, VehicleId::Follower(0));
+            assert!((0.0..=2.0).contains(t), "t = {t}");
+            assert!(!quantity.is_empty());
+            assert!(!value.is_finite() || value.abs() > tvset::sim::DIVERGENCE_LIMIT, "{value}");
+        }
+        other => panic!("expected Diverged, got {other:?}"),
+    }
+    assert_mentions(&err.to_string(), &["diverged at t = ", "follower 0 has"]);
+}
+
+#[test]
+fn huge_leader_speed_is_caught_at_the_start_naming_the_leader() {
+    let err = Scenario::from_json(&base_with("\"velocity\": [1, 0]", "\"velocity\": [1e300, 0]")).unwrap_err();
+    assert!(
+        matches!(&err, Error::Diverged { t, vehicle: VehicleId::Leader, quantity, value }
+            if *t == 0.0 && quantity == "reference" && *value == 1e300),
+        "{err:?}"
+    );
+    assert_mentions(&err.to_string(), &["diverged at t = 0: leader has reference = 1e300"]);
+}
+
+#[test]
+fn zero_or_negative_dt_names_the_field() {
+    for (dt, shown) in [("0", "0"), ("-0.01", "-0.01")] {
+        let err = Scenario::from_json(&base_with("\"dt\": 0.01", &format!("\"dt\": {dt}"))).unwrap_err();
+        assert_mentions(&scenario_error_at(&err, "simulation.dt"), &[&format!("invalid value {shown}"), "> 0"]);
+    }
+    // Options passed directly are checked the same way.
+    let s = Scenario::from_json(BASE).unwrap();
+    let err = simulate(&s, &SimOptions { dt: 0.0, ..Default::default() }).unwrap_err();
+    assert!(matches!(&err, Error::InvalidParameter { name, value, .. } if name == "dt" && value == "0"), "{err:?}");
+}
+
+#[test]
+fn negative_t_end_names_the_field() {
+    let err = Scenario::from_json(&base_with("\"t_end\": 2.0", "\"t_end\": -3")).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "simulation.t_end"), &["invalid value -3", ">= 0"]);
+    let s = Scenario::from_json(BASE).unwrap();
+    let err = simulate(&s, &SimOptions { t_end: -1.0, ..Default::default() }).unwrap_err();
+    assert!(matches!(&err, Error::InvalidParameter { name, value, .. } if name == "t_end" && value == "-1"), "{err:?}");
+}
+
+#[test]
+fn too_many_steps_are_rejected_before_allocating() {
+    let err = Scenario::from_json(&base_with("\"t_end\": 2.0", "\"t_end\": 1e9")).unwrap();
+    let err = simulate(&err, &err.simulation.options()).unwrap_err();
+    assert_mentions(&err.to_string(), &["t_end / dt", "100000000000", "record_every"]);
+    // A look-ahead of 1e12 steps would need a planning buffer of that many steps.
+    let err = Scenario::from_json(&base_set("/avoidance/lookahead", json!(1e10))).unwrap_err();
+    assert_mentions(&scenario_error_at(&err, "avoidance.lookahead"), &["10000000000", "at most 1000000 steps"]);
+}
+
+#[test]
+fn a_diverging_simulation_names_time_vehicle_quantity_and_value() {
+    // A leader at the divergence limit's speed passes it after 1 s: the planned reference
+    // (computed the look-ahead ahead, before the run starts) is an error naming that time.
+    let s = Scenario::from_json(&base_with("\"velocity\": [1, 0]", "\"velocity\": [1e100, 0]")).unwrap();
+    let err = simulate(&s, &s.simulation.options()).unwrap_err();
+    match &err {
+        Error::Diverged { t, vehicle, quantity, value } => {
+            assert_eq!(*vehicle, VehicleId::Leader);
+            assert!((1.0..=1.02).contains(t), "t = {t}");
+            assert_eq!(quantity, "reference");
+            assert!(*value > tvset::sim::DIVERGENCE_LIMIT, "{value}");
+        }
+        other => panic!("expected Diverged, got {other:?}"),
+    }
+    assert_mentions(&err.to_string(), &["diverged at t = 1.01: leader has reference = 1.01e100"]);
+}
