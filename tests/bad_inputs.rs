@@ -204,7 +204,7 @@ fn degenerate_ellipses_name_field_and_value() {
     let e = Ellipse::new(Vector2::zeros(), 1.0, 1.0, f64::NAN).unwrap_err();
     assert!(matches!(&e, Error::NonFinite { name, value } if name == "phi" && value.is_nan()), "{e:?}");
     let e = Ellipse::new(Vector2::zeros(), 1e-200, 1.0, 0.0).unwrap_err();
-    assert_mentions(&e.to_string(), &["a, b", "1e-200"]);
+    assert!(matches!(&e, Error::InvalidParameter { name, value, .. } if name == "a" && value == "1e-200"), "{e:?}");
     // The same through a scenario (TOML can hold inf).
     let toml = Scenario::from_json(BASE).unwrap().to_toml().unwrap().replacen("phi = 0.3", "phi = inf", 1);
     let err = Scenario::from_toml(&toml).unwrap_err();

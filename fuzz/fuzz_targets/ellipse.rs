@@ -21,7 +21,7 @@ fuzz_target!(|data: &[u8]| {
         Ok(e) => e,
         Err(err) => {
             let msg = err.to_string();
-            assert!(["center", "`a`", "`b`", "phi", "a, b"].iter().any(|n| msg.contains(n)), "{msg}");
+            assert!(["center", "`a`", "`b`", "phi"].iter().any(|n| msg.contains(n)), "{msg}");
             assert!(!(all_moderate && a > 0.0 && b > 0.0), "moderate ellipse rejected: {msg}");
             return;
         }
@@ -57,7 +57,7 @@ fuzz_target!(|data: &[u8]| {
             Ok(s) => assert!(s.a().is_finite() && s.b().is_finite() && s.a() > 0.0),
             Err(err) => {
                 let msg = err.to_string();
-                assert!(msg.contains("`k`") || msg.contains("a, b") || msg.contains("`a`"), "{msg}");
+                assert!(msg.contains("`k`") || msg.contains("`a`") || msg.contains("`b`"), "{msg}");
             }
         }
         if let Ok(other) = Ellipse::new(p1, f.f64().abs(), f.f64().abs(), f.f64()) {

@@ -33,7 +33,8 @@ impl Ellipse {
     ///
     /// # Errors
     /// [`Error::NonFinite`](crate::Error::NonFinite) for a non-finite centre or angle,
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) for `a <= 0` or `b <= 0`.
+    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) for `a <= 0` or `b <= 0`, or a
+    /// semi-axis so small or large that its inverse square is not a finite non-zero number.
     pub fn new(center: Vector2<f64>, a: f64, b: f64, phi: f64) -> Result<Self> {
         finite("center[0]", center.x)?;
         finite("center[1]", center.y)?;
@@ -42,12 +43,14 @@ impl Ellipse {
         finite("phi", phi)?;
         let (sin, cos) = phi.sin_cos();
         let (ia2, ib2) = (1.0 / (a * a), 1.0 / (b * b));
-        if !(ia2.is_finite() && ib2.is_finite() && ia2 > 0.0 && ib2 > 0.0) {
-            return Err(crate::Error::invalid(
-                "a, b",
-                format!("({}, {})", crate::error::num(a), crate::error::num(b)),
-                "semi-axes whose inverse squares are finite and non-zero",
-            ));
+        for (name, x, inv2) in [("a", a, ia2), ("b", b, ib2)] {
+            if !(inv2.is_finite() && inv2 > 0.0) {
+                return Err(crate::Error::invalid(
+                    name,
+                    crate::error::num(x),
+                    "a semi-axis whose inverse square is finite and non-zero (about 1e-154 to 1e154)",
+                ));
+            }
         }
         let q = Matrix2::new(
             cos * cos * ia2 + sin * sin * ib2,

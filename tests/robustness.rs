@@ -1,0 +1,301 @@
+//! Robustness: random bytes at the scenario parsers and extreme floats (NaN, ±inf, ±1e300,
+//! subnormals, 0, −0) at the public Rust API. Every property is "no panic, and either `Ok` with
+//! finite outputs or an `Err` that names the field"; each test says which entry point and which
+//! field names it accepts. (The fuzz targets in `fuzz/` check the same properties with coverage
+//! guidance; these run in the normal test suite.)
+
+use nalgebra::{Vector2, Vector4};
+use proptest::prelude::*;
+use tvset::control::FormationController;
+use tvset::ellipse::Ellipse;
+use tvset::enclosing::{enclosing_ellipse, FitOptions};
+use tvset::error::Error;
+use tvset::limit_cycle::LimitCycle;
+use tvset::quintic::{Kinematics, Quintic};
+use tvset::scenario::Scenario;
+use tvset::sim::{simulate, SimOptions};
+
+/// Extreme and ordinary floats: the specials, any bit pattern, and plain numbers.
+fn extreme() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        3 => prop::sample::select(vec![
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            1e300,
+            -1e300,
+            f64::MAX,
+            f64::MIN,
+            1e-300,
+            5e-324,
+            -5e-324,
+            f64::MIN_POSITIVE / 4.0,
+            0.0,
+            -0.0,
+        ]),
+        1 => any::<f64>(),
+        3 => -100.0..100.0f64,
+    ]
+}
+
+/// Zero or a magnitude in `[1e-30, 1e30]`: no intermediate of the API can overflow.
+fn moderate(x: f64) -> bool {
+    x == 0.0 || (x.is_finite() && (1e-30..=1e30).contains(&x.abs()))
+}
+
+/// A small valid scenario (as in `tests/bad_inputs.rs`).
+const BASE: &str = r#"{
+  "leader": {"path": {"kind": "line", "start": [0, 0], "velocity": [1, 0]}},
+  "followers": [{"offset": [-2, 0], "initial_state": [0, 1, 0, 0]}],
+  "obstacles": [{"center": [40, 10], "a": 2, "b": 1, "phi": 0.3, "omega": 0.5}],
+  "simulation": {"t_end": 2.0, "dt": 0.01}
+}"#;
+
+/// An error's message must name `field` (or, for the listed variants, what they name instead).
+fn assert_names(err: &Error, field: &str) -> Result<(), TestCaseError> {
+    let msg = err.to_string();
+    prop_assert!(msg.contains(field), "error {msg:?} does not name `{field}`");
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    /// Random bytes (as lossy UTF-8) never panic the JSON or TOML parser; an error is a
+    /// `Scenario` error with a non-empty path and message.
+    #[test]
+    fn parsers_survive_random_bytes(bytes in prop::collection::vec(any::<u8>(), 0..512)) {
+        let text = String::from_utf8_lossy(&bytes);
+        for r in [Scenario::from_json(&text), Scenario::from_toml(&text)] {
+            match r {
+                Ok(s) => prop_assert!(!s.followers.is_empty()),
+                Err(Error::Scenario { path, message }) => prop_assert!(!path.is_empty() && !message.is_empty()),
+                Err(other) => prop_assert!(false, "not a scenario error: {other:?}"),
+            }
+        }
+    }
+
+    /// A valid scenario with random bytes overwritten (JSON and its TOML form) never panics the
+    /// parsers; an `Ok` result validated, so it builds its model.
+    #[test]
+    fn parsers_survive_mutated_scenarios(edits in prop::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..8)) {
+        let toml = Scenario::from_json(BASE).unwrap().to_toml().unwrap();
+        for (text, is_toml) in [(BASE.to_string(), false), (toml, true)] {
+            let mut bytes = text.into_bytes();
+            for (i, b) in &edits {
+                let k = i.index(bytes.len());
+                bytes[k] = *b;
+            }
+            let text = String::from_utf8_lossy(&bytes);
+            let r = if is_toml { Scenario::from_toml(&text) } else { Scenario::from_json(&text) };
+            match r {
+                Ok(s) => prop_assert!(s.model().is_ok()),
+                Err(e) => prop_assert!(!e.to_string().is_empty()),
+            }
+        }
+    }
+
+    /// `Ellipse::new` is `Ok` exactly for a finite centre and angle and finite `a, b > 0` with
+    /// finite, non-zero `1/a²`, `1/b²`; otherwise the error names `center[k]`, `a`, `b` or `phi`. Level, gradient, segment and interval queries at extreme points never panic,
+    /// and are finite at moderate points of a moderate ellipse.
+    #[test]
+    fn ellipse_accepts_exactly_valid_input(cx in extreme(), cy in extreme(), a in extreme(), b in extreme(),
+                                           phi in extreme(), px in extreme(), py in extreme(), qx in extreme(), qy in extreme()) {
+        let valid = cx.is_finite() && cy.is_finite() && phi.is_finite() && a.is_finite() && b.is_finite() && a > 0.0 && b > 0.0
+            && (1.0 / (a * a)).is_finite() && (1.0 / (b * b)).is_finite() && 1.0 / (a * a) > 0.0 && 1.0 / (b * b) > 0.0;
+        match Ellipse::new(Vector2::new(cx, cy), a, b, phi) {
+            Ok(e) => {
+                prop_assert!(valid, "accepted a = {a}, b = {b}, phi = {phi}, centre ({cx}, {cy})");
+                let (p, q) = (Vector2::new(px, py), Vector2::new(qx, qy));
+                let l = e.level(&p);
+                let g = e.gradient(&p);
+                let _ = e.segment_hits_interior(&p, &q);
+                if let Some((lo, hi)) = e.line_interior_interval(&p, &q) {
+                    prop_assert!(lo <= hi);
+                }
+                if [cx, cy, a, b, phi, px, py].into_iter().all(moderate) && a.min(b) >= 1e-15 && a.max(b) <= 1e15 {
+                    prop_assert!(l.is_finite() && g.iter().all(|v| v.is_finite()), "l = {l}, grad = {g}");
+                }
+            }
+            Err(err) => {
+                prop_assert!(!valid, "rejected a valid ellipse: {err}");
+                let msg = err.to_string();
+                prop_assert!(["center[0]", "center[1]", "`a`", "`b`", "phi"].iter().any(|n| msg.contains(n)), "{msg}");
+            }
+        }
+    }
+
+    /// `LimitCycle::new` with an extreme `omega` is `Ok` only with a finite `H` (its field at a
+    /// moderate point of a moderate, well-proportioned ellipse is then finite), otherwise the
+    /// error names `omega`.
+    #[test]
+    fn limit_cycle_rejects_or_stays_finite(a in 0.1..10.0f64, b in 0.1..10.0f64, phi in -4.0..4.0f64,
+                                          omega in extreme(), px in extreme(), py in extreme()) {
+        let e = Ellipse::new(Vector2::new(1.0, -2.0), a, b, phi).unwrap();
+        match LimitCycle::new(e, omega) {
+            Ok(lc) => {
+                prop_assert!(omega.is_finite() && omega != 0.0);
+                prop_assert!(lc.h_matrix().iter().all(|v| v.is_finite()));
+                let (f, j) = lc.field_and_jacobian(&Vector2::new(px, py));
+                if moderate(px) && moderate(py) && px.abs().max(py.abs()) <= 1e60f64.powf(1.0 / 3.0) && moderate(omega) {
+                    prop_assert!(f.iter().chain(j.iter()).all(|v| v.is_finite()), "f = {f}, J = {j}");
+                }
+            }
+            Err(err) => {
+                prop_assert!(!(omega.is_finite() && omega != 0.0 && omega.abs() < 1e300), "rejected omega = {omega}");
+                assert_names(&err, "omega")?;
+            }
+        }
+    }
+
+    /// `Quintic::new` is `Ok` only for finite times with `t1 > t0` and finite kinematics, and then
+    /// samples finitely on `[t0, t1]` for moderate data; an error names `t0`, `t1`, `t1 - t0`,
+    /// `start.…` or `end.…`.
+    #[test]
+    fn quintic_rejects_or_stays_finite(t0 in extreme(), t1 in extreme(), k in prop::collection::vec(extreme(), 12), s in 0.0..=1.0f64) {
+        let v = |i: usize| Vector2::new(k[i], k[i + 1]);
+        let (start, end) = (Kinematics::new(v(0), v(2), v(4)), Kinematics::new(v(6), v(8), v(10)));
+        match Quintic::new(t0, t1, &start, &end) {
+            Ok(q) => {
+                prop_assert!(t0.is_finite() && t1.is_finite() && t1 > t0 && start.is_finite() && end.is_finite());
+                let small = |x: f64| moderate(x) && x.abs() <= 1e6;
+                if k.iter().chain([t0, t1].iter()).all(|&x| small(x)) && t1 - t0 >= 1e-3 {
+                    let sample = q.eval(t0 + s * (t1 - t0));
+                    prop_assert!(sample.is_finite(), "{sample:?}");
+                }
+            }
+            Err(err) => {
+                let msg = err.to_string();
+                prop_assert!(["`t0`", "`t1`", "t1 - t0", "start.", "end."].iter().any(|n| msg.contains(n)), "{msg}");
+            }
+        }
+    }
+
+    /// `FormationController::new` is `Ok` exactly for finite `gamma ∈ (0, 1]` and finite
+    /// `c0 > 0` (else the error names the gain); `control` at extreme states never panics, and is
+    /// finite when every input is moderate.
+    #[test]
+    fn controller_rejects_or_stays_finite(gamma in extreme(), c0 in extreme(), x in prop::collection::vec(extreme(), 14)) {
+        let valid = gamma.is_finite() && gamma > 0.0 && gamma <= 1.0 && c0.is_finite() && c0 > 0.0;
+        match FormationController::new(gamma, c0) {
+            Ok(c) => {
+                prop_assert!(valid);
+                let v4 = |i: usize| Vector4::new(x[i], x[i + 1], x[i + 2], x[i + 3]);
+                let u = c.control(&v4(0), &v4(4), &v4(8), &Vector2::new(x[12], x[13]));
+                if x.iter().chain([gamma, c0].iter()).all(|&v| moderate(v)) {
+                    prop_assert!(u.iter().all(|v| v.is_finite()), "u = {u} for {x:?}");
+                }
+            }
+            Err(err) => {
+                prop_assert!(!valid, "rejected gamma = {gamma}, c0 = {c0}");
+                let msg = err.to_string();
+                prop_assert!(msg.contains("gamma") || msg.contains("c0"), "{msg}");
+            }
+        }
+    }
+
+    /// `enclosing_ellipse` over points with extreme coordinates never panics; an `Ok` fit is a
+    /// finite ellipse holding every point (for moderate points), an error names `points`.
+    #[test]
+    fn enclosing_fit_rejects_or_contains(coords in prop::collection::vec(extreme(), 0..24)) {
+        let pts: Vec<Vector2<f64>> = coords.chunks_exact(2).map(|c| Vector2::new(c[0], c[1])).collect();
+        let opts = FitOptions { max_iterations: 2000, ..FitOptions::default() };
+        match enclosing_ellipse(&pts, &opts) {
+            Ok(e) => {
+                prop_assert!(e.a().is_finite() && e.b().is_finite() && e.center().iter().all(|v| v.is_finite()));
+                if coords.iter().all(|&c| moderate(c)) {
+                    for p in &pts {
+                        prop_assert!(e.level(p) <= 1e-9, "point {p} outside the fit: l = {}", e.level(p));
+                    }
+                }
+            }
+            Err(err) => assert_names(&err, "points")?,
+        }
+    }
+
+    /// The paper-like base scenario with one numeric field replaced by an extreme value, through
+    /// TOML (which can hold NaN and inf): either an error naming that field (or, for geometry and
+    /// states, what it collides with: an obstacle overlap, a start inside, a divergence), or a
+    /// valid scenario whose short run ends in a divergence error or finite numbers only.
+    #[test]
+    fn scenario_with_one_extreme_field(field in 0usize..12, value in extreme()) {
+        let mut s = Scenario::from_json(BASE).unwrap();
+        let (path, slot): (&str, &mut f64) = match field {
+            0 => ("followers[0].offset[1]", &mut s.followers[0].offset[1]),
+            1 => ("followers[0].initial_state[0]", &mut s.followers[0].initial_state[0]),
+            2 => ("followers[0].initial_state[3]", &mut s.followers[0].initial_state[3]),
+            3 => ("controller.gamma", &mut s.controller.gamma),
+            4 => ("controller.c0", &mut s.controller.c0),
+            5 => ("obstacles[0].center[0]", &mut s.obstacles[0].center[0]),
+            6 => ("obstacles[0].a", &mut s.obstacles[0].a),
+            7 => ("obstacles[0].phi", &mut s.obstacles[0].phi),
+            8 => ("obstacles[0].omega", &mut s.obstacles[0].omega),
+            9 => ("avoidance.lookahead", &mut s.avoidance.lookahead),
+            10 => ("simulation.dt", &mut s.simulation.dt),
+            _ => ("simulation.t_end", &mut s.simulation.t_end),
+        };
+        *slot = value;
+        let text = s.to_toml().unwrap();
+        match Scenario::from_toml(&text) {
+            Ok(parsed) => {
+                prop_assert!(value.is_finite(), "{path} = {value} accepted");
+                let opts = SimOptions { t_end: parsed.simulation.t_end.min(0.5), ..parsed.simulation.options() };
+                let steps = opts.t_end / opts.dt + parsed.avoidance.lookahead / opts.dt;
+                if steps <= 1e5 {
+                    match simulate(&parsed, &opts) {
+                        Ok(r) => prop_assert!(
+                            r.states.iter().chain(&r.controls).chain(&r.leader).all(|v| v.is_finite()),
+                            "{path} = {value}: non-finite result"
+                        ),
+                        Err(e) => prop_assert!(matches!(e, Error::Diverged { .. }), "{path} = {value}: {e}"),
+                    }
+                }
+            }
+            Err(err) => match &err {
+                // A tiny `dt` may be reported on the duration it makes too many steps of, with
+                // the `dt` in the message.
+                Error::Scenario { path: p, .. } => prop_assert!(
+                    p == path || (path == "simulation.dt" && p.starts_with("avoidance.") && err.to_string().contains("dt = ")),
+                    "{path} = {value}: {err}"
+                ),
+                Error::OverlappingObstacles { .. } | Error::StartsInsideObstacle { .. } => {
+                    prop_assert!(path.starts_with("obstacles[0]") || path.starts_with("followers[0]"), "{err}")
+                }
+                Error::Diverged { .. } => prop_assert!(path.starts_with("followers[0]"), "{path} = {value}: {err}"),
+                other => prop_assert!(false, "{path} = {value}: unexpected {other:?}"),
+            },
+        }
+    }
+}
+
+/// Found by the `ellipse` fuzz target: a segment from 1e9 semi-axes away through the centre was
+/// reported as missing the ellipse, because `B² − A C` cancelled two squares of 4e36. The
+/// discriminant is now `|d|² − (d × u0)²`.
+#[test]
+fn far_segment_through_a_small_ellipse_hits_it() {
+    let e = Ellipse::new(Vector2::zeros(), 1.0, 1.0, 0.0).unwrap();
+    for r in [1e6, 1e9, 1e12] {
+        let (p0, p1) = (Vector2::new(r, 0.0), Vector2::new(-r, 0.0));
+        assert!(e.segment_hits_interior(&p0, &p1), "segment ±{r} through the centre");
+        let (lo, hi) = e.line_interior_interval(&p0, &p1).unwrap();
+        assert!(lo < 0.5 && hi > 0.5 && hi - lo < 1e-5, "({lo}, {hi}) for ±{r}");
+        // Parallel, just outside: misses.
+        let (q0, q1) = (Vector2::new(r, 1.5), Vector2::new(-r, 1.5));
+        assert!(!e.segment_hits_interior(&q0, &q1));
+    }
+}
+
+/// Found by the `scenario_json` fuzz target: a run of zero steps (`t_end = 0`) from a state of
+/// 1e300 returned `Ok` with a NaN control in its recording. It is now a divergence at t = 0.
+#[test]
+fn zero_step_run_from_a_huge_state_is_an_error_not_a_nan() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fuzz/corpus/scenario_json/regress-huge-state-zero-steps.json"
+    ))
+    .unwrap();
+    let s = Scenario::from_json(&text).unwrap();
+    assert_eq!(s.simulation.t_end, 0.0);
+    let err = simulate(&s, &s.simulation.options()).unwrap_err();
+    assert!(matches!(err, Error::Diverged { t, quantity: ref q, .. } if t == 0.0 && q == "control"), "{err:?}");
+}
