@@ -67,8 +67,9 @@ for t in "${TARGETS[@]}"; do
   set -e
   grep -E '^(stat::number_of_executed_units|stat::average_exec_per_sec|stat::peak_rss_mb)|^#[0-9]+ +DONE|ERROR|panicked|deadly signal|Test unit written' "$WORK/$t.log" || true
   if [ "$rc" -ne 0 ]; then
-    echo "!! fuzz: $t failed (exit $rc); the last lines of its log:" >&2
-    tail -n 40 "$WORK/$t.log" >&2
+    echo "!! fuzz: $t failed (exit $rc):" >&2
+    grep -E -m1 -A14 'panicked at|ERROR: libFuzzer' "$WORK/$t.log" | grep -v '^ *at /rustc' >&2 || tail -n 40 "$WORK/$t.log" >&2
+    grep -E 'Test unit written|^Base64' "$WORK/$t.log" >&2 || true
     failed+=("$t")
   fi
 done

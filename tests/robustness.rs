@@ -285,6 +285,19 @@ fn far_segment_through_a_small_ellipse_hits_it() {
     }
 }
 
+/// Found by the `ellipse` fuzz target after that change: with ends ~1e155 semi-axes away, `B`
+/// and `C` overflow while `|d|² − (d × u0)²` stays finite, and the interval came out as
+/// `(NaN, inf)`. Such a line now has no interval (as before the change).
+#[test]
+fn overflowing_segment_has_no_nan_interval() {
+    let e = Ellipse::new(Vector2::new(0.0, -220.875), 64.05912990196077, 4.774213514846937e-153, 0.0).unwrap();
+    let (p0, p1) = (Vector2::new(-5e-324, 320.0), Vector2::new(0.0, 257.25));
+    if let Some((lo, hi)) = e.line_interior_interval(&p0, &p1) {
+        assert!(lo <= hi, "({lo}, {hi})");
+    }
+    assert!(!e.segment_hits_interior(&p0, &p1));
+}
+
 /// Found by the `scenario_json` fuzz target: a run of zero steps (`t_end = 0`) from a state of
 /// 1e300 returned `Ok` with a NaN control in its recording. It is now a divergence at t = 0.
 #[test]

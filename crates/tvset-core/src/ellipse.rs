@@ -166,7 +166,8 @@ impl Ellipse {
         // huge squares when the line starts many radii away.
         let cross = d.x * u0.y - d.y * u0.x;
         let disc = a - cross * cross;
-        if disc <= 0.0 || !disc.is_finite() {
+        // Overflowing `B` or `C` (ends ~1e154 semi-axes away) would turn the roots into NaN.
+        if disc <= 0.0 || !disc.is_finite() || !b.is_finite() || !c.is_finite() {
             return None;
         }
         let q = -(b + b.signum() * disc.sqrt());
