@@ -298,6 +298,19 @@ fn overflowing_segment_has_no_nan_interval() {
     assert!(!e.segment_hits_interior(&p0, &p1));
 }
 
+/// Found by the `enclosing` fuzz target: points `(0, 0)`, `(−0, 0)` and `(0, −1)` with a margin
+/// were fitted by a disk around the origin alone. The hull sorted `−0.0` apart from `0.0`, kept
+/// both as distinct points, and dropped `(0, −1)` as collinear.
+#[test]
+fn signed_zeros_do_not_drop_hull_points() {
+    use tvset::enclosing::enclosing_ellipse_with_margin;
+    let pts = [Vector2::new(0.0, 0.0), Vector2::new(0.0, 0.0), Vector2::new(0.0, -1.0), Vector2::new(-0.0, 0.0)];
+    let e = enclosing_ellipse_with_margin(&pts, 0.09375, &FitOptions::default()).unwrap();
+    for p in &pts {
+        assert!(e.level(p) <= 1e-9, "{p} outside {e:?}");
+    }
+}
+
 /// Found by the `scenario_json` fuzz target: a run of zero steps (`t_end = 0`) from a state of
 /// 1e300 returned `Ok` with a NaN control in its recording. It is now a divergence at t = 0.
 #[test]

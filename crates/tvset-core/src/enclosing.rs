@@ -621,7 +621,9 @@ fn scale_to_contain(e: Ellipse, worst: impl Fn(&Ellipse) -> f64) -> Result<Ellip
 /// Andrew's monotone chain: the convex hull, counter-clockwise, without collinear or repeated
 /// points (1 point for a single distinct point, 2 for collinear points).
 fn convex_hull(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
-    let mut pts: Vec<Vector2<f64>> = points.to_vec();
+    // `+ 0.0` turns −0.0 into 0.0: `total_cmp` sorts them apart, and the same point twice (not
+    // adjacent after the sort, so not deduplicated) made the chain drop a real vertex.
+    let mut pts: Vec<Vector2<f64>> = points.iter().map(|p| p.map(|v| v + 0.0)).collect();
     pts.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
     pts.dedup();
     if pts.len() <= 2 {
