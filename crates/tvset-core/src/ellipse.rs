@@ -33,7 +33,8 @@ impl Ellipse {
     ///
     /// # Errors
     /// [`Error::NonFinite`](crate::Error::NonFinite) for a non-finite centre or angle,
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) for `a <= 0` or `b <= 0`.
+    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) for `a <= 0` or `b <= 0`, or a
+    /// semi-axis so small or large that its inverse square is not a finite non-zero number.
     pub fn new(center: Vector2<f64>, a: f64, b: f64, phi: f64) -> Result<Self> {
         finite("center[0]", center.x)?;
         finite("center[1]", center.y)?;
@@ -42,12 +43,14 @@ impl Ellipse {
         finite("phi", phi)?;
         let (sin, cos) = phi.sin_cos();
         let (ia2, ib2) = (1.0 / (a * a), 1.0 / (b * b));
-        if !(ia2.is_finite() && ib2.is_finite() && ia2 > 0.0 && ib2 > 0.0) {
-            return Err(crate::Error::invalid(
-                "a, b",
-                format!("({a}, {b})"),
-                "semi-axes whose inverse squares are finite and non-zero",
-            ));
+        for (name, x, inv2) in [("a", a, ia2), ("b", b, ib2)] {
+            if !(inv2.is_finite() && inv2 > 0.0) {
+                return Err(crate::Error::invalid(
+                    name,
+                    crate::error::num(x),
+                    "a semi-axis whose inverse square is finite and non-zero (about 1e-154 to 1e154)",
+                ));
+            }
         }
         let q = Matrix2::new(
             cos * cos * ia2 + sin * sin * ib2,
@@ -168,7 +171,8 @@ impl Ellipse {
     /// interior (or only touches it). `p0 = p1` gives `None`.
     ///
     /// In the unit-circle frame the condition is `A s² + 2 B s + C < 0` with `A = |d|²`,
-    /// `B = u0·d`, `C = |u0|² − 1`; the roots are taken in the cancellation-free form
+    /// `B = u0·d`, `C = |u0|² − 1`; the discriminant as `B² − A C = A − (d × u0)²` and the
+    /// roots in the cancellation-free form
     /// `q = −(B + sign(B) √(B² − A C))`, `s = q/A` and `s = C/q`.
     #[inline]
     pub fn line_interior_interval(&self, p0: &Vector2<f64>, p1: &Vector2<f64>) -> Option<(f64, f64)> {
@@ -181,8 +185,12 @@ impl Ellipse {
         }
         let b = u0.dot(&d);
         let c = u0.norm_squared() - 1.0;
-        let disc = b * b - a * c;
-        if disc <= 0.0 || !disc.is_finite() {
+        // `B² − A C = |d|² − (d × u0)²` (Lagrange's identity): no cancellation between two
+        // huge squares when the line starts many radii away.
+        let cross = d.x * u0.y - d.y * u0.x;
+        let disc = a - cross * cross;
+        // Overflowing `B` or `C` (ends ~1e154 semi-axes away) would turn the roots into NaN.
+        if disc <= 0.0 || !disc.is_finite() || !b.is_finite() || !c.is_finite() {
             return None;
         }
         let q = -(b + b.signum() * disc.sqrt());
