@@ -147,12 +147,13 @@ fn check(seed: u64, auto: bool) -> Result<(), String> {
     Ok(())
 }
 
-/// Seeds of the default range on which a guarantee is known to fail: in both, a vehicle
-/// detects an obstacle whose limit-cycle approach passes through a neighbouring ellipse that
-/// pokes into its safety region, with no clear plan left and no time to wait; it takes the best
-/// plan and enters the neighbour by a few 1e-2 in level. The test checks that these still fail
-/// (so the list shrinks when the supervisor learns to handle them) and that all others pass.
-const KNOWN_FAILURES: [u64; 2] = [172, 252];
+/// Seeds of the default range on which a guarantee is known to fail. Seed 172: two avoidance
+/// ellipses nearly touch and turn against each other in the gap; with no clear plan the
+/// supervisor reverses a follower's direction round one of them (the emergency rule), which
+/// keeps it safe, but the follower then meets that obstacle again and again (39 detections).
+/// The test checks that these still fail (so the list shrinks when the supervisor learns to
+/// handle them) and that all others pass.
+const KNOWN_FAILURES: [u64; 1] = [172];
 
 /// The same with `"direction": "auto"` on every obstacle.
 const KNOWN_FAILURES_AUTO: [u64; 0] = [];

@@ -117,6 +117,16 @@ impl Obstacle {
             &self.cycle
         }
     }
+    /// The limit cycle as given (`reversed = false`; for [`Rotation::Auto`] the
+    /// counter-clockwise one) or turning the other way (`−ω`).
+    #[inline]
+    pub fn cycle_of(&self, reversed: bool) -> &LimitCycle {
+        if reversed {
+            &self.reverse
+        } else {
+            &self.cycle
+        }
+    }
     /// Whether the supervisor chooses the direction per encounter ([`Rotation::Auto`]).
     #[inline]
     pub fn is_auto(&self) -> bool {

@@ -369,8 +369,9 @@ pub struct Supervisor {
     blend_t0: f64,
     blend_duration: f64,
     verified_until: u64,
-    /// The direction of the current encounter (meaningful for [`Rotation::Auto`] obstacles).
-    ccw: bool,
+    /// Whether the current encounter turns against the obstacle's cycle as given (for
+    /// [`Rotation::Auto`] obstacles: clockwise; for the others: an emergency reversal).
+    reversed: bool,
 }
 
 impl Default for Supervisor {
@@ -389,7 +390,7 @@ impl Default for Supervisor {
             blend_t0: 0.0,
             blend_duration: 1.0,
             verified_until: 0,
-            ccw: true,
+            reversed: false,
         }
     }
 }
@@ -451,8 +452,9 @@ impl Supervisor {
     /// [`Rotation::Auto`], the side chosen at detection, kept until the vehicle rejoins.
     #[inline]
     pub fn rotation(&self, field: &ObstacleField) -> Option<Rotation> {
+        // (An emergency reversal of a fixed obstacle shows here as the other direction.)
         (self.kind != ModeKind::Nominal).then(|| {
-            if field.get(self.obstacle).cycle_turning(self.ccw).omega() > 0.0 {
+            if field.get(self.obstacle).cycle_of(self.reversed).omega() > 0.0 {
                 Rotation::CounterClockwise
             } else {
                 Rotation::Clockwise
@@ -478,13 +480,13 @@ impl Supervisor {
                 Some(q) => Reference::Quintic(q),
                 None => Reference::Blend {
                     z: self.z,
-                    cycle: *field.get(self.obstacle).cycle_turning(self.ccw),
+                    cycle: *field.get(self.obstacle).cycle_of(self.reversed),
                     t0: self.blend_t0,
                     duration: self.blend_duration,
                 },
             },
             ModeKind::OnCycle => {
-                Reference::Cycle { z: self.z, cycle: *field.get(self.obstacle).cycle_turning(self.ccw) }
+                Reference::Cycle { z: self.z, cycle: *field.get(self.obstacle).cycle_of(self.reversed) }
             }
         }
     }
@@ -642,39 +644,49 @@ impl Supervisor {
             // newly detected obstacles is clear.
             // An `auto` obstacle is tried on its preferred side first ([`preferred_side`]), then
             // on the other; the current one (going back) only on the side it was left by.
-            let back = current.map(|j| (j, Some(self.ccw)));
+            let back = current.map(|j| (j, self.reversed));
             let candidates = found
                 .iter()
                 .take_while(|c| c.0 != usize::MAX)
                 .flat_map(|&(j, _)| {
                     let obs = field.get(j);
-                    let first = obs.is_auto().then(|| self.side_for(params, step, field, j, &now.pos, virt));
+                    let first = obs.is_auto() && self.side_for(params, step, field, j, &now.pos, virt);
                     let sides = if obs.is_auto() { 2 } else { 1 };
-                    [(j, first), (j, first.map(|ccw| !ccw))].into_iter().take(sides)
+                    [(j, first), (j, !first)].into_iter().take(sides)
                 })
                 .chain(back);
-            for (j, side) in candidates {
-                let ccw = side.unwrap_or(true);
-                let Some(plan) = self.plan_in(params, field, t, now, j, ccw) else { continue };
+            let try_plan = |best: &mut Option<(usize, InPlan)>, j: usize, reversed: bool| {
+                let Some(plan) = self.plan_in(params, field, t, now, j, reversed) else { return false };
                 let clear = plan.clear >= -PLAN_TOLERANCE || !guarded;
                 if best.as_ref().is_none_or(|b| plan.clear > b.1.clear) {
-                    best = Some((j, plan));
+                    *best = Some((j, plan));
                 }
-                if clear {
+                clear
+            };
+            for (j, reversed) in candidates {
+                if try_plan(&mut best, j, reversed) {
                     break;
                 }
             }
+            let unclear = |best: &Option<(usize, InPlan)>| best.as_ref().is_some_and(|b| b.1.clear < -PLAN_TOLERANCE);
+            let can_wait = (self.kind == ModeKind::TransitionOut && step < self.verified_until)
+                || (self.kind == ModeKind::Nominal
+                    && found.iter().take_while(|c| c.0 != usize::MAX).all(|&(j, _)| {
+                        ray_entry_time(field.get(j).ellipse(), &now.pos, &now.vel)
+                            .is_none_or(|te| te > (0.25f64).max(4.0 * params.dt))
+                    }));
+            if guarded && unclear(&best) && !can_wait {
+                // Emergency: no clear plan with the obstacles' own directions and no time to
+                // wait. Safety comes first: the obstacles whose direction the file fixed are
+                // tried turning the other way.
+                for &(j, _) in found.iter().take_while(|c| c.0 != usize::MAX) {
+                    if !field.get(j).is_auto() && try_plan(&mut best, j, true) {
+                        break;
+                    }
+                }
+            }
             match best {
-                Some((_, plan))
-                    if guarded
-                        && plan.clear < -PLAN_TOLERANCE
-                        && ((self.kind == ModeKind::TransitionOut && step < self.verified_until)
-                            || (self.kind == ModeKind::Nominal
-                                && found.iter().take_while(|c| c.0 != usize::MAX).all(|&(j, _)| {
-                                    ray_entry_time(field.get(j).ellipse(), &now.pos, &now.vel)
-                                        .is_none_or(|te| te > (0.25f64).max(4.0 * params.dt))
-                                }))) =>
-                {
+                Some((_, plan)) if guarded && plan.clear < -PLAN_TOLERANCE && can_wait => {
                     // No clear plan yet, and no hurry: the transition out in progress is verified
                     // clear for now, or (nominal) no ellipse is less than 0.25 s ahead on the
                     // velocity ray. Keep the current reference and plan again next step (the
@@ -683,7 +695,7 @@ impl Supervisor {
                 }
                 Some((j, plan)) => {
                     self.obstacle = j;
-                    self.ccw = plan.ccw;
+                    self.reversed = plan.reversed;
                     self.switches += 1;
                     self.kind = ModeKind::TransitionIn;
                     self.quintic = Some(plan.quintic);
@@ -694,8 +706,8 @@ impl Supervisor {
                 None => {
                     // Non-finite data cannot be planned; fall back on the cycle itself.
                     let j = found[0].0;
-                    let ccw = self.side_for(params, step, field, j, &now.pos, virt);
-                    self.enter_cycle_directly(field, now, j, ccw);
+                    let reversed = field.get(j).is_auto() && self.side_for(params, step, field, j, &now.pos, virt);
+                    self.enter_cycle_directly(field, now, j, reversed);
                     Some(j)
                 }
             }
@@ -703,8 +715,8 @@ impl Supervisor {
             // Eqs 36–38 literally: the target set becomes the cycle solution through the
             // follower's position, whatever its velocity.
             let j = found[0].0;
-            let ccw = self.side_for(params, step, field, j, &now.pos, virt);
-            self.enter_cycle_directly(field, now, j, ccw);
+            let reversed = field.get(j).is_auto() && self.side_for(params, step, field, j, &now.pos, virt);
+            self.enter_cycle_directly(field, now, j, reversed);
             Some(j)
         };
         if let Some(j) = entered {
@@ -715,9 +727,9 @@ impl Supervisor {
         }
     }
 
-    /// The side to go round obstacle `j`: the side of the previous encounter when `j` is its
-    /// obstacle and the vehicle rejoined less than the look-ahead horizon ago (or has not yet),
-    /// else [`preferred_side`].
+    /// The side to go round the [`Rotation::Auto`] obstacle `j`, as "reversed" (clockwise): the
+    /// side of the previous encounter when `j` is its obstacle and the vehicle rejoined less
+    /// than the look-ahead horizon ago (or has not yet), else [`preferred_side`].
     fn side_for<V: VirtualFuture + ?Sized>(
         &self,
         params: &SupervisorParams,
@@ -729,15 +741,15 @@ impl Supervisor {
     ) -> bool {
         let recent = self.kind != ModeKind::Nominal || step <= self.end_step + params.horizon_steps as u64;
         if self.obstacle == j && recent {
-            self.ccw
+            self.reversed
         } else {
-            preferred_side(params, field.get(j), p, virt)
+            !preferred_side(params, field.get(j), p, virt)
         }
     }
 
-    fn enter_cycle_directly(&mut self, field: &ObstacleField, now: &Kinematics, j: usize, ccw: bool) {
+    fn enter_cycle_directly(&mut self, field: &ObstacleField, now: &Kinematics, j: usize, reversed: bool) {
         self.obstacle = j;
-        self.ccw = ccw;
+        self.reversed = reversed;
         self.switches += 1;
         self.kind = ModeKind::OnCycle;
         self.quintic = None;
@@ -762,9 +774,9 @@ impl Supervisor {
         t: f64,
         now: &Kinematics,
         j: usize,
-        ccw: bool,
+        reversed: bool,
     ) -> Option<InPlan> {
-        let cycle = field.get(j).cycle_turning(ccw);
+        let cycle = field.get(j).cycle_of(reversed);
         let guarded = params.cfg.policy == Policy::Guarded;
         let dt = params.dt;
         // l decays as K e^{-2t}: about 0.5 ln(1 + k) + 3.5 s from l = k to below 1e-3.
@@ -777,7 +789,7 @@ impl Supervisor {
             let end = Kinematics::new(z_end, f, a);
             if let Ok(q) = Quintic::new(t, t + n as f64 * dt, now, &end) {
                 if !guarded {
-                    return Some(InPlan { clear: 0.0, quintic: q, z_end, steps: n, ccw });
+                    return Some(InPlan { clear: 0.0, quintic: q, z_end, steps: n, reversed });
                 }
                 let mut clear = plan_min_level(field, dt, n, |i| q.eval(t + i as f64 * dt));
                 if clear >= -PLAN_TOLERANCE {
@@ -793,7 +805,7 @@ impl Supervisor {
                     }));
                 }
                 if best.as_ref().is_none_or(|b| clear > b.clear) {
-                    best = Some(InPlan { clear, quintic: q, z_end, steps: n, ccw });
+                    best = Some(InPlan { clear, quintic: q, z_end, steps: n, reversed });
                 }
                 if clear >= -PLAN_TOLERANCE {
                     break;
@@ -855,7 +867,7 @@ impl Supervisor {
         }
         // T_out first; then longer (gentler, and catching up with a virtual reference that has
         // run ahead while the vehicle circled) and shorter ones, within the horizon.
-        let cycle = field.get(self.obstacle).cycle_turning(self.ccw);
+        let cycle = field.get(self.obstacle).cycle_of(self.reversed);
         let dt = params.dt;
         let out = params.out_steps;
         // A blend is accepted when it is clear of every obstacle and not much faster than the
@@ -928,8 +940,8 @@ struct InPlan {
     quintic: Quintic,
     z_end: Vector2<f64>,
     steps: usize,
-    /// The direction of the cycle planned onto.
-    ccw: bool,
+    /// Whether the cycle planned onto turns against the obstacle's as given.
+    reversed: bool,
 }
 
 /// How a vehicle leaves a cycle.
