@@ -15,6 +15,7 @@
 //! `√λ` is `hypot(μ, |σ|²)` outside the range where `μ² + |σ|⁴` cannot overflow or underflow.
 
 use nalgebra::{SMatrix, SVector, Vector2, Vector4};
+use wide::f64x4;
 
 use crate::error::{finite, positive, Error, Result};
 
@@ -240,6 +241,49 @@ impl FormationController {
         feedforward - (self.c0 + universal_gain(mu, s)) * sigma
     }
 
+    /// The control of [`FormationController::control`] for four followers at once (one per
+    /// lane), with no branch, for the simulator's vectorized loop: states `[x, y, ẋ, ẏ]`,
+    /// targets `p`, rates `ṗ`, feed-forwards `u_e`, one vector per component. Every arithmetic
+    /// operation is the one [`FormationController::control`] performs, so each lane's result is
+    /// the same bit for bit wherever the returned mask is set; it is clear in a lane (and the
+    /// caller must use [`FormationController::control`] instead) wherever that function may
+    /// leave its main path: `σ = 0`, `|σ|²` below 1e-140 or `|σ|²`, `|μ|` from 1e150 on (where
+    /// `√λ` is a `hypot`, or tiny `σ` has its own branch). The two quotients
+    /// of eq 11's gain are selected operand by operand, so one division serves every lane.
+    #[inline(always)]
+    pub(crate) fn control_x4(
+        &self,
+        x: [f64x4; 4],
+        p: [f64x4; 4],
+        pd: [f64x4; 4],
+        ue: [f64x4; 2],
+    ) -> ([f64x4; 2], f64x4) {
+        // As `sigma_mu`: e = η − p (eq 30), V (eq 31), V′ = [g, σ].
+        let two = f64x4::splat(2.0);
+        let e = [x[0] - p[0], x[1] - p[1], x[2] - p[2], x[3] - p[3]];
+        let v = e[0] * e[0] + e[1] * e[1] + e[2] * e[2] + e[3] * e[3] + e[0] * e[2] + e[1] * e[3];
+        let gx = two * e[0] + e[2];
+        let gy = two * e[1] + e[3];
+        let sx = e[0] + two * e[2];
+        let sy = e[1] + two * e[3];
+        let mu = gx * (x[2] - pd[0])
+            + gy * (x[3] - pd[1])
+            + sx * (ue[0] - pd[2])
+            + sy * (ue[1] - pd[3])
+            + f64x4::splat(self.gamma) * v;
+        let s = sx * sx + sy * sy;
+        // As `universal_gain` with `sqrt_lambda` on its plain branch.
+        let root = (mu * mu + s * s).sqrt();
+        let nonneg = mu.simd_ge(0.0);
+        let gain = nonneg.select(mu + root, s) / nonneg.select(s, root - mu);
+        let u = [ue[0] - (f64x4::splat(self.c0) + gain) * sx, ue[1] - (f64x4::splat(self.c0) + gain) * sy];
+        // Where `control` surely takes that path: `σ ≠ 0` and not tiny (`s ≥ 1e-200`), `s`
+        // and `|μ|` below 1e150, and `s` above 1e-150 (then `√λ` is the plain root). A lane
+        // outside this (narrower) range is merely flagged, never wrong.
+        let exact = s.simd_ge(1e-140) & s.simd_lt(1e150) & mu.abs().simd_lt(1e150);
+        (u, exact)
+    }
+
     /// `(μ + √λ)/|σ|²` overflows for tiny `σ`: apply it as `((μ + √λ)/|σ|)·(σ/|σ|)`.
     #[cold]
     #[inline(never)]
@@ -363,6 +407,64 @@ mod tests {
         }
         assert_eq!(universal_gain(-1.0, 0.0), 0.0);
         assert_eq!(universal_gain(0.0, 0.0), 0.0);
+    }
+
+    #[test]
+    fn four_lane_control_is_bit_identical() {
+        let c = FormationController::new(0.2, 0.3).unwrap();
+        let mut state = 0x1234_5678_u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            let u = (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            // Magnitudes from 1e-9 to 1e9, and exact zeros.
+            if state % 17 == 0 {
+                0.0
+            } else {
+                u * 10f64.powi((state % 19) as i32 - 9)
+            }
+        };
+        let (mut exact, mut total) = (0, 0);
+        for _ in 0..5_000 {
+            let mut rows = [[0.0; 14]; 4];
+            for (l, r) in rows.iter_mut().enumerate() {
+                for v in r.iter_mut() {
+                    *v = next();
+                }
+                if (total + l) % 5 == 0 {
+                    // On target: σ = 0.
+                    r.copy_within(0..4, 4);
+                }
+                // A consistent reference: ṗ's position part is p's velocity, u_e is ṗ's rest.
+                (r[8], r[9], r[12], r[13]) = (r[6], r[7], r[10], r[11]);
+            }
+            let col = |k: usize| f64x4::new([rows[0][k], rows[1][k], rows[2][k], rows[3][k]]);
+            let (u4, ok) = c.control_x4(
+                [col(0), col(1), col(2), col(3)],
+                [col(4), col(5), col(6), col(7)],
+                [col(8), col(9), col(10), col(11)],
+                [col(12), col(13)],
+            );
+            let (ux, uy, ok) = (u4[0].to_array(), u4[1].to_array(), ok.to_bitmask());
+            for (l, r) in rows.iter().enumerate() {
+                let v = |k: usize| Vector4::new(r[k], r[k + 1], r[k + 2], r[k + 3]);
+                let u = c.control(&v(0), &v(4), &v(8), &Vector2::new(r[12], r[13]));
+                total += 1;
+                if ok >> l & 1 == 1 {
+                    exact += 1;
+                    assert_eq!((ux[l].to_bits(), uy[l].to_bits()), (u.x.to_bits(), u.y.to_bits()), "{r:?}");
+                }
+            }
+        }
+        assert!(exact > total * 7 / 10, "{exact} of {total}");
+        // The cold paths are flagged, lane by lane: tiny σ with μ > 0, √λ by hypot, σ = 0.
+        let zero = f64x4::splat(0.0);
+        let (_, ok) = c.control_x4(
+            [f64x4::new([1e-160, 1e200, 1.0, 0.0]), zero, zero, zero],
+            [zero; 4],
+            [f64x4::splat(1.0), zero, zero, zero],
+            [zero; 2],
+        );
+        assert_eq!(ok.to_bitmask(), 0b0100);
     }
 
     #[test]

@@ -240,6 +240,52 @@ impl ObstacleField {
         }
     }
 
+    /// Whether [`ObstacleField::for_each_near`] would visit any obstacle for `p` and `extra`.
+    #[inline]
+    pub fn any_near(&self, p: &Vector2<f64>, extra: f64) -> bool {
+        let mut any = false;
+        self.for_each_near(p, extra, |_, _| any = true);
+        any
+    }
+
+    /// Both broad-phase queries of one step `a → b` of length `len = |b − a|`, from one cell:
+    /// calls `f(j, obstacle)` for exactly the obstacles that `for_each_near(a, len, …)` visits
+    /// and returns whether `for_each_near(b, len, …)` would visit any ([`any_near`]). Both are
+    /// the same disc tests; the candidates come from `a`'s cell while `3·len <= pad` (every
+    /// obstacle near `b` is then within `2·len < pad` of `a`), else from every obstacle.
+    ///
+    /// [`for_each_near`]: ObstacleField::for_each_near
+    /// [`any_near`]: ObstacleField::any_near
+    #[inline]
+    pub fn for_each_near_step(
+        &self,
+        a: &Vector2<f64>,
+        b: &Vector2<f64>,
+        len: f64,
+        mut f: impl FnMut(usize, &Obstacle),
+    ) -> bool {
+        let mut near_b = false;
+        let mut visit = |j: usize| {
+            let o = &self.obstacles[j];
+            let c = o.ellipse().center();
+            let r = self.reach[j] + len;
+            if (a - c).norm_squared() <= r * r {
+                f(j, o);
+            }
+            near_b |= (b - c).norm_squared() <= r * r;
+        };
+        if 3.0 * len <= self.pad {
+            for &j in self.grid.cell_items(a) {
+                visit(j as usize);
+            }
+        } else {
+            for j in 0..self.obstacles.len() {
+                visit(j);
+            }
+        }
+        near_b
+    }
+
     /// The distance by which every obstacle's registration in the grid exceeds its safety
     /// region: queries with `extra <= pad` are answered from one cell.
     #[inline]
@@ -251,5 +297,43 @@ impl ObstacleField {
     #[inline]
     pub fn reach(&self, j: usize) -> f64 {
         self.reach[j]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn step_query_matches_the_two_point_queries() {
+        let mut obstacles = Vec::new();
+        for i in 0..6 {
+            for k in 0..6 {
+                let c = Vector2::new(6.0 * i as f64, 7.0 * k as f64 + 0.5 * i as f64);
+                obstacles.push(
+                    Obstacle::new(Ellipse::new(c, 1.0 + 0.1 * k as f64, 0.6, 0.3 * i as f64).unwrap(), 0.5).unwrap(),
+                );
+            }
+        }
+        let field = ObstacleField::new(obstacles, 1.0).unwrap();
+        let mut state = 7u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for n in 0..20_000 {
+            let a = Vector2::new(-5.0 + 45.0 * next(), -5.0 + 50.0 * next());
+            // Steps from tiny to longer than the grid's padding.
+            let step = 10f64.powf(-3.0 + 4.0 * next());
+            let b = a + step * Vector2::new(next() - 0.5, next() - 0.5);
+            let len = (b - a).norm();
+            let (mut one, mut two) = (Vec::new(), Vec::new());
+            let near_b = field.for_each_near_step(&a, &b, len, |j, _| one.push(j));
+            field.for_each_near(&a, len, |j, _| two.push(j));
+            one.sort_unstable();
+            two.sort_unstable();
+            assert_eq!(one, two, "step {n}");
+            assert_eq!(near_b, field.any_near(&b, len), "step {n}");
+        }
     }
 }

@@ -15,6 +15,14 @@
 //! solution, eq 34) when it has one. The minimum level of every nearby obstacle over the step
 //! is taken on the step's cubic interpolant (SPEC §8), the control energy with RK4's weights.
 //!
+//! Most followers, most of the time, are *idle*: nominal, with no obstacle within the broad
+//! phase's reach, so the switching rules would do nothing ([`Supervisor::is_quiescent`],
+//! [`ObstacleField::any_near`]). Their step skips the supervisor and integrates them eight at a
+//! time from a compact structure of arrays, in a loop without branches that the compiler
+//! vectorizes; every other follower (and any lane whose control leaves eq 11's fast path, or
+//! that diverges) is stepped one at a time. Both do the same arithmetic in the same order, so
+//! the results are the same bit for bit as stepping every follower through the supervisor.
+//!
 //! [`Simulation::step`] performs no heap allocation, in any mode and across switches: every
 //! buffer is sized when the simulation is built (the event log's capacity grows only past
 //! `8·(q+1) + 256` events).
@@ -34,6 +42,7 @@
 use std::cell::OnceCell;
 
 use nalgebra::{Vector2, Vector4};
+use wide::f64x4;
 
 use crate::control::FormationController;
 use crate::error::{positive, Error, Result, VehicleId};
@@ -264,23 +273,82 @@ impl Leader {
     }
 }
 
-#[derive(Debug, Clone, Copy)]
-struct Follower {
-    offset: Vector2<f64>,
-    x: Vector4<f64>,
-    /// Control at the start of the current step (stage 1), for recording.
-    u: Vector2<f64>,
-    /// Acceleration estimate at the current time (stage 4 of the last step).
-    acc: Vector2<f64>,
-    prev: Option<Kinematics>,
-    sup: Supervisor,
+/// Followers per [`Pack`].
+const W: usize = 8;
+
+/// What every step reads and writes of `W` followers, as a structure of arrays (lane `l` of
+/// pack `p` is follower `W·p + l`), so that the loop of [`nominal_step`] over a pack's lanes
+/// compiles to vector instructions. Lanes past the last follower are padding, never read back.
+#[derive(Debug, Clone, Copy, Default)]
+struct Pack {
+    /// The states `[x, y, ẋ, ẏ]`.
+    x: [[f64; W]; 4],
+    /// The formation offsets `(l_x, l_y)` (eq 28).
+    off: [[f64; W]; 2],
+    /// Acceleration estimates at the current time (the stage-4 control of the last step).
+    acc: [[f64; W]; 2],
     /// Peak `|u|²` (its square root is taken once, at the end: `√` is monotone and correctly
     /// rounded, so `√max = max √` bit for bit).
-    peak_sq: f64,
-    energy: f64,
+    peak_sq: [f64; W],
+    /// `∫ |u|² dt` so far.
+    energy: [f64; W],
+    /// Lanes (bit `l`) whose supervisor must run at the next step: not nominal, latched on a
+    /// cleared obstacle, near an obstacle, or diverged. The others are *idle*:
+    /// [`Supervisor::supervise`] would do nothing for them ([`Supervisor::is_quiescent`] and no
+    /// obstacle within the broad phase's reach), so the step skips it and integrates them
+    /// toward their nominal targets in [`nominal_step`].
+    busy: u8,
+    /// Lanes stepped one at a time at the last step: only they can have events or a divergence
+    /// to report.
+    slow: u8,
+}
+
+/// What only a busy follower touches.
+#[derive(Debug, Clone, Copy)]
+struct Cold {
+    /// Kinematics at the start of the last step (set whenever the follower is busy at the
+    /// step that follows, the only time [`Supervisor::supervise`] reads it).
+    prev: Option<Kinematics>,
+    sup: Supervisor,
     events: [(EventKind, usize); 4],
     n_events: u8,
     diverged: Option<(f64, &'static str, f64)>,
+}
+
+/// One follower's lane of its [`Pack`], gathered for the one-at-a-time path.
+#[derive(Debug, Clone, Copy)]
+struct Lane {
+    offset: Vector2<f64>,
+    x: Vector4<f64>,
+    acc: Vector2<f64>,
+    peak_sq: f64,
+    energy: f64,
+}
+
+impl Pack {
+    #[inline]
+    fn lane(&self, l: usize) -> Lane {
+        Lane {
+            offset: Vector2::new(self.off[0][l], self.off[1][l]),
+            x: Vector4::new(self.x[0][l], self.x[1][l], self.x[2][l], self.x[3][l]),
+            acc: Vector2::new(self.acc[0][l], self.acc[1][l]),
+            peak_sq: self.peak_sq[l],
+            energy: self.energy[l],
+        }
+    }
+
+    #[inline]
+    fn set_lane(&mut self, l: usize, f: &Lane) {
+        for k in 0..4 {
+            self.x[k][l] = f.x[k];
+        }
+        self.off[0][l] = f.offset.x;
+        self.off[1][l] = f.offset.y;
+        self.acc[0][l] = f.acc.x;
+        self.acc[1][l] = f.acc.y;
+        self.peak_sq[l] = f.peak_sq;
+        self.energy[l] = f.energy;
+    }
 }
 
 /// Everything a follower's step reads.
@@ -303,6 +371,16 @@ struct RecordSlots<'a> {
     mode: &'a mut u8,
     obstacle: &'a mut i32,
     error: &'a mut f64,
+}
+
+impl RecordSlots<'_> {
+    fn write(self, mode: ModeKind, obstacle: Option<usize>, x: &Vector4<f64>, u: &Vector2<f64>, nominal: &Kinematics) {
+        self.state.copy_from_slice(x.as_slice());
+        self.control.copy_from_slice(u.as_slice());
+        *self.mode = mode as u8;
+        *self.obstacle = obstacle.map_or(-1, |j| j as i32);
+        *self.error = (x - Vector4::new(nominal.pos.x, nominal.pos.y, nominal.vel.x, nominal.vel.y)).norm();
+    }
 }
 
 /// The recording slots of a contiguous block of followers at one recorded time.
@@ -339,27 +417,31 @@ impl<'a> RecBlock<'a> {
     }
 }
 
-/// A contiguous block of followers with their rows of the minimum-level metric (`m` per
-/// follower) and, at a recorded step, their recording slots: the unit of work that
+/// A contiguous block of followers (whole packs) with their rows of the minimum-level metric
+/// (`m` per follower) and, at a recorded step, their recording slots: the unit of work that
 /// [`run_followers`] splits between threads.
 struct Block<'a> {
-    followers: &'a mut [Follower],
+    packs: &'a mut [Pack],
+    cold: &'a mut [Cold],
     min_level: &'a mut [f64],
     rec: Option<RecBlock<'a>>,
 }
 
 impl Block<'_> {
+    /// Splits after `k` packs.
     fn split_at(self, k: usize, m: usize) -> (Self, Self) {
-        let (f0, f1) = self.followers.split_at_mut(k);
-        let (l0, l1) = self.min_level.split_at_mut(k * m);
+        let n = (k * W).min(self.cold.len());
+        let (p0, p1) = self.packs.split_at_mut(k);
+        let (c0, c1) = self.cold.split_at_mut(n);
+        let (l0, l1) = self.min_level.split_at_mut(n * m);
         let (r0, r1) = match self.rec {
             Some(r) => {
-                let (a, b) = r.split_at(k);
+                let (a, b) = r.split_at(n);
                 (Some(a), Some(b))
             }
             None => (None, None),
         };
-        (Block { followers: f0, min_level: l0, rec: r0 }, Block { followers: f1, min_level: l1, rec: r1 })
+        (Block { packs: p0, cold: c0, min_level: l0, rec: r0 }, Block { packs: p1, cold: c1, min_level: l1, rec: r1 })
     }
 }
 
@@ -385,22 +467,7 @@ fn deriv(x: &Vector4<f64>, u: &Vector2<f64>) -> Vector4<f64> {
     Vector4::new(x[2], x[3], u.x, u.y)
 }
 
-/// Followers integrated together, stage by stage. The four controls of one follower's RK4
-/// step form a dependency chain (each waits for the previous stage's square root and
-/// division), while different followers are independent: interleaving `LANES` of them lets
-/// the CPU overlap those latencies. Each follower's arithmetic is exactly that of stepping it
-/// alone, so the grouping (and the split between threads) never changes a result.
-const LANES: usize = 4;
-
-impl Follower {
-    fn write_record(&self, r: RecordSlots<'_>, x: &Vector4<f64>, u: &Vector2<f64>, nominal: &Kinematics) {
-        r.state.copy_from_slice(x.as_slice());
-        r.control.copy_from_slice(u.as_slice());
-        *r.mode = self.sup.mode() as u8;
-        *r.obstacle = self.sup.obstacle().map_or(-1, |j| j as i32);
-        *r.error = (x - Vector4::new(nominal.pos.x, nominal.pos.y, nominal.vel.x, nominal.vel.y)).norm();
-    }
-
+impl Lane {
     /// The formation target (eq 28) at RK4 stage `k` of the current step.
     #[inline]
     fn nominal(&self, ls: &LeaderStep, k: usize) -> Kinematics {
@@ -410,25 +477,28 @@ impl Follower {
 
     /// Runs the switching rules at the start of the step.
     #[inline]
-    fn supervise(&mut self, cx: &StepContext<'_>) {
+    fn supervise(&self, c: &mut Cold, cx: &StepContext<'_>) {
         let now = Kinematics::new(Vector2::new(self.x[0], self.x[1]), Vector2::new(self.x[2], self.x[3]), self.acc);
-        self.n_events = 0;
+        c.n_events = 0;
         let fut = FormationFuture { ring: cx.ring, base: cx.n, offset: self.offset };
-        let events = &mut self.events;
-        let n_events = &mut self.n_events;
+        let events = &mut c.events;
+        let n_events = &mut c.n_events;
         let mut emit = |k: EventKind, j: usize| {
             if (*n_events as usize) < events.len() {
                 events[*n_events as usize] = (k, j);
                 *n_events += 1;
             }
         };
-        self.sup.supervise(cx.params, cx.field, Role::Follower, cx.n, cx.t, &now, self.prev.as_ref(), &fut, &mut emit);
+        c.sup.supervise(cx.params, cx.field, Role::Follower, cx.n, cx.t, &now, c.prev.as_ref(), &fut, &mut emit);
     }
 
-    /// The final record: the switching rules and the control at the current time, no step.
-    fn record_final(&mut self, cx: &StepContext<'_>, rec: Option<RecordSlots<'_>>) {
-        self.supervise(cx);
-        let reference = self.sup.reference(cx.field);
+    /// The final record: the switching rules (when `busy`) and the control at the current
+    /// time, no step.
+    fn record_final(&self, c: &mut Cold, cx: &StepContext<'_>, busy: bool, rec: Option<RecordSlots<'_>>) {
+        if busy {
+            self.supervise(c, cx);
+        }
+        let reference = c.sup.reference(cx.field);
         let (ls, t) = (cx.ls, cx.t);
         let kin1 = match reference {
             Reference::Nominal => self.nominal(ls, 0),
@@ -437,29 +507,72 @@ impl Follower {
         };
         let x1 = self.x;
         let u1 = control_for(cx.controller, &x1, &kin1);
-        self.u = u1;
         if let Some(r) = rec {
-            self.write_record(r, &x1, &u1, &self.nominal(ls, 0));
+            r.write(c.sup.mode(), c.sup.obstacle(), &x1, &u1, &self.nominal(ls, 0));
         }
     }
 
+    /// One integrated step of this follower alone: the switching rules (when `busy`; an idle
+    /// follower's would do nothing), the RK4 step toward its reference, recording, metrics.
+    /// Returns whether the follower is busy at the next step.
+    fn step(
+        &mut self,
+        c: &mut Cold,
+        cx: &StepContext<'_>,
+        busy: bool,
+        rec: Option<RecordSlots<'_>>,
+        min_row: &mut [f64],
+    ) -> bool {
+        if busy {
+            self.supervise(c, cx);
+        } else {
+            c.n_events = 0;
+        }
+        let dt = cx.params.dt;
+        let h2 = 0.5 * dt;
+        let ls = cx.ls;
+        let reference = c.sup.reference(cx.field);
+        let (kins, z_next) = reference_stages(&reference, cx.t, dt, |s| self.nominal(ls, s));
+        let ctrl = cx.controller;
+        let x1 = self.x;
+        let u1 = control_for(ctrl, &x1, &kins[0]);
+        let k1 = deriv(&x1, &u1);
+        let x2 = x1 + h2 * k1;
+        let u2 = control_for(ctrl, &x2, &kins[1]);
+        let k2 = deriv(&x2, &u2);
+        let x3 = x1 + h2 * k2;
+        let u3 = control_for(ctrl, &x3, &kins[2]);
+        let k3 = deriv(&x3, &u3);
+        let x4 = x1 + dt * k3;
+        let u4 = control_for(ctrl, &x4, &kins[3]);
+        let k4 = deriv(&x4, &u4);
+        let x_new = x1 + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+        if let Some(r) = rec {
+            r.write(c.sup.mode(), c.sup.obstacle(), &x1, &u1, &self.nominal(ls, 0));
+        }
+        self.complete(c, cx, &x1, &[u1, u2, u3, u4], x_new, z_next, min_row)
+    }
+
     /// Closes an integrated step from `x1` to `x_new` with stage controls `us`: the cycle
-    /// state, the metrics, the divergence check and the minimum levels over the step.
+    /// state, the metrics, the divergence check and the minimum levels over the step. Returns
+    /// whether the follower is busy at the next step.
+    #[allow(clippy::too_many_arguments)]
     #[inline]
     fn complete(
         &mut self,
+        c: &mut Cold,
         cx: &StepContext<'_>,
         x1: &Vector4<f64>,
         us: &[Vector2<f64>; 4],
         x_new: Vector4<f64>,
         z_next: Option<Vector2<f64>>,
         min_row: &mut [f64],
-    ) {
+    ) -> bool {
         let dt = cx.params.dt;
         let t = cx.t;
         let [u1, u2, u3, u4] = *us;
         if let Some(z) = z_next {
-            self.sup.set_cycle_state(z);
+            c.sup.set_cycle_state(z);
         }
         self.peak_sq = self.peak_sq.max(u1.norm_squared());
         self.energy +=
@@ -469,80 +582,209 @@ impl Follower {
         for (k, v) in x_new.iter().enumerate() {
             if !v.is_finite() || v.abs() > DIVERGENCE_LIMIT {
                 const NAMES: [&str; 4] = ["state[0] (x)", "state[1] (y)", "state[2] (vx)", "state[3] (vy)"];
-                self.diverged = Some((t + dt, NAMES[k], *v));
-                return;
+                c.diverged = Some((t + dt, NAMES[k], *v));
+                return true;
             }
         }
         for v in us.iter().flat_map(|u| u.iter()) {
             if !v.is_finite() {
-                self.diverged = Some((t, "control", *v));
-                return;
+                c.diverged = Some((t, "control", *v));
+                return true;
             }
         }
         let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), u1);
         let b = Kinematics::new(Vector2::new(x_new[0], x_new[1]), Vector2::new(x_new[2], x_new[3]), u4);
-        if !cx.field.is_empty() {
-            let len = (b.pos - a.pos).norm();
-            cx.field.for_each_near(&a.pos, len, |j, obs| {
-                let l = hermite_min_level(obs.ellipse(), &a, &b, dt);
-                if l < min_row[j] {
-                    min_row[j] = l;
-                }
-            });
-        }
-        self.prev = Some(a);
+        let busy = if cx.field.is_empty() { false } else { level_along(cx, &a, &b, min_row) };
+        c.prev = Some(a);
         self.x = x_new;
+        busy || c.diverged.is_some() || !c.sup.is_quiescent()
     }
 }
 
-/// One integrated step of at most [`LANES`] followers, their RK4 stages interleaved.
-fn step_lanes(block: Block<'_>, cx: &StepContext<'_>, m: usize) {
-    let Block { followers, min_level, mut rec } = block;
-    let k = followers.len();
-    debug_assert!(k <= LANES);
+/// The minimum level of every nearby obstacle over the step `a → b` (folded into `min_row`),
+/// and whether the broad phase finds an obstacle near `b` within the step's length: the query
+/// [`Supervisor::supervise`]'s detection makes at the next step.
+#[inline]
+fn level_along(cx: &StepContext<'_>, a: &Kinematics, b: &Kinematics, min_row: &mut [f64]) -> bool {
     let dt = cx.params.dt;
-    let h2 = 0.5 * dt;
-    let ls = cx.ls;
-    let mut kins = [[Kinematics::default(); 4]; LANES];
-    let mut z_next = [None; LANES];
-    let mut x1 = [Vector4::zeros(); LANES];
-    for (i, f) in followers.iter_mut().enumerate() {
-        f.supervise(cx);
-        let reference = f.sup.reference(cx.field);
-        (kins[i], z_next[i]) = reference_stages(&reference, cx.t, dt, |s| f.nominal(ls, s));
-        x1[i] = f.x;
-    }
-    let ctrl = cx.controller;
-    let mut u = [[Vector2::zeros(); 4]; LANES];
-    let mut kd = [[Vector4::zeros(); 4]; LANES];
-    for i in 0..k {
-        u[i][0] = control_for(ctrl, &x1[i], &kins[i][0]);
-        kd[i][0] = deriv(&x1[i], &u[i][0]);
-    }
-    for i in 0..k {
-        let x2 = x1[i] + h2 * kd[i][0];
-        u[i][1] = control_for(ctrl, &x2, &kins[i][1]);
-        kd[i][1] = deriv(&x2, &u[i][1]);
-    }
-    for i in 0..k {
-        let x3 = x1[i] + h2 * kd[i][1];
-        u[i][2] = control_for(ctrl, &x3, &kins[i][2]);
-        kd[i][2] = deriv(&x3, &u[i][2]);
-    }
-    for i in 0..k {
-        let x4 = x1[i] + dt * kd[i][2];
-        u[i][3] = control_for(ctrl, &x4, &kins[i][3]);
-        kd[i][3] = deriv(&x4, &u[i][3]);
-    }
-    for (i, f) in followers.iter_mut().enumerate() {
-        let [k1, k2, k3, k4] = kd[i];
-        let x_new = x1[i] + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
-        f.u = u[i][0];
-        if let Some(r) = rec.as_mut() {
-            f.write_record(r.slots(i), &x1[i], &u[i][0], &f.nominal(ls, 0));
+    let len = (b.pos - a.pos).norm();
+    cx.field.for_each_near_step(&a.pos, &b.pos, len, |j, obs| {
+        let l = hermite_min_level(obs.ellipse(), a, b, dt);
+        if l < min_row[j] {
+            min_row[j] = l;
         }
-        f.complete(cx, &x1[i], &u[i], x_new, z_next[i], &mut min_level[i * m..(i + 1) * m]);
+    })
+}
+
+/// What [`nominal_step`] computes for each lane of a pack.
+#[derive(Debug, Clone, Copy, Default)]
+struct NominalStep {
+    /// The state after the step.
+    x: [[f64; W]; 4],
+    /// The stage-1 control (the control at the step's start).
+    u1: [[f64; W]; 2],
+    /// The stage-4 control (the acceleration estimate at the step's end).
+    u4: [[f64; W]; 2],
+    peak_sq: [f64; W],
+    energy: [f64; W],
+    /// Lanes (bit `l`) whose step is exact and good: every control on
+    /// [`FormationController::control`]'s fast path, nothing diverged. The others are
+    /// stepped again one at a time, which handles both.
+    ok: u8,
+}
+
+/// Lanes of [`f64x4`].
+const V: usize = 4;
+
+#[inline(always)]
+fn load(a: &[f64; W], g: usize) -> f64x4 {
+    let mut v = [0.0; V];
+    v.copy_from_slice(&a[V * g..V * g + V]);
+    f64x4::new(v)
+}
+
+#[inline(always)]
+fn store(a: &mut [f64; W], g: usize, v: f64x4) {
+    a[V * g..V * g + V].copy_from_slice(&v.to_array());
+}
+
+/// One RK4 step of the first `n` lanes of `pack` (rounded up to a multiple of four) toward
+/// their nominal formation targets (eq 28: the leader's stage kinematics plus the offset),
+/// with eq 11's control at each stage ([`FormationController::control_x4`]): every
+/// operation that [`Lane::step`] performs for a nominal follower, in the same order, so the
+/// results are the same bit for bit; four lanes per instruction.
+#[inline(never)]
+fn nominal_step(pack: &Pack, n: usize, ls: &LeaderStep, ctrl: &FormationController, dt: f64, out: &mut NominalStep) {
+    let splat = f64x4::splat;
+    let (h2, dtv, c6) = (splat(0.5 * dt), splat(dt), splat(dt / 6.0));
+    let two = splat(2.0);
+    let st = ls.stages.map(|s| [s.pos.x, s.pos.y, s.vel.x, s.vel.y, s.acc.x, s.acc.y].map(splat));
+    let stage = |k: usize, x: [f64x4; 4], ox: f64x4, oy: f64x4| {
+        let s = &st[k];
+        ctrl.control_x4(x, [s[0] + ox, s[1] + oy, s[2], s[3]], [s[2], s[3], s[4], s[5]], [s[4], s[5]])
+    };
+    let step =
+        |x: &[f64x4; 4], h: f64x4, k: &[f64x4; 4]| [x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3]];
+    let lim = DIVERGENCE_LIMIT;
+    let mut ok = 0u8;
+    for g in 0..n.div_ceil(V).min(W / V) {
+        let (ox, oy) = (load(&pack.off[0], g), load(&pack.off[1], g));
+        let x1 = [load(&pack.x[0], g), load(&pack.x[1], g), load(&pack.x[2], g), load(&pack.x[3], g)];
+        let (u1, ok1) = stage(0, x1, ox, oy);
+        let k1 = [x1[2], x1[3], u1[0], u1[1]];
+        let x2 = step(&x1, h2, &k1);
+        let (u2, ok2) = stage(1, x2, ox, oy);
+        let k2 = [x2[2], x2[3], u2[0], u2[1]];
+        let x3 = step(&x1, h2, &k2);
+        let (u3, ok3) = stage(2, x3, ox, oy);
+        let k3 = [x3[2], x3[3], u3[0], u3[1]];
+        let x4 = step(&x1, dtv, &k3);
+        let (u4, ok4) = stage(3, x4, ox, oy);
+        let k4 = [x4[2], x4[3], u4[0], u4[1]];
+        let mut good = ok1 & ok2 & ok3 & ok4;
+        for i in 0..4 {
+            let xn = x1[i] + c6 * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
+            store(&mut out.x[i], g, xn);
+            // (A non-finite control makes the velocity it is integrated into non-finite.)
+            good &= xn.abs().simd_le(lim);
+        }
+        let sq = |u: [f64x4; 2]| u[0] * u[0] + u[1] * u[1];
+        let n1 = sq(u1);
+        // In a good lane both are finite and not −0, where `maxpd` is `f64::max`.
+        store(&mut out.peak_sq, g, load(&pack.peak_sq, g).fast_max(n1));
+        store(&mut out.energy, g, load(&pack.energy, g) + c6 * (n1 + two * sq(u2) + two * sq(u3) + sq(u4)));
+        store(&mut out.u1[0], g, u1[0]);
+        store(&mut out.u1[1], g, u1[1]);
+        store(&mut out.u4[0], g, u4[0]);
+        store(&mut out.u4[1], g, u4[1]);
+        ok |= (good.to_bitmask() as u8) << (V * g);
     }
+    out.ok = ok;
+}
+
+/// Steps every follower of one pack: the idle lanes from [`nominal_step`], the busy ones (and
+/// any the nominal step could not take exactly) one at a time with [`Lane::step`].
+/// `out` is scratch (every lane the step reads, [`nominal_step`] writes first).
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn step_pack(
+    pack: &mut Pack,
+    cold: &mut [Cold],
+    cx: &StepContext<'_>,
+    rec: &mut Option<RecBlock<'_>>,
+    base: usize,
+    min_level: &mut [f64],
+    m: usize,
+    out: &mut NominalStep,
+) {
+    let live = cold.len().min(W);
+    let ls = cx.ls;
+    let dt = cx.params.dt;
+    let busy = pack.busy;
+    let all = ((1u16 << live) - 1) as u8;
+    let idle = busy & all != all;
+    if idle {
+        nominal_step(pack, live, ls, cx.controller, dt, out);
+    }
+    let (mut next_busy, mut slow) = (0u8, 0u8);
+    for (l, c) in cold.iter_mut().enumerate() {
+        let i = base + l;
+        let row = &mut min_level[i * m..(i + 1) * m];
+        let slots = rec.as_mut().map(|r| r.slots(i));
+        let was_busy = busy >> l & 1 != 0;
+        // Without a nominal step, every lane is busy (and `out` is not read).
+        let b = if was_busy || !(idle && out.ok >> l & 1 != 0) {
+            slow |= 1 << l;
+            let mut f = pack.lane(l);
+            let b = f.step(c, cx, was_busy, slots, row);
+            pack.set_lane(l, &f);
+            b
+        } else {
+            let x1 = Vector4::new(pack.x[0][l], pack.x[1][l], pack.x[2][l], pack.x[3][l]);
+            let u1 = Vector2::new(out.u1[0][l], out.u1[1][l]);
+            let u4 = Vector2::new(out.u4[0][l], out.u4[1][l]);
+            if let Some(r) = slots {
+                let st = ls.stages[0];
+                let nominal = Kinematics { pos: st.pos + Vector2::new(pack.off[0][l], pack.off[1][l]), ..st };
+                r.write(ModeKind::Nominal, None, &x1, &u1, &nominal);
+            }
+            for k in 0..4 {
+                pack.x[k][l] = out.x[k][l];
+            }
+            pack.acc[0][l] = u4.x;
+            pack.acc[1][l] = u4.y;
+            pack.peak_sq[l] = out.peak_sq[l];
+            pack.energy[l] = out.energy[l];
+            if cx.field.is_empty() {
+                false
+            } else {
+                let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), u1);
+                let xn = Vector2::new(out.x[0][l], out.x[1][l]);
+                let b = Kinematics::new(xn, Vector2::new(out.x[2][l], out.x[3][l]), u4);
+                let near = level_along(cx, &a, &b, row);
+                if near {
+                    c.prev = Some(a);
+                }
+                near
+            }
+        };
+        next_busy |= u8::from(b) << l;
+    }
+    pack.busy = next_busy;
+    pack.slow = slow;
+}
+
+/// The final record of every follower of one pack (no step).
+fn record_pack(pack: &mut Pack, cold: &mut [Cold], cx: &StepContext<'_>, rec: &mut Option<RecBlock<'_>>, base: usize) {
+    let busy = pack.busy;
+    for (l, c) in cold.iter_mut().enumerate() {
+        let was_busy = busy >> l & 1 != 0;
+        if !was_busy {
+            c.n_events = 0;
+        }
+        pack.lane(l).record_final(c, cx, was_busy, rec.as_mut().map(|r| r.slots(base + l)));
+    }
+    pack.slow = busy;
 }
 
 /// The reference's kinematics at the four RK4 stages of the step `[t, t + dt]` (times `t`,
@@ -598,7 +840,10 @@ pub struct Simulation {
     controller: FormationController,
     field: ObstacleField,
     leader: Leader,
-    followers: Vec<Follower>,
+    /// The followers' hot state, [`W`] per pack.
+    packs: Vec<Pack>,
+    /// The followers' supervisors and what only a busy follower touches.
+    cold: Vec<Cold>,
     n: u64,
     n_steps: u64,
     record_every: u64,
@@ -667,24 +912,26 @@ impl Simulation {
         for _ in 0..=params.horizon_steps {
             leader.generate(&params, &field)?;
         }
-        let followers: Vec<Follower> = model
-            .offsets
-            .iter()
-            .zip(&model.initial_states)
-            .map(|(off, x)| Follower {
-                offset: *off,
-                x: *x,
-                u: Vector2::zeros(),
-                acc: Vector2::zeros(),
+        let mut packs = vec![Pack::default(); q.div_ceil(W)];
+        for (i, (off, x)) in model.offsets.iter().zip(&model.initial_states).enumerate() {
+            let lane = Lane { offset: *off, x: *x, acc: Vector2::zeros(), peak_sq: 0.0, energy: 0.0 };
+            packs[i / W].set_lane(i % W, &lane);
+            // Nominal and not latched: busy at the first step only near an obstacle (the
+            // detection's query with no previous step).
+            if field.any_near(&Vector2::new(x[0], x[1]), 0.0) {
+                packs[i / W].busy |= 1 << (i % W);
+            }
+        }
+        let cold = vec![
+            Cold {
                 prev: None,
                 sup: Supervisor::new(),
-                peak_sq: 0.0,
-                energy: 0.0,
                 events: [(EventKind::Detected, 0); 4],
                 n_events: 0,
                 diverged: None,
-            })
-            .collect();
+            };
+            q
+        ];
         let record_every = options.record_every as u64;
         let n_records = match n_steps.checked_div(record_every) {
             None => 0,
@@ -717,7 +964,8 @@ impl Simulation {
             controller: model.controller,
             field,
             leader,
-            followers,
+            packs,
+            cold,
             n: 0,
             n_steps,
             record_every,
@@ -734,10 +982,13 @@ impl Simulation {
         }
         // Initial accelerations: the control the nominal reference asks for at t = 0.
         let s0 = sim.leader.ring[0].stages[0];
-        for f in &mut sim.followers {
+        for i in 0..q {
+            let pack = &mut sim.packs[i / W];
+            let mut f = pack.lane(i % W);
             let kin = Kinematics { pos: s0.pos + f.offset, ..s0 };
             let (p, pd, ue) = reference_terms(&kin);
             f.acc = sim.controller.control(&f.x, &p, &pd, &ue);
+            pack.set_lane(i % W, &f);
         }
         Ok(sim)
     }
@@ -786,11 +1037,11 @@ impl Simulation {
     }
     /// Follower `i`'s current state.
     pub fn state(&self, i: usize) -> Vector4<f64> {
-        self.followers[i].x
+        self.packs[i / W].lane(i % W).x
     }
     /// Follower `i`'s current mode.
     pub fn follower_mode(&self, i: usize) -> ModeKind {
-        self.followers[i].sup.mode()
+        self.cold[i].sup.mode()
     }
     /// The leader's mode at the current step.
     pub fn leader_mode(&self) -> ModeKind {
@@ -888,7 +1139,8 @@ impl Simulation {
                 obstacles: &mut res.mode_obstacles[ri * (q + 1) + 1..(ri + 1) * (q + 1)],
                 errors: &mut self.errors[..],
             });
-            let block = Block { followers: &mut self.followers, min_level: &mut res.metrics.min_level[m..], rec };
+            let block =
+                Block { packs: &mut self.packs, cold: &mut self.cold, min_level: &mut res.metrics.min_level[m..], rec };
             run_followers(self.parallel, block, &cx, m);
             if record {
                 // The formation error: a maximum reduced in index order, whatever the threads did.
@@ -897,13 +1149,20 @@ impl Simulation {
         }
         // Follower events in index order (deterministic), then the first divergence.
         let mut diverged = None;
-        for (i, f) in self.followers.iter().enumerate() {
-            for &(kind, j) in &f.events[..f.n_events as usize] {
-                self.result.events.push(Event { t, vehicle: VehicleId::Follower(i), kind, obstacle: j });
-            }
-            if diverged.is_none() {
-                if let Some(d) = f.diverged {
-                    diverged = Some((i, d));
+        // Only followers stepped one at a time can have either.
+        for (p, pack) in self.packs.iter().enumerate() {
+            let mut slow = pack.slow;
+            while slow != 0 {
+                let i = p * W + slow.trailing_zeros() as usize;
+                slow &= slow - 1;
+                let Some(f) = self.cold.get(i) else { break };
+                for &(kind, j) in &f.events[..f.n_events as usize] {
+                    self.result.events.push(Event { t, vehicle: VehicleId::Follower(i), kind, obstacle: j });
+                }
+                if diverged.is_none() {
+                    if let Some(d) = f.diverged {
+                        diverged = Some((i, d));
+                    }
                 }
             }
         }
@@ -961,25 +1220,25 @@ impl Simulation {
         }
         let ls = self.leader.ring[self.ring_index(self.n)].stages[0];
         let mut err = 0.0f64;
-        for f in &self.followers {
+        let q = self.result.q;
+        let lanes: Vec<Lane> = (0..q).map(|i| self.packs[i / W].lane(i % W)).collect();
+        for f in &lanes {
             let p = Vector4::new(ls.pos.x + f.offset.x, ls.pos.y + f.offset.y, ls.vel.x, ls.vel.y);
             err = err.max((f.x - p).norm());
         }
         let mut res = self.result;
         let nrec = res.t.len();
-        let q = res.q;
         res.states.truncate(nrec * q * 4);
         res.controls.truncate(nrec * q * 2);
         res.modes.truncate(nrec * (q + 1));
         res.mode_obstacles.truncate(nrec * (q + 1));
         res.metrics.final_formation_error = err;
-        res.metrics.peak_control = self.followers.iter().map(|f| f.peak_sq.sqrt()).collect();
-        res.metrics.control_energy = self.followers.iter().map(|f| f.energy).collect();
-        res.metrics.switches = std::iter::once(self.leader.sup.switches())
-            .chain(self.followers.iter().map(|f| f.sup.switches()))
-            .collect();
+        res.metrics.peak_control = lanes.iter().map(|f| f.peak_sq.sqrt()).collect();
+        res.metrics.control_energy = lanes.iter().map(|f| f.energy).collect();
+        res.metrics.switches =
+            std::iter::once(self.leader.sup.switches()).chain(self.cold.iter().map(|f| f.sup.switches())).collect();
         res.metrics.blocked =
-            std::iter::once(self.leader.sup.blocked()).chain(self.followers.iter().map(|f| f.sup.blocked())).collect();
+            std::iter::once(self.leader.sup.blocked()).chain(self.cold.iter().map(|f| f.sup.blocked())).collect();
         Ok(res)
     }
 }
@@ -1005,7 +1264,7 @@ const PARALLEL_GRAIN: usize = 256;
 /// [`Simulation::step_to_end`] move their loop onto a pool thread.
 fn run_followers(parallel: bool, block: Block<'_>, cx: &StepContext<'_>, m: usize) {
     #[cfg(feature = "parallel")]
-    if parallel && block.followers.len() >= PARALLEL_MIN_FOLLOWERS && rayon::current_thread_index().is_some() {
+    if parallel && block.cold.len() >= PARALLEL_MIN_FOLLOWERS && rayon::current_thread_index().is_some() {
         run_parallel(block, cx, m);
         return;
     }
@@ -1015,29 +1274,24 @@ fn run_followers(parallel: bool, block: Block<'_>, cx: &StepContext<'_>, m: usiz
 
 #[cfg(feature = "parallel")]
 fn run_parallel(block: Block<'_>, cx: &StepContext<'_>, m: usize) {
-    let n = block.followers.len();
-    if n <= PARALLEL_GRAIN {
+    if block.cold.len() <= PARALLEL_GRAIN {
         run_sequential(block, cx, m);
         return;
     }
-    let (a, b) = block.split_at(n / 2, m);
+    let half = block.packs.len() / 2;
+    let (a, b) = block.split_at(half, m);
     rayon::join(|| run_parallel(a, cx, m), || run_parallel(b, cx, m));
 }
 
 fn run_sequential(block: Block<'_>, cx: &StepContext<'_>, m: usize) {
-    if !cx.integrate {
-        let Block { followers, mut rec, .. } = block;
-        for (i, f) in followers.iter_mut().enumerate() {
-            f.record_final(cx, rec.as_mut().map(|r| r.slots(i)));
+    let Block { packs, cold, min_level, mut rec } = block;
+    let mut out = NominalStep::default();
+    for (p, (pack, cold)) in packs.iter_mut().zip(cold.chunks_mut(W)).enumerate() {
+        if cx.integrate {
+            step_pack(pack, cold, cx, &mut rec, p * W, min_level, m, &mut out);
+        } else {
+            record_pack(pack, cold, cx, &mut rec, p * W);
         }
-        return;
-    }
-    let mut rest = block;
-    while !rest.followers.is_empty() {
-        let k = LANES.min(rest.followers.len());
-        let (head, tail) = rest.split_at(k, m);
-        step_lanes(head, cx, m);
-        rest = tail;
     }
 }
 

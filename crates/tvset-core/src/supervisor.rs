@@ -413,6 +413,15 @@ impl Supervisor {
     pub fn switches(&self) -> u32 {
         self.switches
     }
+    /// Whether [`Supervisor::supervise`] can only detect: nominal mode, and no latch on a
+    /// just-cleared obstacle to release. It then does nothing at all — no switch, no event, no
+    /// change of state — unless the broad phase ([`ObstacleField::for_each_near`], queried at
+    /// the vehicle's position with the last step's length) finds an obstacle; so a simulator
+    /// may skip it for such a vehicle when [`ObstacleField::any_near`] says there is none.
+    #[inline]
+    pub fn is_quiescent(&self) -> bool {
+        self.kind == ModeKind::Nominal && self.last_cleared.is_none()
+    }
     /// The quintic of the current transition, if any.
     #[inline]
     pub fn quintic(&self) -> Option<&Quintic> {
