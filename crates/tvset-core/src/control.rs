@@ -15,7 +15,13 @@
 //! `√λ` is `hypot(μ, |σ|²)` outside the range where `μ² + |σ|⁴` cannot overflow or underflow.
 
 use nalgebra::{SMatrix, SVector, Vector2, Vector4};
-use wide::f64x4;
+
+/// The vector type of [`FormationController::control_lanes`]: four `f64` lanes, two SSE2
+/// registers on a baseline x86-64 (two independent dependency chains through each stage's
+/// square root and division: faster than one `f64x2` chain, although it spills more).
+pub(crate) type Lanes = wide::f64x4;
+/// The number of lanes of [`Lanes`].
+pub(crate) const LANES: usize = 4;
 
 use crate::error::{finite, positive, Error, Result};
 
@@ -241,7 +247,7 @@ impl FormationController {
         feedforward - (self.c0 + universal_gain(mu, s)) * sigma
     }
 
-    /// The control of [`FormationController::control`] for four followers at once (one per
+    /// The control of [`FormationController::control`] for [`LANES`] followers at once (one per
     /// lane), with no branch, for the simulator's vectorized loop: states `[x, y, ẋ, ẏ]`,
     /// targets `p`, rates `ṗ`, feed-forwards `u_e`, one vector per component. Every arithmetic
     /// operation is the one [`FormationController::control`] performs, so each lane's result is
@@ -251,15 +257,15 @@ impl FormationController {
     /// `√λ` is a `hypot`, or tiny `σ` has its own branch). The two quotients
     /// of eq 11's gain are selected operand by operand, so one division serves every lane.
     #[inline(always)]
-    pub(crate) fn control_x4(
+    pub(crate) fn control_lanes(
         &self,
-        x: [f64x4; 4],
-        p: [f64x4; 4],
-        pd: [f64x4; 4],
-        ue: [f64x4; 2],
-    ) -> ([f64x4; 2], f64x4) {
+        x: [Lanes; 4],
+        p: [Lanes; 4],
+        pd: [Lanes; 4],
+        ue: [Lanes; 2],
+    ) -> ([Lanes; 2], Lanes) {
         // As `sigma_mu`: e = η − p (eq 30), V (eq 31), V′ = [g, σ].
-        let two = f64x4::splat(2.0);
+        let two = Lanes::splat(2.0);
         let e = [x[0] - p[0], x[1] - p[1], x[2] - p[2], x[3] - p[3]];
         let v = e[0] * e[0] + e[1] * e[1] + e[2] * e[2] + e[3] * e[3] + e[0] * e[2] + e[1] * e[3];
         let gx = two * e[0] + e[2];
@@ -270,13 +276,13 @@ impl FormationController {
             + gy * (x[3] - pd[1])
             + sx * (ue[0] - pd[2])
             + sy * (ue[1] - pd[3])
-            + f64x4::splat(self.gamma) * v;
+            + Lanes::splat(self.gamma) * v;
         let s = sx * sx + sy * sy;
         // As `universal_gain` with `sqrt_lambda` on its plain branch.
         let root = (mu * mu + s * s).sqrt();
         let nonneg = mu.simd_ge(0.0);
         let gain = nonneg.select(mu + root, s) / nonneg.select(s, root - mu);
-        let u = [ue[0] - (f64x4::splat(self.c0) + gain) * sx, ue[1] - (f64x4::splat(self.c0) + gain) * sy];
+        let u = [ue[0] - (Lanes::splat(self.c0) + gain) * sx, ue[1] - (Lanes::splat(self.c0) + gain) * sy];
         // Where `control` surely takes that path: `σ ≠ 0` and not tiny (`s ≥ 1e-200`), `s`
         // and `|μ|` below 1e150, and `s` above 1e-150 (then `√λ` is the plain root). A lane
         // outside this (narrower) range is merely flagged, never wrong.
@@ -410,7 +416,7 @@ mod tests {
     }
 
     #[test]
-    fn four_lane_control_is_bit_identical() {
+    fn lane_control_is_bit_identical() {
         let c = FormationController::new(0.2, 0.3).unwrap();
         let mut state = 0x1234_5678_u64;
         let mut next = move || {
@@ -425,7 +431,7 @@ mod tests {
         };
         let (mut exact, mut total) = (0, 0);
         for _ in 0..5_000 {
-            let mut rows = [[0.0; 14]; 4];
+            let mut rows = [[0.0; 14]; LANES];
             for (l, r) in rows.iter_mut().enumerate() {
                 for v in r.iter_mut() {
                     *v = next();
@@ -437,8 +443,8 @@ mod tests {
                 // A consistent reference: ṗ's position part is p's velocity, u_e is ṗ's rest.
                 (r[8], r[9], r[12], r[13]) = (r[6], r[7], r[10], r[11]);
             }
-            let col = |k: usize| f64x4::new([rows[0][k], rows[1][k], rows[2][k], rows[3][k]]);
-            let (u4, ok) = c.control_x4(
+            let col = |k: usize| Lanes::new(std::array::from_fn(|l| rows[l][k]));
+            let (u4, ok) = c.control_lanes(
                 [col(0), col(1), col(2), col(3)],
                 [col(4), col(5), col(6), col(7)],
                 [col(8), col(9), col(10), col(11)],
@@ -457,14 +463,17 @@ mod tests {
         }
         assert!(exact > total * 7 / 10, "{exact} of {total}");
         // The cold paths are flagged, lane by lane: tiny σ with μ > 0, √λ by hypot, σ = 0.
-        let zero = f64x4::splat(0.0);
-        let (_, ok) = c.control_x4(
-            [f64x4::new([1e-160, 1e200, 1.0, 0.0]), zero, zero, zero],
-            [zero; 4],
-            [f64x4::splat(1.0), zero, zero, zero],
-            [zero; 2],
-        );
-        assert_eq!(ok.to_bitmask(), 0b0100);
+        let zero = Lanes::splat(0.0);
+        let flags = |x0: f64| {
+            let (_, ok) = c.control_lanes(
+                [Lanes::splat(x0), zero, zero, zero],
+                [zero; 4],
+                [Lanes::splat(1.0), zero, zero, zero],
+                [zero; 2],
+            );
+            ok.to_bitmask()
+        };
+        assert_eq!([flags(1e-160), flags(1e200), flags(1.0), flags(0.0)], [0, 0, (1 << LANES) - 1, 0]);
     }
 
     #[test]

@@ -18,8 +18,7 @@
 //! Most followers, most of the time, are *idle*: nominal, with no obstacle within the broad
 //! phase's reach, so the switching rules would do nothing ([`Supervisor::is_quiescent`],
 //! [`ObstacleField::any_near`]). Their step skips the supervisor and integrates them eight at a
-//! time from a compact structure of arrays, in a loop without branches that the compiler
-//! vectorizes; every other follower (and any lane whose control leaves eq 11's fast path, or
+//! time from a compact structure of arrays, in a loop without branches over SIMD vectors; every other follower (and any lane whose control leaves eq 11's fast path, or
 //! that diverges) is stepped one at a time. Both do the same arithmetic in the same order, so
 //! the results are the same bit for bit as stepping every follower through the supervisor.
 //!
@@ -42,9 +41,8 @@
 use std::cell::OnceCell;
 
 use nalgebra::{Vector2, Vector4};
-use wide::f64x4;
 
-use crate::control::FormationController;
+use crate::control::{FormationController, Lanes, LANES};
 use crate::error::{positive, Error, Result, VehicleId};
 use crate::kinematics::Kinematics;
 use crate::obstacle::ObstacleField;
@@ -633,38 +631,38 @@ struct NominalStep {
     ok: u8,
 }
 
-/// Lanes of [`f64x4`].
-const V: usize = 4;
+/// Lanes per vector ([`Lanes`]).
+const V: usize = LANES;
 
 #[inline(always)]
-fn load(a: &[f64; W], g: usize) -> f64x4 {
+fn load(a: &[f64; W], g: usize) -> Lanes {
     let mut v = [0.0; V];
     v.copy_from_slice(&a[V * g..V * g + V]);
-    f64x4::new(v)
+    Lanes::new(v)
 }
 
 #[inline(always)]
-fn store(a: &mut [f64; W], g: usize, v: f64x4) {
+fn store(a: &mut [f64; W], g: usize, v: Lanes) {
     a[V * g..V * g + V].copy_from_slice(&v.to_array());
 }
 
-/// One RK4 step of the first `n` lanes of `pack` (rounded up to a multiple of four) toward
+/// One RK4 step of the first `n` lanes of `pack` (rounded up to a multiple of [`LANES`]) toward
 /// their nominal formation targets (eq 28: the leader's stage kinematics plus the offset),
-/// with eq 11's control at each stage ([`FormationController::control_x4`]): every
+/// with eq 11's control at each stage ([`FormationController::control_lanes`]): every
 /// operation that [`Lane::step`] performs for a nominal follower, in the same order, so the
-/// results are the same bit for bit; four lanes per instruction.
+/// results are the same bit for bit; [`LANES`] lanes per instruction.
 #[inline(never)]
 fn nominal_step(pack: &Pack, n: usize, ls: &LeaderStep, ctrl: &FormationController, dt: f64, out: &mut NominalStep) {
-    let splat = f64x4::splat;
+    let splat = Lanes::splat;
     let (h2, dtv, c6) = (splat(0.5 * dt), splat(dt), splat(dt / 6.0));
     let two = splat(2.0);
     let st = ls.stages.map(|s| [s.pos.x, s.pos.y, s.vel.x, s.vel.y, s.acc.x, s.acc.y].map(splat));
-    let stage = |k: usize, x: [f64x4; 4], ox: f64x4, oy: f64x4| {
+    let stage = |k: usize, x: [Lanes; 4], ox: Lanes, oy: Lanes| {
         let s = &st[k];
-        ctrl.control_x4(x, [s[0] + ox, s[1] + oy, s[2], s[3]], [s[2], s[3], s[4], s[5]], [s[4], s[5]])
+        ctrl.control_lanes(x, [s[0] + ox, s[1] + oy, s[2], s[3]], [s[2], s[3], s[4], s[5]], [s[4], s[5]])
     };
     let step =
-        |x: &[f64x4; 4], h: f64x4, k: &[f64x4; 4]| [x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3]];
+        |x: &[Lanes; 4], h: Lanes, k: &[Lanes; 4]| [x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3]];
     let lim = DIVERGENCE_LIMIT;
     let mut ok = 0u8;
     for g in 0..n.div_ceil(V).min(W / V) {
@@ -688,7 +686,7 @@ fn nominal_step(pack: &Pack, n: usize, ls: &LeaderStep, ctrl: &FormationControll
             // (A non-finite control makes the velocity it is integrated into non-finite.)
             good &= xn.abs().simd_le(lim);
         }
-        let sq = |u: [f64x4; 2]| u[0] * u[0] + u[1] * u[1];
+        let sq = |u: [Lanes; 2]| u[0] * u[0] + u[1] * u[1];
         let n1 = sq(u1);
         // In a good lane both are finite and not −0, where `maxpd` is `f64::max`.
         store(&mut out.peak_sq, g, load(&pack.peak_sq, g).fast_max(n1));
