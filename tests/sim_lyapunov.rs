@@ -35,7 +35,7 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
 
     /// For every pair of consecutive steps at which a follower tracks its nominal formation
-    /// target (eq 28), `V(t + dt) <= V(t) e^{-γ dt} (1 + 1e-6) + 1e-12`: RK4's local error is
+    /// target (eq 28), and the leader does not switch within a step of them, `V(t + dt) <= V(t) e^{-γ dt} (1 + 1e-6) + 1e-12`: RK4's local error is
     /// far below the slack of `V̇ = −γV − c0|σ|² − √λ`, and the bound is the theorem's.
     #[test]
     fn v_decays_exponentially_between_switches(
@@ -75,7 +75,14 @@ proptest! {
                 // The follower tracks its formation target (leader's reference + offset), whatever
                 // the leader does.
                 let nominal = |k: usize| r.modes[k * (q + 1) + 1 + i] == ModeKind::Nominal as u8;
-                if nominal(k) && nominal(k + 1) {
+                // Its reference switches with the leader's mode: the references meet to second
+                // order only (position, velocity, acceleration; the jerk jumps), so RK4's local
+                // error there is O(dt³ Δjerk) rather than O(dt⁵). Steps within one step of a
+                // leader switch are not "between switches".
+                let window = k.saturating_sub(1)..(k + 3).min(r.t.len());
+                let mut window = window;
+                let leader_steady = window.all(|kk| r.modes[kk * (q + 1)] == r.modes[k * (q + 1)]);
+                if nominal(k) && nominal(k + 1) && leader_steady {
                     let (a, b) = (v(k, i), v(k + 1, i));
                     prop_assert!(b <= a * decay * (1.0 + 1e-6) + 1e-12, "follower {i}, t = {}: V {a:e} -> {b:e}", r.t[k]);
                     checked += 1;
