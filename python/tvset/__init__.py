@@ -4,8 +4,15 @@ time-varying sets.
 After Ghorbanian, Nersesov & Ashrafiuon, *Obstacle Avoidance in Multi-Vehicle Coordinated
 Motion via Stabilization of Time-Varying Sets*; equation numbers in the documentation are the
 paper's. Arrays go in as anything numpy can convert (lists, float32, integer dtypes,
-non-contiguous slices) and come out as float64 numpy arrays; batches of points are
-``(N, 2)`` arrays, and a single ``(2,)`` point gives an unbatched result.
+non-contiguous and Fortran-ordered slices) and come out as float64 numpy arrays; batches of
+points are ``(N, 2)`` arrays, and a single ``(2,)`` point gives an unbatched result.
+
+Bad input raises, naming the argument (and the value or index): a wrong shape a
+``ValueError``; a wrong dtype (bool, complex, object, str) or a wrong type (``None``, a str
+for a number, a bool for a number or an integer) a ``TypeError``; NaN, ±inf, values out of
+domain, sizes that would not fit in memory, and finite input whose result would overflow
+float64 an :class:`InvalidParameterError` (also a ``ValueError``). Integer scalars and integer
+arrays are accepted and converted to float64. ``docs/bad_inputs_python.md`` has the table.
 
 * :class:`Ellipse` -- the level function ``l`` of eq 14 and the segment test.
 * :class:`LimitCycle` -- the vector field of eqs 16/20 whose stable limit cycle is an ellipse.
@@ -16,7 +23,7 @@ non-contiguous slices) and come out as float64 numpy arrays; batches of points a
   (:meth:`Scenario.paper`).
 * :func:`simulate` -- runs a scenario (leader, followers, avoidance supervisor) and returns a
   :class:`SimResult` of numpy arrays; :meth:`SimResult.save` and :func:`load` store it in
-  ``.npz`` files.
+  ``.npz`` files. :func:`simulate_many` runs many scenarios on all cores.
 * :mod:`tvset.plot` -- the paper's figures and an animation (needs ``pip install tvset[plot]``).
 * ``python -m tvset`` -- the command line (``run``, ``validate``).
 * :class:`TvsetError` and its subclasses -- every error raised on purpose.
@@ -57,7 +64,7 @@ from ._errors import (
     TvsetError,
     TvsetIOError,
 )
-from ._result import SimResult, load, simulate
+from ._result import SimResult, load, simulate, simulate_many
 from ._tvset import (
     EVENT_KINDS,
     MODE_NAMES,
@@ -77,6 +84,7 @@ __all__ = [
     "FormationController",
     "Scenario",
     "simulate",
+    "simulate_many",
     "SimResult",
     "load",
     "MODE_NAMES",

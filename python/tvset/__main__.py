@@ -5,7 +5,9 @@ minimum levels per vehicle and obstacle, final formation error); ``--out``, ``--
 ``--animation`` write the result, the paper's figures and a GIF. ``tvset validate FILE`` checks
 a scenario file. ``tvset fit POINTS.csv`` prints the minimum-area ellipse enclosing the points
 (``--margin`` grows the obstacle first, ``--json`` prints an obstacle entry). Bad input ends
-with exit status 1 and a one-line message on stderr; usage errors with status 2 (argparse).
+with exit status 1 and a one-line message on stderr naming the file and the field (or the
+line of a CSV file), never a traceback; usage errors (unknown options, a non-number for a
+numeric option) with status 2 (argparse).
 
 Each subcommand is one ``_add_<name>`` function registering its parser and a handler; add a
 new one to ``_COMMANDS``.
@@ -73,28 +75,60 @@ def _run(args: argparse.Namespace) -> int:
 def _validate(args: argparse.Namespace) -> int:
     from . import Scenario
 
-    s = Scenario.load(args.file)
+    s = Scenario.load(args.file)  # errors name the file and the field
     s.validate()
     print(f"ok: {s.n_followers} followers, {s.n_obstacles} obstacles")
     return 0
 
 
+# The largest CSV of points `fit` reads (64 MiB); anything larger (``/dev/zero``) is refused.
+MAX_CSV_BYTES = 64 << 20
+
+
 def _read_points(path: str) -> Any:
-    """The ``(N, 2)`` points of a CSV file of ``x,y`` rows (a non-numeric first line is a header)."""
+    """The ``(N, 2)`` points of a CSV file of ``x,y`` rows (a non-numeric first line is a
+    header). Every error is a ``ValueError`` or ``OSError`` whose message names the file and,
+    for a bad row, the line and the field."""
+    import math
+
     import numpy as np
 
-    lines = [line for line in Path(path).read_text().splitlines() if line.strip()]
-    if lines:
-        try:
-            [float(field) for field in lines[0].split(",")]
-        except ValueError:
-            lines = lines[1:]  # a header such as "x,y"
-    if not lines:
+    with open(path, "rb") as f:
+        raw = f.read(MAX_CSV_BYTES + 1)
+    if len(raw) > MAX_CSV_BYTES:
+        raise ValueError(f"{path}: larger than {MAX_CSV_BYTES >> 20} MiB, not a CSV file of points")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{path}: not UTF-8 text (invalid byte at offset {err.start})") from None
+    rows: List[List[float]] = []
+    first = True
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        fields = [field.strip() for field in line.split(",")]
+        values: List[float] = []
+        for col, field in enumerate(fields, start=1):
+            try:
+                values.append(float(field))
+            except ValueError:
+                if first:
+                    break  # a header such as "x,y"
+                raise ValueError(
+                    f"{path}: line {lineno}, field {col}: {field!r:.40} is not a number (expected rows of x,y)"
+                ) from None
+        else:
+            if len(values) != 2:
+                raise ValueError(f"{path}: line {lineno}: expected 2 columns (x,y), got {len(values)}")
+            bad = [(c, v) for c, v in enumerate(values, start=1) if not math.isfinite(v)]
+            if bad:
+                col, v = bad[0]
+                raise ValueError(f"{path}: line {lineno}, field {col}: {v!r} is not a finite number")
+            rows.append(values)
+        first = False
+    if not rows:
         raise ValueError(f"{path}: no points (expected rows of x,y)")
-    points = np.loadtxt(lines, delimiter=",", ndmin=2, dtype=np.float64)
-    if points.shape[1] != 2:
-        raise ValueError(f"{path}: expected 2 columns (x,y), got {points.shape[1]}")
-    return points
+    return np.array(rows, dtype=np.float64)
 
 
 def _fit(args: argparse.Namespace) -> int:
@@ -105,7 +139,10 @@ def _fit(args: argparse.Namespace) -> int:
     if args.json and not (math.isfinite(args.omega) and args.omega != 0.0):
         raise ValueError(f"--omega must be finite and non-zero, got {args.omega!r}")
     points = _read_points(args.file)
-    e = Ellipse.enclosing(points, margin=args.margin)
+    try:
+        e = Ellipse.enclosing(points, margin=args.margin)
+    except ValueError as err:  # the points cannot be enclosed (collinear, too few): name the file
+        raise type(err)(f"{args.file}: {err}") from err
     cx, cy = (float(v) for v in e.center)
     if args.json:
         entry = {"center": [cx, cy], "a": e.a, "b": e.b, "phi": e.phi, "omega": args.omega}
@@ -222,7 +259,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     handler: Handler = args.handler
     try:
         return handler(args)
-    except (TvsetError, OSError, ValueError, ImportError) as err:
+    except (TvsetError, OSError, ValueError, TypeError, ImportError, MemoryError) as err:
         print(f"tvset {args.command}: error: {_one_line(err)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Union
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
@@ -13,7 +13,7 @@ from . import _tvset
 from ._errors import TvsetIOError
 from ._tvset import EVENT_KINDS, MODE_NAMES, Scenario
 
-__all__ = ["SimResult", "simulate", "load", "MODE_NAMES", "EVENT_KINDS"]
+__all__ = ["SimResult", "simulate", "simulate_many", "load", "MODE_NAMES", "EVENT_KINDS"]
 
 # Bumped whenever the layout of the .npz files written by SimResult.save changes.
 _FORMAT = "tvset.SimResult/1"
@@ -41,6 +41,49 @@ _DTYPES = {
 }
 
 PathLike = Union[str, "os.PathLike[str]"]
+
+# The scalars of a result (besides the arrays and the events).
+_SCALARS = ("final_formation_error", "policy", "dt", "q", "m")
+
+
+def _path_arg(path: Any, name: str = "path") -> Path:
+    """``path`` as a :class:`pathlib.Path`; a ``TypeError`` naming ``name`` for anything that
+    is not a ``str`` or ``os.PathLike`` (``None``, bytes, numbers)."""
+    if isinstance(path, bytes) or not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"{name} must be a str or os.PathLike, got {type(path).__name__} {path!r:.60}")
+    return Path(os.fspath(path))
+
+
+def _int_arg(value: Any, name: str) -> int:
+    """``value`` as an ``int``; a ``TypeError`` naming ``name`` for bools, floats, strings."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be an integer, got {type(value).__name__} {value!r:.60}")
+    return int(value)
+
+
+def _check_layout(arrays: Mapping[str, np.ndarray], q: int, m: int) -> None:
+    """A ``ValueError`` naming the first array whose shape does not fit ``q`` and ``m``."""
+    n = arrays["t"].shape[0] if arrays["t"].ndim == 1 else -1
+    expected = {
+        "t": (n,),
+        "states": (n, q, 4),
+        "leader": (n, 6),
+        "controls": (n, q, 2),
+        "modes": (n, q + 1),
+        "mode_obstacles": (n, q + 1),
+        "formation_error": (n,),
+        "min_level": (q + 1, m),
+        "peak_control": (q,),
+        "control_energy": (q,),
+        "switches": (q + 1,),
+        "blocked": (q + 1,),
+    }
+    for name in _ARRAYS:
+        if arrays[name].shape != expected[name] or n < 0:
+            raise ValueError(
+                f"data[{name!r}] must have shape {expected[name] if n >= 0 else '(n,)'} "
+                f"(n = len(t), q = {q}, m = {m}), got {arrays[name].shape}"
+            )
 
 
 def _vehicle_name(v: Union[str, int]) -> str:
@@ -126,16 +169,47 @@ class SimResult:
     m: int
     scenario: Optional[Scenario]
 
-    def __init__(self, data: Dict[str, Any], scenario: Optional[Scenario] = None) -> None:
+    def __init__(self, data: Mapping[str, Any], scenario: Optional[Scenario] = None) -> None:
+        """Wraps the raw dict of :func:`simulate`'s binding (or of :meth:`to_dict`).
+
+        Raises
+        ------
+        TypeError
+            If ``data`` is not a mapping or ``scenario`` not a :class:`Scenario` (or None).
+        ValueError
+            Naming the first missing key or the first array whose shape does not fit ``q``
+            and ``m``.
+        """
+        if not isinstance(data, Mapping):
+            raise TypeError(f"data must be a dict of a result's arrays, got {type(data).__name__}")
+        if scenario is not None and not isinstance(scenario, Scenario):
+            raise TypeError(f"scenario must be a tvset.Scenario or None, got {type(scenario).__name__}")
+        missing = [k for k in (*_ARRAYS, "events", *_SCALARS) if k not in data]
+        if missing:
+            raise ValueError(f"data is missing {', '.join(repr(k) for k in missing)}")
+        arrays: Dict[str, np.ndarray] = {}
         for name in _ARRAYS:
-            arr = np.asarray(data[name])
-            setattr(self, name, arr.astype(_DTYPES.get(name, np.float64), copy=False))
+            try:
+                arrays[name] = np.asarray(data[name]).astype(_DTYPES.get(name, np.float64), copy=False)
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"data[{name!r}] is not a numeric array: {err}") from err
+        try:
+            q, m = _int_arg(data["q"], "data['q']"), _int_arg(data["m"], "data['m']")
+            final = float(data["final_formation_error"])
+            dt = float(data["dt"])
+        except TypeError as err:
+            raise ValueError(str(err)) from err
+        if q < 0 or m < 0:
+            raise ValueError(f"data['q'] and data['m'] must be >= 0, got {q} and {m}")
+        _check_layout(arrays, q, m)
+        for name, arr in arrays.items():
+            setattr(self, name, arr)
         self.events = [dict(e) for e in data["events"]]
-        self.final_formation_error = float(data["final_formation_error"])
+        self.final_formation_error = final
         self.policy = str(data["policy"])
-        self.dt = float(data["dt"])
-        self.q = int(data["q"])
-        self.m = int(data["m"])
+        self.dt = dt
+        self.q = q
+        self.m = m
         self.scenario = scenario
 
     def __repr__(self) -> str:
@@ -189,7 +263,14 @@ class SimResult:
         >>> r.mode_names("leader")
         ['nominal', 'nominal', 'nominal']
         """
-        column = 0 if vehicle == "leader" else int(vehicle) + 1
+        if isinstance(vehicle, str) and vehicle == "leader":
+            column = 0
+        elif isinstance(vehicle, (int, np.integer)) and not isinstance(vehicle, (bool, np.bool_)):
+            column = int(vehicle) + 1
+        else:
+            raise TypeError(
+                f"vehicle must be 'leader' or a follower index (int), got {type(vehicle).__name__} {vehicle!r:.60}"
+            )
         if not 0 <= column <= self.q:
             raise IndexError(f"vehicle must be 'leader' or a follower index in [0, {self.q}), got {vehicle!r}")
         return [MODE_NAMES[c] for c in self.modes[:, column]]
@@ -214,6 +295,9 @@ class SimResult:
         >>> print(r.summary().splitlines()[0])
         scenario 'paper': 2 followers, 3 obstacles, policy guarded, dt = 0.01, t_end = 5
         """
+        max_events = _int_arg(max_events, "max_events")
+        if max_events < 0:
+            raise ValueError(f"max_events must be >= 0, got {max_events}")
         lines: List[str] = []
         name = self.scenario.name if self.scenario is not None else None
         head = f"scenario {name!r}: " if name else ""
@@ -282,6 +366,8 @@ class SimResult:
         ------
         TvsetIOError
             If the file cannot be written (also an ``OSError``).
+        TypeError
+            If ``path`` is not a ``str`` or ``os.PathLike``.
 
         Examples
         --------
@@ -293,7 +379,7 @@ class SimResult:
         >>> tvset.load(path) == r
         True
         """
-        target = Path(os.fspath(path))
+        target = _path_arg(path)
         if target.suffix != ".npz":
             target = target.with_name(target.name + ".npz")
         meta = {
@@ -372,12 +458,16 @@ def simulate(
     Raises
     ------
     InvalidParameterError
-        For an unknown policy, ``dt <= 0``, ``t_end < 0``, a negative ``record_every``
-        (also a ``ValueError``).
+        For an unknown policy, ``dt <= 0``, ``t_end < 0``, a non-finite ``t_end`` or ``dt``,
+        a negative ``record_every``, more than 1e12 steps, or recorded arrays that would need
+        more than half of the machine's memory (checked before anything is allocated; also a
+        ``ValueError``). The message names the parameter and the value.
     SimulationError
         If the run diverges (a non-finite or exploding state; also a ``RuntimeError``).
     TypeError
-        If ``scenario`` is not a :class:`Scenario`.
+        If ``scenario`` is not a :class:`Scenario`, ``t_end`` or ``dt`` not a real number,
+        ``record_every`` not an integer, ``policy`` not a str or ``parallel`` not a bool
+        (booleans are not numbers here, as numeric arrays refuse bool dtypes).
 
     Examples
     --------
@@ -397,6 +487,73 @@ def simulate(
     return SimResult(raw, scenario)
 
 
+def simulate_many(
+    scenarios: Sequence[Scenario],
+    t_end: Optional[float] = None,
+    dt: Optional[float] = None,
+    policy: Optional[str] = None,
+    record_every: Optional[int] = None,
+    threads: Optional[int] = None,
+    return_errors: bool = False,
+) -> List[Any]:
+    """Simulates many scenarios at once (Monte Carlo over initial states, gains, obstacles),
+    spread over ``threads`` threads with the GIL released.
+
+    Each result is bit for bit what :func:`simulate` returns for that scenario alone (each
+    scenario runs sequentially inside; the scenarios run in parallel).
+
+    Parameters
+    ----------
+    scenarios : sequence of Scenario
+        What to simulate.
+    t_end, dt, policy, record_every : optional
+        As for :func:`simulate`; ``None`` takes each scenario's own value.
+    threads : int, optional
+        Threads to use (``>= 1``); default one per core.
+    return_errors : bool, optional
+        ``False`` (default): the first failing scenario raises its error, the message
+        prefixed with ``scenarios[i]:``. ``True``: a failing scenario's slot holds its
+        exception object instead, and the others are still returned.
+
+    Returns
+    -------
+    list of SimResult
+        In the order of ``scenarios`` (with exception objects for failures if
+        ``return_errors``).
+
+    Raises
+    ------
+    TypeError
+        If ``scenarios`` is not a sequence of :class:`Scenario` (naming the first bad item),
+        or an option has the wrong type (as :func:`simulate`).
+    InvalidParameterError, SimulationError, ScenarioError
+        As :func:`simulate`, for the first failing scenario (unless ``return_errors``).
+
+    Examples
+    --------
+    >>> import tvset
+    >>> s = tvset.Scenario.paper()
+    >>> many = tvset.simulate_many([s, s], t_end=2.0, threads=2)
+    >>> many[0] == many[1] == tvset.simulate(s, t_end=2.0)
+    True
+    """
+    if not isinstance(return_errors, bool):
+        raise TypeError(f"return_errors must be a bool, got {type(return_errors).__name__} {return_errors!r:.60}")
+    raw = _tvset.simulate_many_arrays(
+        scenarios, t_end=t_end, dt=dt, policy=policy, record_every=record_every, threads=threads
+    )
+    items = list(scenarios)
+    out: List[Any] = []
+    for i, (entry, scenario) in enumerate(zip(raw, items)):
+        if isinstance(entry, BaseException):
+            if not return_errors:
+                raise type(entry)(f"scenarios[{i}]: {entry}") from entry
+            out.append(entry)
+        else:
+            out.append(SimResult(entry, scenario))
+    return out
+
+
 def load(path: PathLike) -> SimResult:
     """Reads a result written by :meth:`SimResult.save`.
 
@@ -413,7 +570,10 @@ def load(path: PathLike) -> SimResult:
     Raises
     ------
     TvsetIOError
-        If the file cannot be read or is not a saved result (also an ``OSError``).
+        If the file cannot be read or is not a saved result (also an ``OSError``); the
+        message names the file.
+    TypeError
+        If ``path`` is not a ``str`` or ``os.PathLike``.
 
     Examples
     --------
@@ -422,7 +582,7 @@ def load(path: PathLike) -> SimResult:
     >>> tvset.load(r.save(os.path.join(tempfile.mkdtemp(), "r.npz"))).events == r.events
     True
     """
-    source = Path(os.fspath(path))
+    source = _path_arg(path)
     try:
         with np.load(source, allow_pickle=False) as npz:
             if "meta" not in npz.files:
@@ -434,16 +594,20 @@ def load(path: PathLike) -> SimResult:
             if missing:
                 raise TvsetIOError(f"i/o error on `{source}`: missing arrays {', '.join(missing)}")
             data: Dict[str, Any] = {name: npz[name] for name in _ARRAYS}
+        if not isinstance(meta, dict):
+            raise ValueError("`meta` is not a JSON object")
+        data.update({k: meta[k] for k in ("events", *_SCALARS)})
+        scenario = Scenario.from_json(meta["scenario"]) if meta.get("scenario") is not None else None
+        return SimResult(data, scenario)
     except TvsetIOError:
         raise
     except OSError as err:
         raise TvsetIOError(f"i/o error on `{source}`: {err.strerror or err}") from err
-    except (ValueError, KeyError, json.JSONDecodeError) as err:
+    except (ValueError, KeyError, TypeError, EOFError, json.JSONDecodeError) as err:
+        # ValueError covers a bad zip, a ScenarioError in `meta` and inconsistent shapes.
         raise TvsetIOError(f"i/o error on `{source}`: not a saved tvset result ({err})") from err
-    data.update({k: meta[k] for k in ("events", "final_formation_error", "policy", "dt", "q", "m")})
-    scenario = Scenario.from_json(meta["scenario"]) if meta.get("scenario") is not None else None
-    return SimResult(data, scenario)
 
 
 simulate.__module__ = "tvset"
+simulate_many.__module__ = "tvset"
 load.__module__ = "tvset"

@@ -18,6 +18,7 @@ __all__ = [
     "FormationController",
     "Scenario",
     "simulate_arrays",
+    "simulate_many_arrays",
     "MODE_NAMES",
     "EVENT_KINDS",
 ]
@@ -182,3 +183,12 @@ def simulate_arrays(
     record_every: Optional[int] = None,
     parallel: bool = False,
 ) -> Dict[str, Any]: ...
+
+def simulate_many_arrays(
+    scenarios: Any,
+    t_end: Optional[float] = None,
+    dt: Optional[float] = None,
+    policy: Optional[str] = None,
+    record_every: Optional[int] = None,
+    threads: Optional[int] = None,
+) -> List[Union[Dict[str, Any], BaseException]]: ...

@@ -6,15 +6,23 @@
 //! integer dtypes, byte-swapped and non-contiguous arrays are all accepted. The data are copied
 //! into a Rust `Vec` while the GIL is held, so the computation that follows can release the GIL
 //! without any Python thread being able to modify what it reads.
+//!
+//! Before anything is copied, the size of the copy is checked against [`memory_limit`]
+//! ([`check_alloc`]): an argument (or a requested result) that would need more memory than the
+//! machine has is an `InvalidParameterError` naming the argument and its shape, never a
+//! `MemoryError` or an aborted process. Scalar arguments go through [`real`] and [`integer`],
+//! which reject booleans, strings, complex numbers and `None` with a `TypeError` naming the
+//! argument, and integers too large for their target with an `InvalidParameterError`.
 
 use std::fmt::Write as _;
+use std::sync::OnceLock;
 
 use numpy::ndarray::{ArrayD, IxDyn};
 use numpy::{IntoPyArray, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::intern;
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyFloat};
+use pyo3::types::{PyBool, PyFloat, PyInt};
 
 use crate::errors::PyTvsetError;
 
@@ -70,6 +78,11 @@ impl F64Array {
                 dtype.str()?
             )));
         }
+        // Check the size of the float64 copy before numpy (or Rust) tries to make it: a
+        // broadcast view of 10¹² rows costs nothing until it is copied.
+        let shape: Vec<usize> = arr.getattr(intern!(py, "shape"))?.extract()?;
+        let elements = shape.iter().fold(1u128, |acc, &n| acc.saturating_mul(n as u128));
+        check_alloc(py, name, &shape, elements)?;
         let f64_dtype = np.getattr(intern!(py, "float64"))?;
         let converted = np.call_method1(intern!(py, "require"), (arr, f64_dtype, intern!(py, "CA")))?;
         let converted = converted.cast_into::<PyArrayDyn<f64>>()?;
@@ -100,6 +113,180 @@ impl F64Array {
                 let value = self.data.get(flat).copied().unwrap_or(f64::NAN);
                 Err(PyTvsetError(tvset_core::Error::NonFinite { name: label, value }))
             }
+        }
+    }
+}
+
+/// The most memory one argument's float64 copy or one result may take: half the machine's
+/// physical memory (`os.sysconf`), or 1 TiB where that is not available (Windows).
+pub fn memory_limit(py: Python<'_>) -> u128 {
+    static LIMIT: OnceLock<u128> = OnceLock::new();
+    *LIMIT.get_or_init(|| physical_memory(py).map_or(1u128 << 40, |b| b / 2))
+}
+
+fn physical_memory(py: Python<'_>) -> Option<u128> {
+    let os = py.import(intern!(py, "os")).ok()?;
+    let get = |key: &str| -> Option<u128> {
+        let v: i64 = os.call_method1(intern!(py, "sysconf"), (key,)).ok()?.extract().ok()?;
+        u128::try_from(v).ok().filter(|&v| v > 0)
+    };
+    Some(get("SC_PHYS_PAGES")? * get("SC_PAGE_SIZE")?)
+}
+
+/// Fails with an `InvalidParameterError` naming `name` and `shape` if `elements` float64
+/// values (an argument's copy or a result) would take more than [`memory_limit`].
+pub fn check_alloc(py: Python<'_>, name: &str, shape: &[usize], elements: u128) -> PyResult<()> {
+    check_bytes(py, name, &format!("an array of shape {}", fmt_shape(shape)), elements.saturating_mul(8), "")
+}
+
+/// Fails with an `InvalidParameterError` naming `name` and `value` if `bytes` exceed
+/// [`memory_limit`]; `hint` (if any) says what to do instead.
+pub fn check_bytes(py: Python<'_>, name: &str, value: &str, bytes: u128, hint: &str) -> PyResult<()> {
+    let limit = memory_limit(py);
+    if bytes <= limit {
+        return Ok(());
+    }
+    Err(PyTvsetError(tvset_core::Error::invalid(
+        name,
+        value,
+        format!(
+            "too large: it needs {:.3e} bytes, more than the limit of {:.3e} bytes (half of this machine's memory){hint}",
+            bytes as f64, limit as f64
+        ),
+    ))
+    .into())
+}
+
+/// `repr(obj)`, shortened to at most 60 characters, for error messages.
+pub fn short_repr(obj: &Bound<'_, PyAny>) -> String {
+    let text = obj.repr().map(|r| r.to_string()).unwrap_or_else(|_| "<unprintable>".to_owned());
+    if text.chars().count() <= 60 {
+        text
+    } else {
+        let head: String = text.chars().take(57).collect();
+        format!("{head}...")
+    }
+}
+
+fn type_name(obj: &Bound<'_, PyAny>) -> String {
+    obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".to_owned())
+}
+
+fn not_a(obj: &Bound<'_, PyAny>, name: &str, what: &str) -> PyErr {
+    PyTypeError::new_err(format!("{name} must be {what}, got {} {}", type_name(obj), short_repr(obj)))
+}
+
+/// Whether `obj` is a Python or numpy boolean (which [`real`] and [`integer`] refuse, as the
+/// array arguments refuse bool arrays).
+fn is_bool(obj: &Bound<'_, PyAny>) -> bool {
+    if obj.is_instance_of::<PyBool>() {
+        return true;
+    }
+    let py = obj.py();
+    obj.getattr(intern!(py, "dtype"))
+        .and_then(|d| d.getattr(intern!(py, "kind")))
+        .and_then(|k| k.extract::<String>())
+        .is_ok_and(|k| k == "b")
+}
+
+/// A real scalar argument: a Python `int` or `float`, a numpy integer or float scalar, a 0-d
+/// array of such a dtype, or any object with `__float__` (`fractions.Fraction`, ...). NaN and
+/// ±inf pass through (the core's checks name them).
+///
+/// # Errors
+/// `TypeError` naming `name` for booleans, strings, complex numbers, `None` and other
+/// non-numbers; `ValueError` for an array of more than one element;
+/// `InvalidParameterError` for an integer beyond float64's range.
+pub fn real(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<f64> {
+    let py = obj.py();
+    if is_bool(obj) {
+        return Err(not_a(obj, name, "a real number (not a bool)"));
+    }
+    if obj.is_instance_of::<PyFloat>() {
+        return obj.extract::<f64>();
+    }
+    if obj.is_instance_of::<PyInt>() {
+        return obj.extract::<f64>().map_err(|_| {
+            PyTvsetError(tvset_core::Error::invalid(
+                name,
+                short_repr(obj),
+                "a number within float64's range (|x| < 1.8e308)",
+            ))
+            .into()
+        });
+    }
+    if let Ok(dtype) = obj.getattr(intern!(py, "dtype")) {
+        let kind: String = dtype.getattr(intern!(py, "kind"))?.extract()?;
+        if !matches!(kind.as_str(), "f" | "i" | "u") {
+            return Err(not_a(obj, name, "a real number (a float or integer dtype)"));
+        }
+        let shape: Vec<usize> = obj.getattr(intern!(py, "shape"))?.extract()?;
+        if !shape.is_empty() {
+            return Err(PyValueError::new_err(format!(
+                "{name} must be a scalar, got an array of shape {}",
+                fmt_shape(&shape)
+            )));
+        }
+    }
+    obj.extract::<f64>().map_err(|e| {
+        if e.is_instance_of::<PyTypeError>(py) {
+            not_a(obj, name, "a real number")
+        } else {
+            PyTvsetError(tvset_core::Error::invalid(
+                name,
+                short_repr(obj),
+                "a number within float64's range (|x| < 1.8e308)",
+            ))
+            .into()
+        }
+    })
+}
+
+/// An optional [`real`]: `None` stays `None`.
+pub fn opt_real(obj: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<Option<f64>> {
+    match obj {
+        Some(o) if !o.is_none() => real(o, name).map(Some),
+        _ => Ok(None),
+    }
+}
+
+/// An integer argument: a Python `int`, a numpy integer or anything with `__index__`.
+///
+/// # Errors
+/// `TypeError` naming `name` for booleans, floats (even integral ones), strings and `None`;
+/// `InvalidParameterError` (with `expected`) for an integer beyond `i64`.
+pub fn integer(obj: &Bound<'_, PyAny>, name: &str, expected: &str) -> PyResult<i64> {
+    let py = obj.py();
+    if is_bool(obj) {
+        return Err(not_a(obj, name, "an integer (not a bool)"));
+    }
+    let operator = py.import(intern!(py, "operator"))?;
+    let index = operator.call_method1(intern!(py, "index"), (obj,)).map_err(|_| not_a(obj, name, "an integer"))?;
+    index
+        .extract::<i64>()
+        .map_err(|_| PyTvsetError(tvset_core::Error::invalid(name, short_repr(&index), expected)).into())
+}
+
+/// The first non-finite value among `rows` of results, as an `InvalidParameterError` naming
+/// the input row that produced it: finite input whose result overflows float64 (points at
+/// ±1e308, say) is reported, never returned as inf or NaN.
+pub fn check_results<const M: usize>(
+    name: &str,
+    inputs: &[impl std::fmt::Debug],
+    results: &[[f64; M]],
+    what: &str,
+) -> PyResult<()> {
+    match results.iter().position(|r| r.iter().any(|v| !v.is_finite())) {
+        None => Ok(()),
+        Some(i) => {
+            let input = inputs.get(i).map(|v| format!("{v:?}")).unwrap_or_default();
+            let got = results.get(i).map(|r| format!("{r:?}")).unwrap_or_default();
+            Err(PyTvsetError(tvset_core::Error::invalid(
+                format!("{name}[{i}]"),
+                input,
+                format!("{what} overflows float64 there (got {got}); use coordinates of moderate magnitude"),
+            ))
+            .into())
         }
     }
 }

@@ -5,8 +5,8 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use tvset_core::control::FormationController as CoreController;
 
-use crate::arrays::{fmt_shape, rows_out, Rows};
-use crate::errors::core;
+use crate::arrays::{fmt_shape, opt_real, rows_out, Rows};
+use crate::errors::{core, PyTvsetError};
 
 /// The distributed formation controller for planar double integrators (eqs 23–33).
 ///
@@ -55,8 +55,10 @@ pub struct FormationController {
 #[pymethods]
 impl FormationController {
     #[new]
-    #[pyo3(signature = (gamma = 0.2, c0 = 0.2))]
-    fn new(gamma: f64, c0: f64) -> PyResult<Self> {
+    #[pyo3(signature = (gamma = None, c0 = None), text_signature = "(gamma=0.2, c0=0.2)")]
+    fn new(gamma: Option<&Bound<'_, PyAny>>, c0: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+        let gamma = opt_real(gamma, "gamma")?.unwrap_or(0.2);
+        let c0 = opt_real(c0, "c0")?.unwrap_or(0.2);
         Ok(FormationController { inner: core(CoreController::new(gamma, c0))? })
     }
 
@@ -154,6 +156,18 @@ impl FormationController {
                 })
                 .collect()
         });
+        if let Some(i) = out.iter().position(|u| !(u[0].is_finite() && u[1].is_finite())) {
+            // Finite input whose control overflows float64: name the row, never return inf/NaN.
+            return Err(PyTvsetError(tvset_core::Error::invalid(
+                format!("state, target, target_rate, feedforward (row {i})"),
+                format!("({:?}, {:?}, {:?}, {:?})", x.row(i), p.row(i), dp.row(i), ue.row(i)),
+                format!(
+                    "inputs for which the control is finite in float64 (got {:?}); use states of moderate magnitude",
+                    out[i]
+                ),
+            ))
+            .into());
+        }
         rows_out(py, single, out)
     }
 

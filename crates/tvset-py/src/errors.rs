@@ -38,7 +38,7 @@ impl From<tvset_core::Error> for PyTvsetError {
 impl From<PyTvsetError> for PyErr {
     fn from(e: PyTvsetError) -> PyErr {
         use tvset_core::Error as E;
-        let msg = e.0.to_string();
+        let msg = shorten_numbers(&e.0.to_string());
         match e.0 {
             E::InvalidParameter { .. } | E::NonFinite { .. } => InvalidParameterError::new_err(msg),
             E::Scenario { .. } | E::OverlappingObstacles { .. } | E::StartsInsideObstacle { .. } => {
@@ -51,7 +51,43 @@ impl From<PyTvsetError> for PyErr {
     }
 }
 
+/// `msg` with every run of more than 24 digits that reads as a float rewritten in Rust's
+/// shortest round-trip form: the core formats values with `Display`, which writes `1e300` as
+/// 301 digits and `1e-320` as 322 characters.
+pub fn shorten_numbers(msg: &str) -> String {
+    let is_num = |c: char| c.is_ascii_digit() || c == '.';
+    let mut out = String::with_capacity(msg.len());
+    let mut rest = msg;
+    while let Some(start) = rest.find(|c: char| c.is_ascii_digit()) {
+        out.push_str(&rest[..start]);
+        let tail = &rest[start..];
+        let len = tail.find(|c: char| !is_num(c)).unwrap_or(tail.len());
+        let token = &tail[..len];
+        match token.parse::<f64>() {
+            Ok(v) if len > 24 => out.push_str(&format!("{v:?}")),
+            _ => out.push_str(token),
+        }
+        rest = &tail[len..];
+    }
+    out.push_str(rest);
+    out
+}
+
 /// Converts a core result for a `#[pymethods]` return.
 pub fn core<T>(r: tvset_core::Result<T>) -> PyResult<T> {
     r.map_err(|e| PyTvsetError(e).into())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::shorten_numbers;
+
+    #[test]
+    fn long_numbers_are_shortened_and_others_kept() {
+        let huge = format!("`a` = {}: x", 1e300);
+        assert_eq!(shorten_numbers(&huge), "`a` = 1e300: x");
+        let tiny = format!("`a` = -{}: x", 1e-320);
+        assert_eq!(shorten_numbers(&tiny), "`a` = -1e-320: x");
+        assert_eq!(shorten_numbers("line 1 column 310, 0.25 and 12"), "line 1 column 310, 0.25 and 12");
+    }
 }

@@ -8,8 +8,10 @@ use tvset_core::enclosing::{self, Circle, FitOptions};
 use tvset_core::limit_cycle::LimitCycle as CoreLimitCycle;
 use tvset_core::Error as CoreError;
 
-use crate::arrays::{bools_out, f64_array, fixed, fmt_shape, rows_out, F64Array, Rows};
-use crate::errors::core;
+use crate::arrays::{
+    bools_out, check_results, f64_array, fixed, fmt_shape, integer, opt_real, real, rows_out, F64Array, Rows,
+};
+use crate::errors::{core, PyTvsetError};
 
 fn v2(p: [f64; 2]) -> Vector2<f64> {
     Vector2::new(p[0], p[1])
@@ -17,11 +19,49 @@ fn v2(p: [f64; 2]) -> Vector2<f64> {
 
 /// The fit options of the enclosing-ellipse methods; a negative `max_iterations` is reported
 /// like `0` (an invalid parameter), not as an integer overflow.
-fn fit_options(tolerance: f64, max_iterations: i64) -> PyResult<FitOptions> {
-    let max_iterations = usize::try_from(max_iterations)
-        .map_err(|_| CoreError::invalid("max_iterations", max_iterations, "at least 1 iteration"))
-        .map_err(crate::errors::PyTvsetError)?;
+fn fit_options(
+    tolerance: Option<&Bound<'_, PyAny>>,
+    max_iterations: Option<&Bound<'_, PyAny>>,
+) -> PyResult<FitOptions> {
+    let tolerance = opt_real(tolerance, "tolerance")?.unwrap_or(1e-9);
+    let max_iterations = match max_iterations {
+        Some(m) if !m.is_none() => {
+            let m = integer(m, "max_iterations", "at least 1 iteration")?;
+            usize::try_from(m)
+                .map_err(|_| CoreError::invalid("max_iterations", m, "at least 1 iteration"))
+                .map_err(PyTvsetError)?
+        }
+        _ => 10_000,
+    };
     Ok(FitOptions { tolerance, max_iterations, min_half_width: None })
+}
+
+/// An `Ellipse` argument; anything else is a `TypeError` naming `name`.
+fn ellipse_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<CoreEllipse> {
+    match obj.cast::<Ellipse>() {
+        Ok(e) => Ok(e.get().inner),
+        Err(_) => Err(pyo3::exceptions::PyTypeError::new_err(format!(
+            "{name} must be a tvset.Ellipse, got {} {}",
+            obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".to_owned()),
+            crate::arrays::short_repr(obj)
+        ))),
+    }
+}
+
+/// An ellipse whose level function and area are computable in float64 for moderate points:
+/// `a²`, `b²` normal and finite, `π a b` finite (roughly `1.5e-154 < a, b < 1.3e154`).
+/// Anything else would turn every later result into inf or NaN.
+fn usable(e: CoreEllipse, what: &str) -> PyResult<CoreEllipse> {
+    let ok = |s: f64| (s * s).is_normal() && (s * s).is_finite();
+    if ok(e.a()) && ok(e.b()) && e.area().is_finite() && e.center().iter().all(|c| c.is_finite()) {
+        return Ok(e);
+    }
+    Err(PyTvsetError(CoreError::invalid(
+        what,
+        format!("(a = {:?}, b = {:?}, center = [{:?}, {:?}])", e.a(), e.b(), e.center().x, e.center().y),
+        "semi-axes with a², b² and π·a·b normal finite float64 values (about 1.5e-154 < a, b < 1.3e154)",
+    ))
+    .into())
 }
 
 /// An ellipse given by its level function (eq 14 of the paper).
@@ -70,10 +110,17 @@ pub struct Ellipse {
 #[pymethods]
 impl Ellipse {
     #[new]
-    #[pyo3(signature = (center, a, b, phi = 0.0))]
-    fn new(center: &Bound<'_, PyAny>, a: f64, b: f64, phi: f64) -> PyResult<Self> {
+    #[pyo3(signature = (center, a, b, phi = None), text_signature = "(center, a, b, phi=0.0)")]
+    fn new(
+        center: &Bound<'_, PyAny>,
+        a: &Bound<'_, PyAny>,
+        b: &Bound<'_, PyAny>,
+        phi: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
         let [c] = fixed::<1, 2>(center, "center")?;
-        Ok(Ellipse { inner: core(CoreEllipse::new(v2(c), a, b, phi))? })
+        let (a, b) = (real(a, "a")?, real(b, "b")?);
+        let phi = opt_real(phi, "phi")?.unwrap_or(0.0);
+        Ok(Ellipse { inner: usable(core(CoreEllipse::new(v2(c), a, b, phi))?, "a, b")? })
     }
 
     /// The centre ``(x_c, y_c)`` as a new ``(2,)`` array.
@@ -136,6 +183,7 @@ impl Ellipse {
         let pts = Rows::<2>::extract(points, "points")?;
         let e = self.inner;
         let out: Vec<[f64; 1]> = py.detach(|| pts.rows.iter().map(|&p| [e.level(&v2(p))]).collect());
+        check_results("points", &pts.rows, &out, "the level")?;
         rows_out(py, pts.single, out)
     }
 
@@ -170,6 +218,7 @@ impl Ellipse {
                 })
                 .collect()
         });
+        check_results("points", &pts.rows, &out, "the gradient")?;
         rows_out(py, pts.single, out)
     }
 
@@ -300,14 +349,18 @@ impl Ellipse {
     /// >>> grown.area > e.area
     /// True
     #[staticmethod]
-    #[pyo3(signature = (points, margin = 0.0, tolerance = 1e-9, max_iterations = 10_000))]
+    #[pyo3(
+        signature = (points, margin = None, tolerance = None, max_iterations = None),
+        text_signature = "(points, margin=0.0, tolerance=1e-09, max_iterations=10000)"
+    )]
     fn enclosing(
         py: Python<'_>,
         points: &Bound<'_, PyAny>,
-        margin: f64,
-        tolerance: f64,
-        max_iterations: i64,
+        margin: Option<&Bound<'_, PyAny>>,
+        tolerance: Option<&Bound<'_, PyAny>>,
+        max_iterations: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
+        let margin = opt_real(margin, "margin")?.unwrap_or(0.0);
         let pts = Rows::<2>::extract(points, "points")?;
         if pts.single {
             return Err(pyo3::exceptions::PyValueError::new_err(format!(
@@ -324,7 +377,7 @@ impl Ellipse {
                 enclosing::enclosing_ellipse_with_margin(&v, margin, &opts)
             }
         });
-        Ok(Ellipse { inner: core(inner)? })
+        Ok(Ellipse { inner: usable(core(inner)?, "points")? })
     }
 
     /// The minimum-area ellipse enclosing a set of disks.
@@ -367,13 +420,16 @@ impl Ellipse {
     /// >>> bool(two.level([4.0, 0.0]) <= 0) and bool(two.level([-4.0, 0.0]) <= 0)
     /// True
     #[staticmethod]
-    #[pyo3(signature = (centers, radii, tolerance = 1e-9, max_iterations = 10_000))]
+    #[pyo3(
+        signature = (centers, radii, tolerance = None, max_iterations = None),
+        text_signature = "(centers, radii, tolerance=1e-09, max_iterations=10000)"
+    )]
     fn enclosing_circles(
         py: Python<'_>,
         centers: &Bound<'_, PyAny>,
         radii: &Bound<'_, PyAny>,
-        tolerance: f64,
-        max_iterations: i64,
+        tolerance: Option<&Bound<'_, PyAny>>,
+        max_iterations: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let c = Rows::<2>::extract(centers, "centers")?;
         if c.single {
@@ -398,7 +454,7 @@ impl Ellipse {
                 c.rows.iter().zip(&r.data).map(|(&p, &radius)| Circle::new(v2(p), radius)).collect();
             enclosing::enclosing_circles(&circles, &opts)
         });
-        Ok(Ellipse { inner: core(inner)? })
+        Ok(Ellipse { inner: usable(core(inner)?, "centers, radii")? })
     }
 
     /// One ellipse enclosing two ellipses: the fix for overlapping avoidance ellipses.
@@ -429,9 +485,9 @@ impl Ellipse {
     /// >>> round(tvset.Ellipse.merge(e1, e1).area / e1.area, 6)  # an ellipse merged with itself
     /// 1.0
     #[staticmethod]
-    fn merge(py: Python<'_>, e1: &Bound<'_, Ellipse>, e2: &Bound<'_, Ellipse>) -> PyResult<Self> {
-        let (a, b) = (e1.get().inner, e2.get().inner);
-        Ok(Ellipse { inner: core(py.detach(|| enclosing::merge(&a, &b)))? })
+    fn merge(py: Python<'_>, e1: &Bound<'_, PyAny>, e2: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let (a, b) = (ellipse_arg(e1, "e1")?, ellipse_arg(e2, "e2")?);
+        Ok(Ellipse { inner: usable(core(py.detach(|| enclosing::merge(&a, &b)))?, "e1, e2")? })
     }
 
     /// An ellipse with the same centre and axis directions containing this one grown by
@@ -464,8 +520,9 @@ impl Ellipse {
     /// >>> grown = tvset.Ellipse([0.0, 0.0], 10.0, 1.0).inflate(1.0)
     /// >>> bool(grown.level([11.0, 0.0]) <= 0) and bool(grown.level([0.0, 2.0]) <= 0)
     /// True
-    fn inflate(&self, margin: f64) -> PyResult<Self> {
-        Ok(Ellipse { inner: core(enclosing::inflate(&self.inner, margin))? })
+    fn inflate(&self, margin: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let margin = real(margin, "margin")?;
+        Ok(Ellipse { inner: usable(core(enclosing::inflate(&self.inner, margin))?, "margin")? })
     }
 
     fn __repr__(&self) -> String {
@@ -541,8 +598,19 @@ pub struct LimitCycle {
 #[pymethods]
 impl LimitCycle {
     #[new]
-    fn new(ellipse: &Bound<'_, Ellipse>, omega: f64) -> PyResult<Self> {
-        Ok(LimitCycle { inner: core(CoreLimitCycle::new(ellipse.get().inner, omega))? })
+    fn new(ellipse: &Bound<'_, PyAny>, omega: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let ellipse = ellipse_arg(ellipse, "ellipse")?;
+        let omega = real(omega, "omega")?;
+        let inner = core(CoreLimitCycle::new(ellipse, omega))?;
+        if !inner.period().is_finite() || !omega.is_normal() {
+            return Err(PyTvsetError(CoreError::invalid(
+                "omega",
+                format!("{omega:?}"),
+                "a rotation rate with a finite period 2π/|ω| (|ω| > 2.3e-308)",
+            ))
+            .into());
+        }
+        Ok(LimitCycle { inner })
     }
 
     /// The ellipse (a new :class:`Ellipse` equal to the one given).
@@ -600,6 +668,7 @@ impl LimitCycle {
                 })
                 .collect()
         });
+        check_results("points", &pts.rows, &out, "the field")?;
         rows_out(py, pts.single, out)
     }
 
@@ -626,15 +695,17 @@ impl LimitCycle {
     fn jacobian<'py>(&self, py: Python<'py>, points: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let pts = Rows::<2>::extract(points, "points")?;
         let lc = self.inner;
-        let out: Vec<f64> = py.detach(|| {
+        let rows: Vec<[f64; 4]> = py.detach(|| {
             pts.rows
                 .iter()
-                .flat_map(|&p| {
+                .map(|&p| {
                     let j = lc.jacobian(&v2(p));
                     [j[(0, 0)], j[(0, 1)], j[(1, 0)], j[(1, 1)]]
                 })
                 .collect()
         });
+        check_results("points", &pts.rows, &rows, "the Jacobian")?;
+        let out: Vec<f64> = rows.into_iter().flatten().collect();
         if pts.single {
             f64_array(py, &[2, 2], out)
         } else {

@@ -4,20 +4,57 @@
 //! result back as a dict of numpy arrays (the buffers are moved into numpy, not copied); the
 //! pure-Python `tvset.simulate` wraps that dict into a `tvset.SimResult`.
 
-use std::path::PathBuf;
+use std::io::Read as _;
+use std::path::{Path, PathBuf};
 
 use pyo3::exceptions::PyTypeError;
 use pyo3::intern;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList, PyString, PyTuple};
+use pyo3::types::{PyBool, PyCFunction, PyDict, PyList, PyString, PyTuple};
+use tvset_core::batch::simulate_many as core_simulate_many;
 use tvset_core::path::Path as _;
 use tvset_core::scenario::Scenario as CoreScenario;
 use tvset_core::sim::{simulate as core_simulate, SimOptions, SimResult};
 use tvset_core::supervisor::{EventKind, ModeKind, Policy};
 use tvset_core::{Error, VehicleId};
 
-use crate::arrays::{bool_array, f64_array, scalar_or_vector, typed_array};
+use crate::arrays::{
+    bool_array, check_alloc, check_bytes, check_results, f64_array, integer, opt_real, scalar_or_vector, short_repr,
+    typed_array,
+};
 use crate::errors::{core, PyTvsetError};
+
+/// The largest scenario file [`Scenario::load`] reads (64 MiB): a scenario is a few kilobytes;
+/// anything far larger (`/dev/zero`, a video) is refused before it fills the memory.
+const MAX_SCENARIO_FILE: u64 = 64 << 20;
+
+/// A core error about the file `path` as a Python exception of the same class, its message
+/// prefixed with the file (`in `x.json`: scenario error at `followers[0]`: ...`).
+fn in_file(py: Python<'_>, path: &Path, e: Error) -> PyErr {
+    let already_named = matches!(e, Error::Io { .. });
+    let msg = e.to_string();
+    let err: PyErr = PyTvsetError(e).into();
+    if already_named {
+        return err;
+    }
+    PyErr::from_type(err.get_type(py), format!("in `{}`: {msg}", path.display()))
+}
+
+fn read_scenario_file(path: &Path) -> Result<String, Error> {
+    let io = |message: String| Error::Io { path: path.display().to_string(), message };
+    let mut file = std::fs::File::open(path).map_err(|e| io(e.to_string()))?;
+    let meta = file.metadata().map_err(|e| io(e.to_string()))?;
+    if meta.is_dir() {
+        return Err(io("is a directory, not a scenario file".to_owned()));
+    }
+    let mut bytes = Vec::new();
+    (&mut file).take(MAX_SCENARIO_FILE + 1).read_to_end(&mut bytes).map_err(|e| io(e.to_string()))?;
+    if bytes.len() as u64 > MAX_SCENARIO_FILE {
+        return Err(io(format!("larger than {} MiB, not a scenario file", MAX_SCENARIO_FILE >> 20)));
+    }
+    String::from_utf8(bytes)
+        .map_err(|e| io(format!("not UTF-8 text (invalid byte at offset {})", e.utf8_error().valid_up_to())))
+}
 use crate::geometry::{Ellipse, LimitCycle};
 
 /// The four modes, in the order of their `u8` codes (`SimResult.modes`).
@@ -188,8 +225,23 @@ impl Scenario {
     /// >>> tvset.Scenario.load(path).name
     /// 'paper'
     #[staticmethod]
-    fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
-        Ok(Scenario { inner: core(py.detach(|| CoreScenario::load(&path)))? })
+    fn load(py: Python<'_>, path: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let path: PathBuf = path.extract().map_err(|_| {
+            PyTypeError::new_err(format!(
+                "path must be a str or os.PathLike, got {} {}",
+                path.get_type().name().map(|n| n.to_string()).unwrap_or_default(),
+                short_repr(path)
+            ))
+        })?;
+        let parsed = py.detach(|| {
+            let text = read_scenario_file(&path)?;
+            if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
+                CoreScenario::from_toml(&text)
+            } else {
+                CoreScenario::from_json(&text)
+            }
+        });
+        parsed.map(|inner| Scenario { inner }).map_err(|e| in_file(py, &path, e))
     }
 
     /// Builds a scenario from a dict of the JSON schema (e.g. one from :meth:`to_dict`).
@@ -219,8 +271,38 @@ impl Scenario {
     /// 'paper'
     #[staticmethod]
     fn from_dict(py: Python<'_>, data: &Bound<'_, PyAny>) -> PyResult<Self> {
+        if !data.is_instance_of::<PyDict>() {
+            return Err(PyTypeError::new_err(format!(
+                "data must be a dict, got {} {}",
+                data.get_type().name().map(|n| n.to_string()).unwrap_or_default(),
+                short_repr(data)
+            )));
+        }
         let json = py.import(intern!(py, "json"))?;
-        let text: String = json.call_method1(intern!(py, "dumps"), (data,))?.extract()?;
+        // numpy arrays and scalars become lists and numbers; anything else is refused by name.
+        let default = PyCFunction::new_closure(py, None, None, |args, _kwargs| -> PyResult<Py<PyAny>> {
+            let obj = args.get_item(0)?;
+            if obj.hasattr(intern!(args.py(), "tolist"))? {
+                return Ok(obj.call_method0(intern!(args.py(), "tolist"))?.unbind());
+            }
+            Err(PyTypeError::new_err(format!(
+                "data must hold only dicts, lists, numbers, strings and numpy arrays, got {} {}",
+                obj.get_type().name().map(|n| n.to_string()).unwrap_or_default(),
+                short_repr(&obj)
+            )))
+        })?;
+        let kwargs = PyDict::new(py);
+        kwargs.set_item(intern!(py, "default"), default)?;
+        let text: String = json
+            .call_method(intern!(py, "dumps"), (data,), Some(&kwargs))
+            .map_err(|e| {
+                if e.is_instance_of::<PyTypeError>(py) && e.value(py).to_string().starts_with("data must") {
+                    e
+                } else {
+                    PyTypeError::new_err(format!("data cannot be written as JSON: {}", e.value(py)))
+                }
+            })?
+            .extract()?;
         Self::from_json(py, text)
     }
 
@@ -411,16 +493,19 @@ impl Scenario {
     /// [0.0, 0.0, 1.0, 0.6]
     fn leader_path<'py>(&self, py: Python<'py>, t: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let (times, scalar) = scalar_or_vector(t, "t")?;
+        check_alloc(py, "t", &[times.len()], 6 * times.len() as u128)?;
         let model = core(self.inner.model())?;
-        let out: Vec<f64> = py.detach(|| {
+        let rows: Vec<[f64; 6]> = py.detach(|| {
             times
                 .iter()
-                .flat_map(|&ti| {
+                .map(|&ti| {
                     let k = model.path.sample(ti);
                     [k.pos.x, k.pos.y, k.vel.x, k.vel.y, k.acc.x, k.acc.y]
                 })
                 .collect()
         });
+        check_results("t", &times, &rows, "the leader's path")?;
+        let out: Vec<f64> = rows.into_iter().flatten().collect();
         let shape: &[usize] = if scalar { &[6] } else { &[times.len(), 6] };
         f64_array(py, shape, out)
     }
@@ -450,42 +535,233 @@ fn invalid(name: &str, value: impl std::fmt::Display, expected: &str) -> PyErr {
     PyTvsetError(Error::invalid(name, value, expected)).into()
 }
 
+/// The run options shared by [`simulate_arrays`] and [`simulate_many_arrays`], as given
+/// (`None`: the scenario's own value).
+struct RunArgs {
+    t_end: Option<f64>,
+    dt: Option<f64>,
+    policy: Option<Policy>,
+    record_every: Option<usize>,
+    parallel: bool,
+}
+
+impl RunArgs {
+    fn extract(
+        t_end: Option<&Bound<'_, PyAny>>,
+        dt: Option<&Bound<'_, PyAny>>,
+        policy: Option<&Bound<'_, PyAny>>,
+        record_every: Option<&Bound<'_, PyAny>>,
+        parallel: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let t_end = opt_real(t_end, "t_end")?;
+        let dt = opt_real(dt, "dt")?;
+        let policy = match policy {
+            Some(p) if !p.is_none() => {
+                let text = p.cast::<PyString>().map_err(|_| {
+                    PyTypeError::new_err(format!(
+                        "policy must be a str (\"guarded\" or \"paper\"), got {} {}",
+                        p.get_type().name().map(|n| n.to_string()).unwrap_or_default(),
+                        short_repr(p)
+                    ))
+                })?;
+                Some(core(Policy::parse(&text.to_cow()?))?)
+            }
+            _ => None,
+        };
+        const STRIDE: &str = "a stride >= 0 (0 records nothing)";
+        let record_every = match record_every {
+            Some(r) if !r.is_none() => {
+                let r = integer(r, "record_every", STRIDE)?;
+                Some(usize::try_from(r).map_err(|_| invalid("record_every", r, STRIDE))?)
+            }
+            _ => None,
+        };
+        let parallel = match parallel {
+            None => false,
+            Some(p) => {
+                let is_numpy_bool = p
+                    .getattr(intern!(p.py(), "dtype"))
+                    .and_then(|d| d.getattr(intern!(p.py(), "kind")))
+                    .and_then(|k| k.extract::<String>())
+                    .is_ok_and(|k| k == "b")
+                    && p.getattr(intern!(p.py(), "ndim")).and_then(|n| n.extract::<usize>()).is_ok_and(|n| n == 0);
+                if p.is_instance_of::<PyBool>() || is_numpy_bool {
+                    p.is_truthy()?
+                } else {
+                    return Err(PyTypeError::new_err(format!(
+                        "parallel must be a bool, got {} {}",
+                        p.get_type().name().map(|n| n.to_string()).unwrap_or_default(),
+                        short_repr(p)
+                    )));
+                }
+            }
+        };
+        Ok(RunArgs { t_end, dt, policy, record_every, parallel })
+    }
+
+    /// The options for one scenario (its own values where none were given).
+    fn options(&self, sc: &CoreScenario) -> SimOptions {
+        let defaults = sc.simulation;
+        SimOptions {
+            t_end: self.t_end.unwrap_or(defaults.t_end),
+            dt: self.dt.unwrap_or(defaults.dt),
+            record_every: self.record_every.unwrap_or(defaults.record_every),
+            parallel: self.parallel,
+            policy: self.policy,
+        }
+    }
+}
+
+/// The bytes the recorded arrays of a run of `q` followers will take, or `None` when the
+/// options are invalid (the core reports those, naming the parameter).
+fn record_bytes(options: &SimOptions, q: usize) -> Option<u128> {
+    let (t_end, dt) = (options.t_end, options.dt);
+    if !(t_end.is_finite() && t_end >= 0.0 && dt.is_finite() && dt > 0.0) {
+        return None;
+    }
+    let steps = (t_end / dt).round();
+    if steps.is_nan() || steps > 1e12 {
+        return None;
+    }
+    let n_steps = steps as u128;
+    let every = options.record_every as u128;
+    let n_records = match n_steps.checked_div(every) {
+        None => 0,
+        Some(full) => full + 1 + u128::from(n_steps % every != 0),
+    };
+    // t, leader (6), formation error: 8 f64; states (4q), controls (2q): 6q f64;
+    // modes (u8) and mode obstacles (i32) per vehicle: 5 (q + 1) bytes.
+    let q = q as u128;
+    Some(n_records.saturating_mul(8 * 8 + 6 * 8 * q + 5 * (q + 1)))
+}
+
+/// An `InvalidParameterError` before the run if its recorded arrays would not fit in memory
+/// (`t_end = 1e9` at `dt = 1e-3`, say), rather than an aborted process.
+fn check_record_memory(py: Python<'_>, options: &SimOptions, q: usize, what: &str) -> PyResult<()> {
+    let Some(bytes) = record_bytes(options, q) else { return Ok(()) };
+    check_bytes(
+        py,
+        "t_end, dt, record_every",
+        &format!("({:?}, {:?}, {}){what}", options.t_end, options.dt, options.record_every),
+        bytes,
+        "; record fewer samples (a larger record_every, or 0) or a shorter run",
+    )
+}
+
+fn scenario_arg<'a, 'py>(obj: &'a Bound<'py, PyAny>, name: &str) -> PyResult<&'a Bound<'py, Scenario>> {
+    obj.cast::<Scenario>().map_err(|_| {
+        let ty = obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".to_owned());
+        PyTypeError::new_err(format!("{name} must be a tvset.Scenario, got {ty}"))
+    })
+}
+
 /// Runs a scenario and returns the raw result as a dict of numpy arrays; use
 /// :func:`tvset.simulate`, which wraps it into a :class:`tvset.SimResult`.
 ///
 /// ``None`` arguments take the scenario's own ``simulation`` values and avoidance policy.
 /// The whole run happens with the GIL released.
 #[pyfunction]
-#[pyo3(signature = (scenario, t_end = None, dt = None, policy = None, record_every = None, parallel = false))]
+#[pyo3(
+    signature = (scenario, t_end = None, dt = None, policy = None, record_every = None, parallel = None),
+    text_signature = "(scenario, t_end=None, dt=None, policy=None, record_every=None, parallel=False)"
+)]
 pub fn simulate_arrays<'py>(
     py: Python<'py>,
     scenario: &Bound<'py, PyAny>,
-    t_end: Option<f64>,
-    dt: Option<f64>,
-    policy: Option<String>,
-    record_every: Option<i64>,
-    parallel: bool,
+    t_end: Option<&Bound<'py, PyAny>>,
+    dt: Option<&Bound<'py, PyAny>>,
+    policy: Option<&Bound<'py, PyAny>>,
+    record_every: Option<&Bound<'py, PyAny>>,
+    parallel: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let scenario = scenario.cast::<Scenario>().map_err(|_| {
-        let ty = scenario.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".to_owned());
-        PyTypeError::new_err(format!("scenario must be a tvset.Scenario, got {ty}"))
-    })?;
+    let scenario = scenario_arg(scenario, "scenario")?;
+    let args = RunArgs::extract(t_end, dt, policy, record_every, parallel)?;
     let sc = &scenario.get().inner;
-    let defaults = sc.simulation;
-    let policy = policy.map(|p| core(Policy::parse(&p))).transpose()?;
-    let record_every = match record_every {
-        None => defaults.record_every,
-        Some(r) => usize::try_from(r).map_err(|_| invalid("record_every", r, "a stride >= 0 (0 records nothing)"))?,
-    };
-    let options = SimOptions {
-        t_end: t_end.unwrap_or(defaults.t_end),
-        dt: dt.unwrap_or(defaults.dt),
-        record_every,
-        parallel,
-        policy,
-    };
+    let options = args.options(sc);
+    check_record_memory(py, &options, sc.followers.len(), "")?;
     let res = core(py.detach(|| core_simulate(sc, &options)))?;
     result_dict(py, res)
+}
+
+/// Runs many scenarios on ``threads`` threads (default: one per core), each sequential
+/// inside, and returns one entry per scenario, in order: the raw result dict (as
+/// :func:`simulate_arrays`) or, for a scenario that failed, its exception object. Use
+/// :func:`tvset.simulate_many`.
+#[pyfunction]
+#[pyo3(signature = (scenarios, t_end = None, dt = None, policy = None, record_every = None, threads = None))]
+pub fn simulate_many_arrays<'py>(
+    py: Python<'py>,
+    scenarios: &Bound<'py, PyAny>,
+    t_end: Option<&Bound<'py, PyAny>>,
+    dt: Option<&Bound<'py, PyAny>>,
+    policy: Option<&Bound<'py, PyAny>>,
+    record_every: Option<&Bound<'py, PyAny>>,
+    threads: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyList>> {
+    if scenarios.is_instance_of::<PyString>() || scenarios.cast::<Scenario>().is_ok() {
+        return Err(PyTypeError::new_err(format!(
+            "scenarios must be a sequence of tvset.Scenario, got {}",
+            short_repr(scenarios)
+        )));
+    }
+    let items: Vec<Bound<'py, PyAny>> = scenarios
+        .try_iter()
+        .map_err(|_| {
+            PyTypeError::new_err(format!(
+                "scenarios must be a sequence of tvset.Scenario, got {}",
+                short_repr(scenarios)
+            ))
+        })?
+        .collect::<PyResult<_>>()?;
+    let mut list: Vec<CoreScenario> = Vec::with_capacity(items.len());
+    for (i, item) in items.iter().enumerate() {
+        list.push(scenario_arg(item, &format!("scenarios[{i}]"))?.get().inner.clone());
+    }
+    let args = RunArgs::extract(t_end, dt, policy, record_every, None)?;
+    const THREADS: &str = "a number of threads >= 1 (None: one per core)";
+    let threads = match threads {
+        Some(t) if !t.is_none() => {
+            let n = integer(t, "threads", THREADS)?;
+            Some(usize::try_from(n).ok().filter(|&n| n >= 1).ok_or_else(|| invalid("threads", n, THREADS))?)
+        }
+        _ => None,
+    };
+    // Scenarios sharing their options run as one batch; the memory of every result counts.
+    let options: Vec<SimOptions> = list.iter().map(|s| args.options(s)).collect();
+    let total: u128 = list.iter().zip(&options).filter_map(|(s, o)| record_bytes(o, s.followers.len())).sum();
+    if let Some(opts) = options.first() {
+        check_bytes(
+            py,
+            "t_end, dt, record_every",
+            &format!("({:?}, {:?}, {}) for {} scenarios", opts.t_end, opts.dt, opts.record_every, list.len()),
+            total,
+            "; record fewer samples (a larger record_every, or 0), a shorter run or fewer scenarios at once",
+        )?;
+    }
+    let mut results: Vec<Option<tvset_core::Result<SimResult>>> = (0..list.len()).map(|_| None).collect();
+    let mut done = vec![false; list.len()];
+    for i in 0..list.len() {
+        if done[i] {
+            continue;
+        }
+        let group: Vec<usize> = (i..list.len()).filter(|&j| !done[j] && options[j] == options[i]).collect();
+        let batch: Vec<CoreScenario> = group.iter().map(|&j| list[j].clone()).collect();
+        let opts = options[i];
+        let out = py.detach(|| core_simulate_many(&batch, &opts, threads));
+        for (&j, r) in group.iter().zip(out) {
+            done[j] = true;
+            results[j] = Some(r);
+        }
+    }
+    let out = PyList::empty(py);
+    for r in results {
+        match r {
+            Some(Ok(res)) => out.append(result_dict(py, res)?)?,
+            Some(Err(e)) => out.append(PyErr::from(PyTvsetError(e)).into_value(py))?,
+            None => out.append(py.None())?,
+        }
+    }
+    Ok(out)
 }
 
 fn result_dict(py: Python<'_>, r: SimResult) -> PyResult<Bound<'_, PyDict>> {
@@ -529,6 +805,7 @@ fn result_dict(py: Python<'_>, r: SimResult) -> PyResult<Bound<'_, PyDict>> {
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Scenario>()?;
     m.add_function(wrap_pyfunction!(simulate_arrays, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate_many_arrays, m)?)?;
     m.add("MODE_NAMES", PyTuple::new(m.py(), MODES.map(|k| k.as_str()))?)?;
     m.add("EVENT_KINDS", PyTuple::new(m.py(), EVENTS.map(|k| k.as_str()))?)?;
     Ok(())

@@ -5,8 +5,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 use tvset_core::quintic::{Kinematics, Quintic as CoreQuintic};
 
-use crate::arrays::{f64_array, fixed, scalar_or_vector};
-use crate::errors::core;
+use crate::arrays::{check_alloc, check_results, f64_array, fixed, real, scalar_or_vector};
+use crate::errors::{core, PyTvsetError};
 
 fn kinematics(rows: &[[f64; 2]; 3]) -> Kinematics {
     Kinematics::new(Vector2::from(rows[0]), Vector2::from(rows[1]), Vector2::from(rows[2]))
@@ -61,10 +61,26 @@ pub struct Quintic {
 #[pymethods]
 impl Quintic {
     #[new]
-    fn new(t0: f64, t1: f64, start: &Bound<'_, PyAny>, end: &Bound<'_, PyAny>) -> PyResult<Self> {
+    fn new(
+        t0: &Bound<'_, PyAny>,
+        t1: &Bound<'_, PyAny>,
+        start: &Bound<'_, PyAny>,
+        end: &Bound<'_, PyAny>,
+    ) -> PyResult<Self> {
+        let (t0, t1) = (real(t0, "t0")?, real(t1, "t1")?);
         let s = fixed::<3, 2>(start, "start")?;
         let e = fixed::<3, 2>(end, "end")?;
         let inner = core(CoreQuintic::new(t0, t1, &kinematics(&s), &kinematics(&e)))?;
+        // A duration so short (or states so far apart) that the coefficients overflow would
+        // make every evaluation inf or NaN: refuse it here, naming the duration.
+        if !inner.coefficients().iter().all(|c| c.x.is_finite() && c.y.is_finite()) {
+            return Err(PyTvsetError(tvset_core::Error::invalid(
+                "t1 - t0",
+                format!("{:?}", t1 - t0),
+                "a duration (and states) for which the quintic's coefficients are finite float64 values",
+            ))
+            .into());
+        }
         Ok(Quintic { inner, start: s, end: e })
     }
 
@@ -129,6 +145,7 @@ impl Quintic {
         let (times, scalar) = scalar_or_vector(t, "t")?;
         let q = self.inner;
         let n = times.len();
+        check_alloc(py, "t", &[n], 6 * n as u128)?;
         let (pos, vel, acc) = py.detach(|| {
             let mut pos = Vec::with_capacity(2 * n);
             let mut vel = Vec::with_capacity(2 * n);
@@ -141,6 +158,10 @@ impl Quintic {
             }
             (pos, vel, acc)
         });
+        for (what, v) in [("the position", &pos), ("the velocity", &vel), ("the acceleration", &acc)] {
+            let rows: Vec<[f64; 2]> = v.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+            check_results("t", &times, &rows, what)?;
+        }
         let shape: &[usize] = if scalar { &[2] } else { &[n, 2] };
         PyTuple::new(py, [f64_array(py, shape, pos)?, f64_array(py, shape, vel)?, f64_array(py, shape, acc)?])
     }
