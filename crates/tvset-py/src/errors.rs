@@ -38,7 +38,7 @@ impl From<tvset_core::Error> for PyTvsetError {
 impl From<PyTvsetError> for PyErr {
     fn from(e: PyTvsetError) -> PyErr {
         use tvset_core::Error as E;
-        let msg = shorten_numbers(&e.0.to_string());
+        let msg = message(&e.0);
         match e.0 {
             E::InvalidParameter { .. } | E::NonFinite { .. } => InvalidParameterError::new_err(msg),
             E::Scenario { .. } | E::OverlappingObstacles { .. } | E::StartsInsideObstacle { .. } => {
@@ -49,6 +49,12 @@ impl From<PyTvsetError> for PyErr {
             _ => TvsetError::new_err(msg),
         }
     }
+}
+
+/// The message of a core error as Python shows it: on one line ([`one_line`]) with long
+/// numbers shortened ([`shorten_numbers`]).
+pub fn message(e: &tvset_core::Error) -> String {
+    one_line(&shorten_numbers(&e.to_string()))
 }
 
 /// `msg` with every run of more than 24 digits that reads as a float rewritten in Rust's
@@ -73,6 +79,19 @@ pub fn shorten_numbers(msg: &str) -> String {
     out
 }
 
+/// `msg` on one line: the source excerpt of a TOML parse error (the `  |`, `1 | ...` and
+/// caret lines, which repeat a whole, possibly huge, input line) is dropped and the remaining
+/// lines are joined with `: `.
+pub fn one_line(msg: &str) -> String {
+    let is_excerpt = |line: &str| {
+        let t = line.trim_start();
+        t.starts_with('|')
+            || t.split_once(" |").is_some_and(|(n, _)| !n.is_empty() && n.chars().all(|c| c.is_ascii_digit()))
+    };
+    let parts: Vec<&str> = msg.lines().filter(|l| !is_excerpt(l)).map(str::trim).filter(|l| !l.is_empty()).collect();
+    parts.join(": ")
+}
+
 /// Converts a core result for a `#[pymethods]` return.
 pub fn core<T>(r: tvset_core::Result<T>) -> PyResult<T> {
     r.map_err(|e| PyTvsetError(e).into())
@@ -89,5 +108,15 @@ mod tests {
         let tiny = format!("`a` = -{}: x", 1e-320);
         assert_eq!(shorten_numbers(&tiny), "`a` = -1e-320: x");
         assert_eq!(shorten_numbers("line 1 column 310, 0.25 and 12"), "line 1 column 310, 0.25 and 12");
+    }
+
+    #[test]
+    fn toml_excerpts_are_dropped() {
+        let msg = "scenario error at `<root>`: TOML parse error at line 1, column 8\n  |\n1 | a = [1,\n  |        ^\nunclosed array, expected `]`";
+        assert_eq!(
+            super::one_line(msg),
+            "scenario error at `<root>`: TOML parse error at line 1, column 8: unclosed array, expected `]`"
+        );
+        assert_eq!(super::one_line("plain"), "plain");
     }
 }

@@ -48,6 +48,23 @@ fn ellipse_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<CoreEllipse> {
     }
 }
 
+/// A core error about the grown ellipse's semi-axes (`a`, `b` overflowing to inf) restated
+/// as an error about `margin`, the argument that caused it.
+fn margin_overflow(e: CoreError, margin: f64) -> CoreError {
+    match &e {
+        CoreError::NonFinite { name, .. } | CoreError::InvalidParameter { name, .. }
+            if matches!(name.as_str(), "a" | "b" | "a, b" | "shapes") =>
+        {
+            CoreError::invalid(
+                "margin",
+                format!("{margin:?}"),
+                format!("a margin the grown ellipse can hold in float64 ({e})"),
+            )
+        }
+        _ => e,
+    }
+}
+
 /// An ellipse whose level function and area are computable in float64 for moderate points:
 /// `a²`, `b²` normal and finite, `π a b` finite (roughly `1.5e-154 < a, b < 1.3e154`).
 /// Anything else would turn every later result into inf or NaN.
@@ -374,7 +391,7 @@ impl Ellipse {
             if margin == 0.0 {
                 enclosing::enclosing_ellipse(&v, &opts)
             } else {
-                enclosing::enclosing_ellipse_with_margin(&v, margin, &opts)
+                enclosing::enclosing_ellipse_with_margin(&v, margin, &opts).map_err(|e| margin_overflow(e, margin))
             }
         });
         Ok(Ellipse { inner: usable(core(inner)?, "points")? })
@@ -448,6 +465,9 @@ impl Ellipse {
             )));
         }
         r.check_finite()?;
+        if let Some(i) = r.data.iter().position(|&radius| radius <= 0.0) {
+            return Err(PyTvsetError(CoreError::invalid(format!("radii[{i}]"), r.data[i], "a radius > 0")).into());
+        }
         let opts = fit_options(tolerance, max_iterations)?;
         let inner = py.detach(|| {
             let circles: Vec<Circle> =
@@ -522,7 +542,8 @@ impl Ellipse {
     /// True
     fn inflate(&self, margin: &Bound<'_, PyAny>) -> PyResult<Self> {
         let margin = real(margin, "margin")?;
-        Ok(Ellipse { inner: usable(core(enclosing::inflate(&self.inner, margin))?, "margin")? })
+        let grown = enclosing::inflate(&self.inner, margin).map_err(|e| margin_overflow(e, margin));
+        Ok(Ellipse { inner: usable(core(grown)?, "margin")? })
     }
 
     fn __repr__(&self) -> String {

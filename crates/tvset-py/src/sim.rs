@@ -32,12 +32,24 @@ const MAX_SCENARIO_FILE: u64 = 64 << 20;
 /// prefixed with the file (`in `x.json`: scenario error at `followers[0]`: ...`).
 fn in_file(py: Python<'_>, path: &Path, e: Error) -> PyErr {
     let already_named = matches!(e, Error::Io { .. });
-    let msg = e.to_string();
+    let msg = crate::errors::message(&e);
     let err: PyErr = PyTvsetError(e).into();
     if already_named {
         return err;
     }
     PyErr::from_type(err.get_type(py), format!("in `{}`: {msg}", path.display()))
+}
+
+/// A `str` argument named `text`; anything else is a `TypeError` naming it.
+fn text_arg(obj: &Bound<'_, PyAny>) -> PyResult<String> {
+    match obj.cast::<PyString>() {
+        Ok(s) => Ok(s.to_cow()?.into_owned()),
+        Err(_) => Err(PyTypeError::new_err(format!(
+            "text must be a str, got {} {}",
+            obj.get_type().name().map(|n| n.to_string()).unwrap_or_default(),
+            short_repr(obj)
+        ))),
+    }
 }
 
 fn read_scenario_file(path: &Path) -> Result<String, Error> {
@@ -167,7 +179,8 @@ impl Scenario {
     /// ...     print(err)
     /// scenario error at `leader`: missing field `path` at line 1 column ...
     #[staticmethod]
-    fn from_json(py: Python<'_>, text: String) -> PyResult<Self> {
+    fn from_json(py: Python<'_>, text: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let text = text_arg(text)?;
         Ok(Scenario { inner: core(py.detach(|| CoreScenario::from_json(&text)))? })
     }
 
@@ -194,7 +207,8 @@ impl Scenario {
     /// >>> tvset.Scenario.from_toml(s.to_toml()) == s
     /// True
     #[staticmethod]
-    fn from_toml(py: Python<'_>, text: String) -> PyResult<Self> {
+    fn from_toml(py: Python<'_>, text: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let text = text_arg(text)?;
         Ok(Scenario { inner: core(py.detach(|| CoreScenario::from_toml(&text)))? })
     }
 
@@ -226,7 +240,8 @@ impl Scenario {
     /// 'paper'
     #[staticmethod]
     fn load(py: Python<'_>, path: &Bound<'_, PyAny>) -> PyResult<Self> {
-        let path: PathBuf = path.extract().map_err(|_| {
+        let not_bytes = if path.is_instance_of::<pyo3::types::PyBytes>() { Err(()) } else { Ok(()) };
+        let path: PathBuf = not_bytes.and_then(|()| path.extract().map_err(|_| ())).map_err(|()| {
             PyTypeError::new_err(format!(
                 "path must be a str or os.PathLike, got {} {}",
                 path.get_type().name().map(|n| n.to_string()).unwrap_or_default(),
@@ -303,7 +318,7 @@ impl Scenario {
                 }
             })?
             .extract()?;
-        Self::from_json(py, text)
+        Ok(Scenario { inner: core(py.detach(|| CoreScenario::from_json(&text)))? })
     }
 
     /// The scenario as pretty-printed JSON (every field, defaults included).
@@ -648,6 +663,28 @@ fn check_record_memory(py: Python<'_>, options: &SimOptions, q: usize, what: &st
     )
 }
 
+/// The leader's look-ahead ring holds `max(lookahead, transition_out) / dt` steps of about
+/// 250 bytes each, allocated (and filled) before the first step: a tiny `dt` (1e-9) would ask
+/// for terabytes and abort the process, or (1e-300) loop for ever. Refused here, naming `dt`.
+fn check_horizon_memory(py: Python<'_>, sc: &CoreScenario, options: &SimOptions) -> PyResult<()> {
+    const BYTES_PER_STEP: f64 = 256.0;
+    let dt = options.dt;
+    let a = &sc.avoidance;
+    let longest = a.lookahead.max(a.transition_out).max(a.transition_in);
+    if !(dt.is_finite() && dt > 0.0 && longest.is_finite()) {
+        return Ok(()); // the core names these
+    }
+    let bytes = (longest / dt).round() * BYTES_PER_STEP;
+    let bytes = if bytes < 1e30 { bytes as u128 } else { u128::MAX };
+    check_bytes(
+        py,
+        "dt",
+        &format!("{dt:?} (the supervisor looks {longest:?} s ahead)"),
+        bytes,
+        "; the leader's look-ahead keeps one entry per step: use a larger dt",
+    )
+}
+
 fn scenario_arg<'a, 'py>(obj: &'a Bound<'py, PyAny>, name: &str) -> PyResult<&'a Bound<'py, Scenario>> {
     obj.cast::<Scenario>().map_err(|_| {
         let ty = obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".to_owned());
@@ -678,6 +715,7 @@ pub fn simulate_arrays<'py>(
     let args = RunArgs::extract(t_end, dt, policy, record_every, parallel)?;
     let sc = &scenario.get().inner;
     let options = args.options(sc);
+    check_horizon_memory(py, sc, &options)?;
     check_record_memory(py, &options, sc.followers.len(), "")?;
     let res = core(py.detach(|| core_simulate(sc, &options)))?;
     result_dict(py, res)
@@ -728,6 +766,10 @@ pub fn simulate_many_arrays<'py>(
     };
     // Scenarios sharing their options run as one batch; the memory of every result counts.
     let options: Vec<SimOptions> = list.iter().map(|s| args.options(s)).collect();
+    for (i, (s, o)) in list.iter().zip(&options).enumerate() {
+        check_horizon_memory(py, s, o)
+            .map_err(|e| PyErr::from_type(e.get_type(py), format!("scenarios[{i}]: {}", e.value(py))))?;
+    }
     let total: u128 = list.iter().zip(&options).filter_map(|(s, o)| record_bytes(o, s.followers.len())).sum();
     if let Some(opts) = options.first() {
         check_bytes(
@@ -744,7 +786,12 @@ pub fn simulate_many_arrays<'py>(
         if done[i] {
             continue;
         }
-        let group: Vec<usize> = (i..list.len()).filter(|&j| !done[j] && options[j] == options[i]).collect();
+        // Compared bit for bit: a NaN option (an error for every scenario) groups with itself.
+        let same = |a: &SimOptions, b: &SimOptions| {
+            (a.t_end.to_bits(), a.dt.to_bits(), a.record_every, a.parallel, a.policy)
+                == (b.t_end.to_bits(), b.dt.to_bits(), b.record_every, b.parallel, b.policy)
+        };
+        let group: Vec<usize> = (i..list.len()).filter(|&j| !done[j] && same(&options[j], &options[i])).collect();
         let batch: Vec<CoreScenario> = group.iter().map(|&j| list[j].clone()).collect();
         let opts = options[i];
         let out = py.detach(|| core_simulate_many(&batch, &opts, threads));
