@@ -118,7 +118,7 @@ const EVENTS: [EventKind; 5] =
 /// >>> tvset.Scenario.from_json(s.to_json()) == s
 /// True
 /// >>> s.obstacles[0]
-/// {'center': [-15.0, 0.0], 'a': 2.0, 'b': 4.0, 'phi': -0.8, 'omega': -0.75}
+/// {'center': [-15.0, 0.0], 'a': 2.0, 'b': 4.0, 'phi': -0.8, 'omega': -0.75, 'speed': None, 'direction': None}
 #[pyclass(frozen, eq, module = "tvset", name = "Scenario")]
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
