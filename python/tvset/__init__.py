@@ -12,7 +12,7 @@ Bad input raises, naming the argument (and the value or index): a wrong shape a
 for a number, a bool for a number or an integer) a ``TypeError``; NaN, ±inf, values out of
 domain, sizes that would not fit in memory, and finite input whose result would overflow
 float64 an :class:`InvalidParameterError` (also a ``ValueError``). Integer scalars and integer
-arrays are accepted and converted to float64. ``docs/bad_inputs_python.md`` has the table.
+arrays are accepted and converted to float64. ``docs/bad_inputs.md`` (section "Python") has the table.
 
 * :class:`Ellipse` -- the level function ``l`` of eq 14 and the segment test.
 * :class:`LimitCycle` -- the vector field of eqs 16/20 whose stable limit cycle is an ellipse.

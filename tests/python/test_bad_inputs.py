@@ -9,7 +9,7 @@ entry, so new API cannot skip these checks. Each argument kind has its bad value
 each bad value states the exception class it must raise. Array arguments are also passed
 non-contiguous and Fortran-ordered, which must give exactly the contiguous result.
 
-Documented behaviour (``docs/bad_inputs_python.md``): integer arrays and integer scalars are
+Documented behaviour (``docs/bad_inputs.md``, section "Python"): integer arrays and integer scalars are
 accepted and converted to float64; bool arrays and bool scalars are refused (``TypeError``)
 as are complex, object and string dtypes; shapes are a ``ValueError``; NaN, ±inf, domain
 errors, absurd sizes and overflowing results an ``InvalidParameterError`` (a ``ValueError``).
