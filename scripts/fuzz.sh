@@ -43,10 +43,12 @@ else
 fi
 
 echo "== fuzz: build (${TARGETS[*]})"
-# --target keeps RUSTFLAGS off build scripts and proc macros, as cargo-fuzz does.
+# --target keeps RUSTFLAGS off build scripts and proc macros, as cargo-fuzz does. Not --locked:
+# fuzz/Cargo.lock is a starting point that cargo brings up to date when the core's dependencies
+# change (the fuzz crate is its own workspace, so nothing else would).
 BIN_ARGS=()
 for t in "${TARGETS[@]}"; do BIN_ARGS+=(--bin "$t"); done
-RUSTFLAGS="${FLAGS[*]}" cargo build --manifest-path fuzz/Cargo.toml --release --locked \
+RUSTFLAGS="${FLAGS[*]}" cargo build --manifest-path fuzz/Cargo.toml --release \
   --target "$HOST" --target-dir fuzz/target "${BIN_ARGS[@]}"
 
 WORK=$(mktemp -d)
