@@ -76,6 +76,10 @@
 //!   the exit checks and the transition out until the vehicle rejoins (going back onto a cycle
 //!   being left keeps it too, and so does meeting the same obstacle again within the look-ahead
 //!   horizon after rejoining): no flip-flopping. Both policies choose the side this way.
+//! * **Emergency reversal** (guarded): when no plan onto any detected obstacle is clear with the
+//!   obstacles' own directions (nor, while leaving a cycle, back onto it) and waiting is not
+//!   safe, an obstacle whose direction the file fixed is tried turning the other way. Safety
+//!   comes before the direction asked for; the reversal is kept for the encounter.
 //! * Detection of *another* obstacle is active in nominal mode and during a transition out
 //!   (which it then replaces); the transitions in and the cycle are clear of all other
 //!   obstacles by the checks above and because avoidance ellipses do not overlap.
@@ -83,9 +87,10 @@
 //! Each encounter is one entry and one exit; every reference is continuous in position and
 //! velocity at every switch (the transition in starts at the vehicle's own state, the blend at
 //! the cycle solution it was tracking). The random-scenario suite (`tests/random_scenarios.rs`)
-//! measures how far this holds: two of its 500 default seeds still end with a vehicle a few
-//! 1e-2 inside an ellipse, where a neighbouring ellipse pokes into the safety region of the
-//! obstacle being approached and no clear plan exists in time.
+//! measures how far this holds: with fixed directions one of its 500 default seeds (172) stays
+//! safe but breaks the bound on switches — two ellipses nearly touch and turn against each other
+//! in the gap, and a follower goes back onto the first again and again; with
+//! [`Rotation::Auto`] all 500 pass.
 
 use std::f64::consts::TAU;
 
