@@ -2,18 +2,15 @@
 //! class of bad input to the public API and asserts the error variant, the field path and the
 //! offending value in the message (and that nothing panics).
 
+mod common;
+
 use serde_json::json;
 use tvset::error::{Error, VehicleId};
 use tvset::scenario::{PathSpec, Scenario};
 use tvset::sim::{simulate, SimOptions};
 
 /// A small valid scenario: a line leader, one follower, one obstacle far from everyone.
-const BASE: &str = r#"{
-  "leader": {"path": {"kind": "line", "start": [0, 0], "velocity": [1, 0]}},
-  "followers": [{"offset": [-2, 0], "initial_state": [0, 1, 0, 0]}],
-  "obstacles": [{"center": [40, 10], "a": 2, "b": 1, "phi": 0.3, "omega": 0.5}],
-  "simulation": {"t_end": 2.0, "dt": 0.01}
-}"#;
+const BASE: &str = common::SMALL_SCENARIO;
 
 /// `BASE` with the first occurrence of `from` replaced by `to` (which must occur).
 fn base_with(from: &str, to: &str) -> String {

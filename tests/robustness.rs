@@ -4,6 +4,8 @@
 //! field names it accepts. (The fuzz targets in `fuzz/` check the same properties with coverage
 //! guidance; these run in the normal test suite.)
 
+mod common;
+
 use nalgebra::{Vector2, Vector4};
 use proptest::prelude::*;
 use tvset::control::FormationController;
@@ -43,13 +45,8 @@ fn moderate(x: f64) -> bool {
     x == 0.0 || (x.is_finite() && (1e-30..=1e30).contains(&x.abs()))
 }
 
-/// A small valid scenario (as in `tests/bad_inputs.rs`).
-const BASE: &str = r#"{
-  "leader": {"path": {"kind": "line", "start": [0, 0], "velocity": [1, 0]}},
-  "followers": [{"offset": [-2, 0], "initial_state": [0, 1, 0, 0]}],
-  "obstacles": [{"center": [40, 10], "a": 2, "b": 1, "phi": 0.3, "omega": 0.5}],
-  "simulation": {"t_end": 2.0, "dt": 0.01}
-}"#;
+/// A small valid scenario.
+const BASE: &str = common::SMALL_SCENARIO;
 
 /// An error's message must name `field` (or, for the listed variants, what they name instead).
 fn assert_names(err: &Error, field: &str) -> Result<(), TestCaseError> {

@@ -92,8 +92,8 @@ fn scenario_rotation_fields() {
     assert_eq!(ccw.obstacles.get(0).cycle().omega(), 0.5);
     let auto = model(o.auto()).unwrap();
     assert!(auto.obstacles.get(0).is_auto());
-    assert_eq!(auto.obstacles.get(0).cycle_turning(true).omega(), 0.5);
-    assert_eq!(auto.obstacles.get(0).cycle_turning(false).omega(), -0.5);
+    assert_eq!(auto.obstacles.get(0).cycle_of(false).omega(), 0.5);
+    assert_eq!(auto.obstacles.get(0).cycle_of(true).omega(), -0.5);
 
     let by_speed = model(ObstacleSpec { omega: None, speed: Some(1.5), ..o }).unwrap();
     let obs = by_speed.obstacles.get(0);

@@ -4,6 +4,15 @@
 use tvset::scenario::{ControllerSpec, FollowerSpec, LeaderSpec, ObstacleSpec, PathSpec, Scenario, SimulationSpec};
 use tvset::supervisor::AvoidanceConfig;
 
+/// A small valid scenario file (JSON): a line leader, one follower, one obstacle far from
+/// everyone. The base that the bad-input and robustness tests alter one field at a time.
+pub const SMALL_SCENARIO: &str = r#"{
+  "leader": {"path": {"kind": "line", "start": [0, 0], "velocity": [1, 0]}},
+  "followers": [{"offset": [-2, 0], "initial_state": [0, 1, 0, 0]}],
+  "obstacles": [{"center": [40, 10], "a": 2, "b": 1, "phi": 0.3, "omega": 0.5}],
+  "simulation": {"t_end": 2.0, "dt": 0.01}
+}"#;
+
 /// SplitMix64: a small, well-mixed, seedable generator (no external crate needed).
 pub struct Rng(u64);
 

@@ -107,16 +107,6 @@ impl Obstacle {
     pub fn cycle(&self) -> &LimitCycle {
         &self.cycle
     }
-    /// The limit cycle turning counter-clockwise (`ccw = true`) or clockwise, when the obstacle
-    /// lets the supervisor choose; otherwise the one cycle, whatever `ccw`.
-    #[inline]
-    pub fn cycle_turning(&self, ccw: bool) -> &LimitCycle {
-        if self.auto && !ccw {
-            &self.reverse
-        } else {
-            &self.cycle
-        }
-    }
     /// The limit cycle as given (`reversed = false`; for [`Rotation::Auto`] the
     /// counter-clockwise one) or turning the other way (`−ω`).
     #[inline]

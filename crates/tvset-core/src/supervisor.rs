@@ -1051,8 +1051,9 @@ pub fn preferred_side<V: VirtualFuture + ?Sized>(
     p: &Vector2<f64>,
     virt: &V,
 ) -> bool {
-    let ccw = detour_cost(params, obstacle.cycle_turning(true), p, virt);
-    let cw = detour_cost(params, obstacle.cycle_turning(false), p, virt);
+    // An `Auto` obstacle's cycle as given turns counter-clockwise; reversed, clockwise.
+    let ccw = detour_cost(params, obstacle.cycle_of(false), p, virt);
+    let cw = detour_cost(params, obstacle.cycle_of(true), p, virt);
     !(ccw.is_finite() && cw.is_finite()) || ccw <= cw * (1.0 + 1e-9)
 }
 
