@@ -392,6 +392,7 @@ struct RecBlock<'a> {
 }
 
 impl<'a> RecBlock<'a> {
+    #[cfg(feature = "parallel")]
     fn split_at(self, k: usize) -> (Self, Self) {
         let (s0, s1) = self.states.split_at_mut(4 * k);
         let (c0, c1) = self.controls.split_at_mut(2 * k);
@@ -426,7 +427,8 @@ struct Block<'a> {
 }
 
 impl Block<'_> {
-    /// Splits after `k` packs.
+    /// Splits after `k` packs (for parallel stepping).
+    #[cfg(feature = "parallel")]
     fn split_at(self, k: usize, m: usize) -> (Self, Self) {
         let n = (k * W).min(self.cold.len());
         let (p0, p1) = self.packs.split_at_mut(k);
