@@ -16,49 +16,8 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
-use tvset::scenario::{FollowerSpec, LeaderSpec, ObstacleSpec, PathSpec, Scenario};
+use tvset::scenario::Scenario;
 use tvset::sim::{SimOptions, Simulation};
-
-/// `q` followers in a square grid behind a line leader, `m` obstacles in their rows.
-fn grid_formation(q: usize, m: usize) -> Scenario {
-    let side = (q as f64).sqrt().ceil() as usize;
-    let spacing = 4.0;
-    let slot = |i: usize| {
-        let (r, c) = (i / side, i % side);
-        [-(5.0 + c as f64 * spacing), (r as f64 - (side as f64 - 1.0) / 2.0) * spacing]
-    };
-    let mut state = 0x5eed_u64;
-    let mut jitter = move || {
-        state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
-    let mut s = Scenario::paper();
-    s.name = Some(format!("grid formation, q = {q}, m = {m}"));
-    s.leader = LeaderSpec { path: PathSpec::Line { start: [0.0, 0.0], velocity: [1.0, 0.0] } };
-    s.followers = (0..q)
-        .map(|i| {
-            let o = slot(i);
-            FollowerSpec {
-                offset: o,
-                initial_state: [o[0] + 0.3 * jitter(), o[1] + 0.3 * jitter(), 1.0 + 0.2 * jitter(), 0.2 * jitter()],
-            }
-        })
-        .collect();
-    let stride = (q / m.max(1)).max(1);
-    s.obstacles = (0..m)
-        .map(|j| {
-            let p = slot((j * stride) % q);
-            ObstacleSpec::new(
-                [p[0] + spacing / 2.0, p[1]],
-                0.6,
-                0.9,
-                0.3 * (j as f64).sin(),
-                if j % 2 == 0 { 0.5 } else { -0.5 },
-            )
-        })
-        .collect();
-    s
-}
 
 /// A simulation of `s` that records nothing, advanced `steps` steps, with one step to go:
 /// `step_to_end` then takes exactly one step, on a rayon thread when parallel.
@@ -116,7 +75,7 @@ fn one_step(c: &mut Criterion) {
     ];
     let mut g = c.benchmark_group("step");
     for &(q, m, parallel) in cases {
-        let sim = prepared(&grid_formation(q, m), parallel, 150);
+        let sim = prepared(&Scenario::grid(q, m), parallel, 150);
         let big = q >= 10_000;
         g.sample_size(if big { 10 } else { 30 });
         g.warm_up_time(Duration::from_millis(if big { 500 } else { 1000 }));

@@ -8,7 +8,7 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-use tvset::scenario::{FollowerSpec, LeaderSpec, ObstacleSpec, PathSpec, Scenario};
+use tvset::scenario::Scenario;
 use tvset::sim::{SimOptions, Simulation};
 use tvset::supervisor::{ModeKind, Policy};
 
@@ -43,29 +43,6 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// 400 followers in a grid behind a line leader, obstacles in their rows (as in
-/// `tests/determinism.rs`).
-fn grid_formation(q: usize, m: usize) -> Scenario {
-    let side = (q as f64).sqrt().ceil() as usize;
-    let slot = |i: usize| [-(5.0 + (i % side) as f64 * 4.0), ((i / side) as f64 - (side as f64 - 1.0) / 2.0) * 4.0];
-    let mut s = Scenario::paper();
-    s.leader = LeaderSpec { path: PathSpec::Line { start: [0.0, 0.0], velocity: [1.0, 0.0] } };
-    s.followers = (0..q)
-        .map(|i| {
-            let o = slot(i);
-            let w = (i as f64 * 0.7).sin();
-            FollowerSpec { offset: o, initial_state: [o[0] + 0.1 * w, o[1] - 0.1 * w, 1.0, 0.05 * w] }
-        })
-        .collect();
-    s.obstacles = (0..m)
-        .map(|j| {
-            let p = slot((j * (q / m)) % q);
-            ObstacleSpec::new([p[0] + 2.0, p[1]], 0.6, 0.9, 0.2, 0.5)
-        })
-        .collect();
-    s
-}
-
 /// Allocations made by `drive` on a freshly built simulation beyond the event log's growth,
 /// and the modes it went through. The event log starts with room for `8·(q + 1) + 256` events
 /// and grows by doubling past that (the paper's literal rules chatter): one allocation per
@@ -96,11 +73,11 @@ fn count(s: &Scenario, opts: &SimOptions, drive: impl FnOnce(&mut Simulation)) -
 fn main() {
     // Warm-up: the first parallel run of a process starts rayon's threads, whose start-up
     // (thread-locals, registration) allocates once per thread.
-    let warm = grid_formation(400, 25);
+    let warm = Scenario::grid(400, 25);
     let opts = SimOptions { t_end: 1.0, dt: 0.01, record_every: 0, parallel: true, policy: None };
     Simulation::new(&warm.model().unwrap(), &opts).unwrap().run().unwrap();
     let paper = Scenario::paper();
-    let grid = grid_formation(400, 25);
+    let grid = Scenario::grid(400, 25);
     let all = [true; 4];
     for policy in [Policy::Guarded, Policy::Paper] {
         // The paper preset, step by step, through every mode.

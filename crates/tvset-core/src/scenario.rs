@@ -311,6 +311,67 @@ impl Scenario {
         }
     }
 
+    /// A square grid formation for benchmarks and scaling studies: `q` followers behind a
+    /// leader on the line `x_L = t`, `y_L = 0`, and `m` obstacles in their rows.
+    ///
+    /// The grid has `⌈√q⌉` columns at spacing 4; follower `i` (row `r = i / ⌈√q⌉`, column
+    /// `c = i mod ⌈√q⌉`) has the offset `(−(5 + 4c), 4(r − (⌈√q⌉ − 1)/2))` and starts near it,
+    /// with a deterministic jitter of at most ±0.15 in position and ±0.1 in velocity around
+    /// `(1, 0)`. Obstacle `j` (semi-axes 0.6 and 0.9, tilt `0.3 sin j`, `ω = ±0.5` alternating)
+    /// sits 2 ahead of follower `j·⌊q/m⌋`, so the rows behind it meet it as the formation moves.
+    /// The controller and the supervisor are [`Scenario::paper`]'s. `q ≥ 1`; `m ≤ q` keeps the
+    /// obstacles apart.
+    ///
+    /// ```
+    /// use tvset_core::scenario::Scenario;
+    /// let s = Scenario::grid(100, 10);
+    /// assert_eq!((s.followers.len(), s.obstacles.len()), (100, 10));
+    /// assert!(s.validate().is_ok());
+    /// ```
+    pub fn grid(q: usize, m: usize) -> Self {
+        let side = (q as f64).sqrt().ceil() as usize;
+        let spacing = 4.0;
+        let slot = |i: usize| {
+            let (r, c) = (i / side, i % side);
+            [-(5.0 + c as f64 * spacing), (r as f64 - (side as f64 - 1.0) / 2.0) * spacing]
+        };
+        // A 64-bit LCG (Knuth's MMIX constants): the same jitter on every platform.
+        let mut state = 0x5eed_u64;
+        let mut jitter = move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let followers = (0..q)
+            .map(|i| {
+                let o = slot(i);
+                FollowerSpec {
+                    offset: o,
+                    initial_state: [o[0] + 0.3 * jitter(), o[1] + 0.3 * jitter(), 1.0 + 0.2 * jitter(), 0.2 * jitter()],
+                }
+            })
+            .collect();
+        let stride = (q / m.max(1)).max(1);
+        let obstacles = (0..m)
+            .map(|j| {
+                let p = slot((j * stride) % q.max(1));
+                ObstacleSpec::new(
+                    [p[0] + spacing / 2.0, p[1]],
+                    0.6,
+                    0.9,
+                    0.3 * (j as f64).sin(),
+                    if j % 2 == 0 { 0.5 } else { -0.5 },
+                )
+            })
+            .collect();
+        Scenario {
+            name: Some(format!("grid formation, q = {q}, m = {m}")),
+            leader: LeaderSpec { path: PathSpec::Line { start: [0.0, 0.0], velocity: [1.0, 0.0] } },
+            followers,
+            obstacles,
+            ..Scenario::paper()
+        }
+    }
+
     /// Parses JSON.
     ///
     /// # Errors
