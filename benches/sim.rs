@@ -22,7 +22,14 @@ use tvset::sim::{SimOptions, Simulation};
 /// A simulation of `s` that records nothing, advanced `steps` steps, with one step to go:
 /// `step_to_end` then takes exactly one step, on a rayon thread when parallel.
 fn prepared(s: &Scenario, parallel: bool, steps: usize) -> Simulation {
-    let opts = SimOptions { t_end: (steps + 1) as f64 * 0.01, dt: 0.01, record_every: 0, parallel, policy: None };
+    let opts = SimOptions {
+        t_end: (steps + 1) as f64 * 0.01,
+        dt: 0.01,
+        record_every: 0,
+        parallel,
+        policy: None,
+        ..Default::default()
+    };
     let mut sim = Simulation::new(&s.model().expect("valid scenario"), &opts).expect("starts clear");
     for _ in 0..steps {
         sim.step().expect("no divergence");
@@ -38,7 +45,8 @@ fn paper_preset(c: &mut Criterion) {
     // t in [0, 80] at dt = 0.01: 8,000 steps of 2 followers.
     g.throughput(Throughput::Elements(8_000 * 2));
     for (name, record_every) in [("run_8000_steps_record_all", 1), ("run_8000_steps_record_none", 0)] {
-        let opts = SimOptions { t_end: 80.0, dt: 0.01, record_every, parallel: false, policy: None };
+        let opts =
+            SimOptions { t_end: 80.0, dt: 0.01, record_every, parallel: false, policy: None, ..Default::default() };
         let sim = Simulation::new(&model, &opts).unwrap();
         g.bench_function(name, |b| {
             b.iter_batched(|| sim.clone(), |s| black_box(s.run().unwrap()), BatchSize::SmallInput)

@@ -6,7 +6,7 @@ use tvset::sim::{simulate, SimOptions, SimResult, PARALLEL_MIN_FOLLOWERS};
 use tvset::supervisor::{EventKind, Policy};
 
 fn run(s: &Scenario, parallel: bool, policy: Policy, record_every: usize) -> SimResult {
-    let opts = SimOptions { t_end: 6.0, dt: 0.01, record_every, parallel, policy: Some(policy) };
+    let opts = SimOptions { t_end: 6.0, dt: 0.01, record_every, parallel, policy: Some(policy), ..Default::default() };
     simulate(s, &opts).expect("the grid formation runs")
 }
 

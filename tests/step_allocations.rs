@@ -74,14 +74,21 @@ fn main() {
     // Warm-up: the first parallel run of a process starts rayon's threads, whose start-up
     // (thread-locals, registration) allocates once per thread.
     let warm = Scenario::grid(400, 25);
-    let opts = SimOptions { t_end: 1.0, dt: 0.01, record_every: 0, parallel: true, policy: None };
+    let opts = SimOptions { t_end: 1.0, dt: 0.01, record_every: 0, parallel: true, policy: None, ..Default::default() };
     Simulation::new(&warm.model().unwrap(), &opts).unwrap().run().unwrap();
     let paper = Scenario::paper();
     let grid = Scenario::grid(400, 25);
     let all = [true; 4];
     for policy in [Policy::Guarded, Policy::Paper] {
         // The paper preset, step by step, through every mode.
-        let opts = SimOptions { t_end: 80.0, dt: 0.01, record_every: 1, parallel: false, policy: Some(policy) };
+        let opts = SimOptions {
+            t_end: 80.0,
+            dt: 0.01,
+            record_every: 1,
+            parallel: false,
+            policy: Some(policy),
+            ..Default::default()
+        };
         let (n, seen) = count(&paper, &opts, |sim| {
             while !sim.finished() {
                 sim.step().unwrap();
@@ -93,7 +100,14 @@ fn main() {
         }
         // 400 followers, sequential and parallel, recording every other step.
         for parallel in [false, true] {
-            let opts = SimOptions { t_end: 8.0, dt: 0.01, record_every: 2, parallel, policy: Some(policy) };
+            let opts = SimOptions {
+                t_end: 8.0,
+                dt: 0.01,
+                record_every: 2,
+                parallel,
+                policy: Some(policy),
+                ..Default::default()
+            };
             let (n, seen) = count(&grid, &opts, |sim| sim.step_to_end().unwrap());
             assert_eq!(n, 0, "grid, {policy:?}, parallel = {parallel}: {n} allocations in step_to_end()");
             assert!(seen[ModeKind::OnCycle as usize], "grid, {policy:?}: some follower circles an obstacle");
@@ -101,7 +115,7 @@ fn main() {
     }
     // Individual step() calls from this (non-pool) thread with parallel stepping: sequential
     // there (rayon's global injector would allocate a block per 63 hand-offs).
-    let opts = SimOptions { t_end: 8.0, dt: 0.01, record_every: 0, parallel: true, policy: None };
+    let opts = SimOptions { t_end: 8.0, dt: 0.01, record_every: 0, parallel: true, policy: None, ..Default::default() };
     let (n, _) = count(&grid, &opts, |sim| {
         while !sim.finished() {
             sim.step().unwrap();

@@ -64,6 +64,8 @@ def _int_arg(value: Any, name: str) -> int:
 def _check_layout(arrays: Mapping[str, np.ndarray], q: int, m: int) -> None:
     """A ``ValueError`` naming the first array whose shape does not fit ``q`` and ``m``."""
     n = arrays["t"].shape[0] if arrays["t"].ndim == 1 else -1
+    # One column per obstacle, or one for them all (large runs: see ``SimResult.min_level``).
+    columns = 1 if m > 1 and arrays["min_level"].shape[-1:] == (1,) else m
     expected = {
         "t": (n,),
         "states": (n, q, 4),
@@ -72,7 +74,7 @@ def _check_layout(arrays: Mapping[str, np.ndarray], q: int, m: int) -> None:
         "modes": (n, q + 1),
         "mode_obstacles": (n, q + 1),
         "formation_error": (n,),
-        "min_level": (q + 1, m),
+        "min_level": (q + 1, columns),
         "peak_control": (q,),
         "control_energy": (q,),
         "switches": (q + 1,),
@@ -115,9 +117,12 @@ class SimResult:
     events : list of dict
         The event log in time order; keys ``t`` (float), ``vehicle`` (``"leader"`` or the
         follower's index), ``kind`` (one of :data:`EVENT_KINDS`) and ``obstacle`` (int).
-    min_level : numpy.ndarray, shape (q + 1, m)
+    min_level : numpy.ndarray, shape (q + 1, m) or (q + 1, 1)
         The minimum of the level function ``l`` (eq 14) over every integration step, row 0
-        the leader, then each follower; negative means the vehicle entered the ellipse.
+        the leader, then each follower; negative means the vehicle entered the ellipse. One
+        column per obstacle while ``(q + 1)·m ≤ 2²⁰``; beyond that (memory stays O(q)) one
+        column, the minimum over every obstacle: the row minima of the full table, bit for
+        bit, so ``min_level.min()`` is the same safety figure either way.
     peak_control : numpy.ndarray, shape (q,)
         Peak ``|u|`` per follower over every step.
     control_energy : numpy.ndarray, shape (q,)
@@ -326,7 +331,9 @@ class SimResult:
         lines.append("minimum level l (eq 14; < 0 means inside the avoidance ellipse):")
         vehicles = ["leader"] + [f"follower {i}" for i in range(self.q)]
         if self.m:
-            cols = "".join(f"{'obstacle ' + str(j):>13}" for j in range(self.m))
+            per_obstacle = self.min_level.shape[1] == self.m
+            names = [f"obstacle {j}" for j in range(self.m)] if per_obstacle else ["all obstacles"]
+            cols = "".join(f"{name:>13}" for name in names)
             lines.append(f"  {'vehicle':<12}{cols}{'switches':>10}{'blocked':>9}")
             for v, row in enumerate(self.min_level):
                 vals = "".join(f"{x:13.4f}" for x in row)

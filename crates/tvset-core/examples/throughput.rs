@@ -27,7 +27,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let parallel = arg::<u8>(4, 0)? != 0;
     let warm = 150;
     let dt = 0.01;
-    let opts = SimOptions { t_end: (warm + steps) as f64 * dt, dt, record_every: 0, parallel, policy: None };
+    let opts = SimOptions {
+        t_end: (warm + steps) as f64 * dt,
+        dt,
+        record_every: 0,
+        parallel,
+        policy: None,
+        ..Default::default()
+    };
     let mut sim = Simulation::new(&Scenario::grid(q, m).model()?, &opts)?;
     for _ in 0..warm {
         sim.step()?;

@@ -90,21 +90,94 @@ pub struct SimOptions {
     pub parallel: bool,
     /// Override the scenario's policy.
     pub policy: Option<Policy>,
+    /// What [`Metrics::min_level`] keeps: per vehicle and obstacle, or per vehicle only.
+    /// Default [`PairLevels::Auto`].
+    pub pair_levels: PairLevels,
+}
+
+/// What [`Metrics::min_level`] keeps ([`SimOptions::pair_levels`]).
+///
+/// The minimum level of every vehicle and obstacle is a `(q + 1) × m` table: 800 MB for
+/// 100,000 followers among 1,000 obstacles. Per vehicle only (the minimum over every
+/// obstacle), memory stays `O(q)`. Both are computed from the same step minima, so the
+/// per-vehicle figure is the row minimum of the table bit for bit, and a safety check such as
+/// `min_level.iter().all(|&l| l >= -1e-6)` means the same either way.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PairLevels {
+    /// Per vehicle and obstacle while the table has at most [`PAIR_LEVELS_AUTO_MAX`] entries,
+    /// else per vehicle only.
+    #[default]
+    Auto,
+    /// Per vehicle and obstacle, whatever the size.
+    All,
+    /// Per vehicle only: the minimum over every obstacle.
+    PerVehicle,
+}
+
+/// With [`PairLevels::Auto`], the largest `(q + 1)·m` kept per vehicle and obstacle
+/// (2²⁰ entries, 8 MiB).
+pub const PAIR_LEVELS_AUTO_MAX: usize = 1 << 20;
+
+impl PairLevels {
+    /// Whether a run of `q` followers among `m` obstacles keeps a level per vehicle and
+    /// obstacle.
+    pub fn per_pair(self, q: usize, m: usize) -> bool {
+        match self {
+            PairLevels::All => true,
+            PairLevels::PerVehicle => false,
+            PairLevels::Auto => q.saturating_add(1).saturating_mul(m) <= PAIR_LEVELS_AUTO_MAX,
+        }
+    }
+
+    /// The name used in scenario files and by Python (`"auto"`, `"all"`, `"per_vehicle"`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PairLevels::Auto => "auto",
+            PairLevels::All => "all",
+            PairLevels::PerVehicle => "per_vehicle",
+        }
+    }
+
+    /// Parses [`PairLevels::as_str`]'s names.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `pair_levels` and the value.
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "auto" => Ok(PairLevels::Auto),
+            "all" => Ok(PairLevels::All),
+            "per_vehicle" => Ok(PairLevels::PerVehicle),
+            other => Err(Error::invalid("pair_levels", format!("{other:?}"), "\"auto\", \"all\" or \"per_vehicle\"")),
+        }
+    }
 }
 
 impl Default for SimOptions {
     fn default() -> Self {
-        SimOptions { t_end: 80.0, dt: 0.01, record_every: 1, parallel: false, policy: None }
+        SimOptions {
+            t_end: 80.0,
+            dt: 0.01,
+            record_every: 1,
+            parallel: false,
+            policy: None,
+            pair_levels: PairLevels::Auto,
+        }
     }
 }
 
 /// Run metrics.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Metrics {
-    /// Minimum level `l` over every integration step, row-major `(q + 1) × m`: row 0 the
-    /// leader, then each follower. Each step is judged on its cubic interpolant; pairs that
-    /// never came within the broad phase's reach of each other keep their initial level.
+    /// Minimum level `l` over every integration step, row-major `(q + 1) × c`: row 0 the
+    /// leader, then each follower; `c = m` columns, one per obstacle, or `c = 1`, the minimum
+    /// over every obstacle ([`Metrics::min_level_columns`], [`SimOptions::pair_levels`]). Each
+    /// step is judged on its cubic interpolant; pairs that never came within the broad phase's
+    /// reach of each other keep their initial level.
     pub min_level: Vec<f64>,
+    /// The columns of [`Metrics::min_level`]: `m` (per obstacle) or `1` (per vehicle only;
+    /// `0` without obstacles).
+    pub min_level_columns: usize,
     /// Peak `|u|` per follower, over every step.
     pub peak_control: Vec<f64>,
     /// `∫ |u|² dt` per follower (RK4 weights).
@@ -115,6 +188,20 @@ pub struct Metrics {
     pub blocked: Vec<bool>,
     /// The formation error `maxᵢ |ηᵢ − pᵢ|` at `t_end` (nominal targets, eq 28).
     pub final_formation_error: f64,
+}
+
+impl Metrics {
+    /// The minimum level of vehicle row `v` (0 the leader, `i + 1` follower `i`) over every
+    /// obstacle and step (`+∞` without obstacles).
+    pub fn vehicle_min_level(&self, v: usize) -> f64 {
+        let c = self.min_level_columns;
+        self.min_level[v * c..(v + 1) * c].iter().fold(f64::INFINITY, |a, &l| a.min(l))
+    }
+
+    /// The minimum level of vehicle row `v` and obstacle `j`, when kept per obstacle.
+    pub fn pair_min_level(&self, v: usize, j: usize, m: usize) -> Option<f64> {
+        (self.min_level_columns == m && j < m).then(|| self.min_level[v * m + j])
+    }
 }
 
 /// The result of a run.
@@ -608,10 +695,13 @@ impl Lane {
 fn level_along(cx: &StepContext<'_>, a: &Kinematics, b: &Kinematics, min_row: &mut [f64]) -> bool {
     let dt = cx.params.dt;
     let len = (b.pos - a.pos).norm();
+    // One column per obstacle, or one for them all.
+    let per_pair = min_row.len() > 1;
     cx.field.for_each_near_step(&a.pos, &b.pos, len, |j, obs| {
         let l = hermite_min_level(obs.ellipse(), a, b, dt);
-        if l < min_row[j] {
-            min_row[j] = l;
+        let k = if per_pair { j } else { 0 };
+        if l < min_row[k] {
+            min_row[k] = l;
         }
     })
 }
@@ -944,10 +1034,12 @@ impl Simulation {
             crate::error::finite_all(&format!("followers[{i}].initial_state"), x.as_slice())?;
         }
         let m = field.len();
-        let mut min_level = vec![f64::INFINITY; (q + 1) * m];
+        let cols = if options.pair_levels.per_pair(q, m) { m } else { m.min(1) };
+        let mut min_level = vec![f64::INFINITY; (q + 1) * cols];
         for (v, p) in Self::start_positions(model)?.enumerate() {
             for (j, o) in field.obstacles().iter().enumerate() {
-                min_level[v * m + j] = o.ellipse().level(&p);
+                let k = v * cols + if cols > 1 { j } else { 0 };
+                min_level[k] = min_level[k].min(o.ellipse().level(&p));
             }
         }
         Self::check_start(model)?;
@@ -1010,6 +1102,7 @@ impl Simulation {
             events: Vec::with_capacity(8 * (q + 1) + 256),
             metrics: Metrics {
                 min_level,
+                min_level_columns: cols,
                 peak_control: vec![0.0; q],
                 control_energy: vec![0.0; q],
                 switches: vec![0; q + 1],
@@ -1158,7 +1251,7 @@ impl Simulation {
             self.leader.generate(&self.params, &self.field)?;
         }
         let q = self.result.q;
-        let m = self.result.m;
+        let cols = self.result.metrics.min_level_columns;
         let record = self.should_record(n);
         let li = self.ring_index(n);
         let ls = self.leader.ring[li];
@@ -1170,11 +1263,12 @@ impl Simulation {
             let next = self.leader.ring[self.ring_index(n + 1)].stages[0];
             let a = ls.stages[0];
             let len = (next.pos - a.pos).norm();
-            let row = &mut self.result.metrics.min_level[..m];
+            let row = &mut self.result.metrics.min_level[..cols];
             self.field.for_each_near(&a.pos, len, |j, obs| {
                 let l = hermite_min_level(obs.ellipse(), &a, &next, self.params.dt);
-                if l < row[j] {
-                    row[j] = l;
+                let k = if cols > 1 { j } else { 0 };
+                if l < row[k] {
+                    row[k] = l;
                 }
             });
         }
@@ -1207,9 +1301,13 @@ impl Simulation {
                 obstacles: &mut res.mode_obstacles[ri * (q + 1) + 1..(ri + 1) * (q + 1)],
                 errors: &mut self.errors[..],
             });
-            let block =
-                Block { packs: &mut self.packs, cold: &mut self.cold, min_level: &mut res.metrics.min_level[m..], rec };
-            run_followers(self.parallel, block, &cx, m);
+            let block = Block {
+                packs: &mut self.packs,
+                cold: &mut self.cold,
+                min_level: &mut res.metrics.min_level[cols..],
+                rec,
+            };
+            run_followers(self.parallel, block, &cx, cols);
             if record {
                 // The formation error: a maximum reduced in index order, whatever the threads did.
                 res.formation_error.push(self.errors.iter().fold(0.0f64, |acc, &e| acc.max(e)));

@@ -628,6 +628,7 @@ impl RunArgs {
             record_every: self.record_every.unwrap_or(defaults.record_every),
             parallel: self.parallel,
             policy: self.policy,
+            ..Default::default()
         }
     }
 }
@@ -844,7 +845,7 @@ fn result_dict(py: Python<'_>, r: SimResult) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("formation_error", f64_array(py, &[n], r.formation_error)?)?;
     d.set_item("events", events)?;
     let mt = r.metrics;
-    d.set_item("min_level", f64_array(py, &[q + 1, m], mt.min_level)?)?;
+    d.set_item("min_level", f64_array(py, &[q + 1, mt.min_level_columns], mt.min_level)?)?;
     d.set_item("peak_control", f64_array(py, &[q], mt.peak_control)?)?;
     d.set_item("control_energy", f64_array(py, &[q], mt.control_energy)?)?;
     d.set_item("switches", typed_array(py, &[q + 1], mt.switches)?)?;
