@@ -66,8 +66,9 @@ proptest! {
 
     /// Eq 14, its gradient and the unit-frame maps. Level: 1e-13·(l + 1) + 1e-14 absolute against
     /// the formula written out here. Gradient: central differences with step `h = 1e-5·min(a,b)`,
-    /// whose error for this quadratic is pure rounding, ~ε(l+1)/h: tolerance 1e-8 relative to
-    /// `|∇l| + (l+1)/min(a,b)`. Round trip to_unit/from_unit: 1e-13 of the magnitudes.
+    /// whose error for this quadratic is pure rounding, ~ε(l+2)/h (`l = |u|² − 1` rounds to
+    /// `ε max(1, |u|²)`, which is not small near the centre, where `l + 1` is): tolerance 1e-8
+    /// relative to `|∇l| + (l+2)/min(a,b)`. Round trip to_unit/from_unit: 1e-13 of the magnitudes.
     #[test]
     fn level_gradient_and_frames(e in ellipse(), rho in 0.0..4.0f64, theta in -4.0..4.0f64) {
         let p = point_at(&e, rho, theta);
@@ -84,7 +85,7 @@ proptest! {
             (e.level(&(p + dx)) - e.level(&(p - dx))) / (2.0 * h),
             (e.level(&(p + dy)) - e.level(&(p - dy))) / (2.0 * h),
         );
-        let tol = 1e-8 * (g.norm() + (l + 1.0) / e.a().min(e.b()));
+        let tol = 1e-8 * (g.norm() + (l + 2.0) / e.a().min(e.b()));
         prop_assert!((g - fd).norm() <= tol, "grad {g} vs fd {fd}");
         let (l2, g2) = e.level_and_gradient(&p);
         prop_assert_eq!(l2, l);

@@ -51,8 +51,8 @@
 //!   next detected obstacle. With no clear plan the vehicle keeps its current reference and
 //!   plans again at the next step while that is safe to wait for (a transition out verified
 //!   clear for now; or, in nominal mode, no ellipse within 0.25 s along the velocity ray); a
-//!   vehicle leaving a cycle may also go back onto it. Only when it cannot wait does it take
-//!   the best plan found.
+//!   vehicle leaving a cycle may also go back onto it (a *return*, see **Returns**). Only when
+//!   it cannot wait does it take the best plan found.
 //! * **Exit** (only once on the cycle, tried every 0.05 s): (i) the segment from the vehicle
 //!   to its virtual position does not pass through the ellipse (beyond `1e-6`: RK4's invariant
 //!   cycle sits within `O(dt⁴)` of the ellipse), (ii) the virtual reference's future over the
@@ -64,9 +64,27 @@
 //!   (after at least `T_in`), and is not much faster than the motions it joins (peak speed at
 //!   most twice the larger of the vehicle's and the virtual reference's, plus 1; failing that,
 //!   the slowest clear blend).
+//! * **Returns** (guarded): an *encounter* of obstacle `j` begins with a detection of `j` and
+//!   ends when the vehicle detects another obstacle, or has rejoined and left `j`'s safety
+//!   region. Within it, a *return* is a detection of `j` again: going back onto its cycle during
+//!   the transition out, or an emergency re-detection before the vehicle has left its safety
+//!   region. Returns are bounded:
+//!   - after a first return, when the transition out fails again (no clear plan onto the newly
+//!     detected obstacles with their own directions), the obstacles whose direction the file
+//!     fixed are tried reversed (as in the emergency rule below) *before* going back: the same
+//!     exit failing twice is a livelock (the virtual reference runs further ahead at each try, so
+//!     it does not get better), not something to wait out;
+//!   - after [`MAX_RETURNS`] returns the vehicle *holds* on the cycle: it leaves only by a blend
+//!     clear of every other obstacle's safety region all along, one that needs no further switch
+//!     before it rejoins; failing that it keeps circulating, and the liveness rule flags it.
+//!
+//!   So an encounter has at most `1 + MAX_RETURNS` detections of its obstacle, unless going back
+//!   is the only clear plan left (safety before the bound).
 //! * **Liveness**: the angle travelled on the cycle is accumulated in the ellipse's unit-circle
-//!   frame; past `max_revolutions` full turns a [`EventKind::Blocked`] event is emitted once and
-//!   the vehicle is flagged. It keeps circulating safely and keeps trying to exit.
+//!   frame over the whole encounter — every stint on the cycle, returns included (a return does
+//!   not reset it); past `max_revolutions` full turns a [`EventKind::Blocked`] event is emitted
+//!   once and the vehicle is flagged ([`Supervisor::blocked`]). It keeps circulating safely and
+//!   keeps trying to exit (by the hold rule's blend once its returns are used up).
 //! * **Direction** ([`Rotation::Auto`] obstacles): at detection the supervisor picks the side
 //!   whose detour deviates less from the nominal path ([`preferred_side`]): for each direction
 //!   it integrates the cycle solution from the vehicle's position against the virtual
@@ -78,8 +96,9 @@
 //!   horizon after rejoining): no flip-flopping. Both policies choose the side this way.
 //! * **Emergency reversal** (guarded): when no plan onto any detected obstacle is clear with the
 //!   obstacles' own directions (nor, while leaving a cycle, back onto it) and waiting is not
-//!   safe, an obstacle whose direction the file fixed is tried turning the other way. Safety
-//!   comes before the direction asked for; the reversal is kept for the encounter.
+//!   safe (or, after a return, before going back: see **Returns**), an obstacle whose direction
+//!   the file fixed is tried turning the other way. Safety comes before the direction asked for;
+//!   the reversal is kept for the encounter.
 //! * Detection of *another* obstacle is active in nominal mode and during a transition out
 //!   (which it then replaces); the transitions in and the cycle are clear of all other
 //!   obstacles by the checks above and because avoidance ellipses do not overlap.
@@ -87,10 +106,10 @@
 //! Each encounter is one entry and one exit; every reference is continuous in position and
 //! velocity at every switch (the transition in starts at the vehicle's own state, the blend at
 //! the cycle solution it was tracking). The random-scenario suite (`tests/random_scenarios.rs`)
-//! measures how far this holds: with fixed directions one of its 500 default seeds (172) stays
-//! safe but breaks the bound on switches — two ellipses nearly touch and turn against each other
-//! in the gap, and a follower goes back onto the first again and again; with
-//! [`Rotation::Auto`] all 500 pass.
+//! measures how far this holds: its 500 default seeds all pass, with fixed directions and with
+//! [`Rotation::Auto`]. Before the return rules, a vehicle whose exit ran into a second obstacle
+//! it could not plan round went back onto the first again and again (39 detections in seed 172),
+//! and, the angle being reset at each return, was never flagged blocked.
 
 use std::f64::consts::TAU;
 
@@ -148,7 +167,8 @@ pub struct AvoidanceConfig {
     pub transition_in: f64,
     /// Duration `T_out` of the quintic back to the nominal reference, seconds. Default 2.
     pub transition_out: f64,
-    /// Full turns on a cycle after which a vehicle is reported blocked. Default 2.
+    /// Full turns on a cycle, over one encounter (returns onto it included), after which a
+    /// vehicle is reported blocked. Default 2.
     pub max_revolutions: f64,
     /// Look-ahead horizon over which the virtual reference must be past an obstacle before a
     /// guarded exit, seconds; at least `transition_out`. Default 6.
@@ -237,7 +257,8 @@ pub enum EventKind {
     Leaving,
     /// The transition out ended; the vehicle tracks its nominal reference again.
     Rejoined,
-    /// The vehicle has circled more than `max_revolutions` turns without an exit.
+    /// The vehicle has circled more than `max_revolutions` turns in one encounter (returns onto
+    /// the cycle included) without rejoining.
     Blocked,
 }
 
@@ -281,6 +302,12 @@ pub trait VirtualFuture {
     /// Kinematics `k` steps after now (`k = 0` is now; `k <=` the horizon in steps).
     fn at_step(&self, k: usize) -> Kinematics;
 }
+
+/// Returns per encounter: how many times a vehicle may go back onto the cycle of the obstacle it
+/// is leaving (or re-detect it in an emergency before it has left its safety region) before it
+/// *holds* on that cycle, leaving it only by a transition out that needs no further switch (see
+/// the [module docs](self), **Liveness**).
+pub const MAX_RETURNS: u8 = 2;
 
 /// Bound on each of the supervisor's durations (transitions, look-ahead) in steps of `dt`.
 pub const MAX_PLAN_STEPS: usize = 1_000_000;
@@ -377,6 +404,8 @@ pub struct Supervisor {
     /// Whether the current encounter turns against the obstacle's cycle as given (for
     /// [`Rotation::Auto`] obstacles: clockwise; for the others: an emergency reversal).
     reversed: bool,
+    /// Returns onto the obstacle of the current encounter (see [`MAX_RETURNS`]).
+    returns: u8,
 }
 
 impl Default for Supervisor {
@@ -396,6 +425,7 @@ impl Default for Supervisor {
             blend_duration: 1.0,
             verified_until: 0,
             reversed: false,
+            returns: 0,
         }
     }
 }
@@ -563,7 +593,9 @@ impl Supervisor {
             } else if d < -std::f64::consts::PI {
                 d += TAU;
             }
-            self.angle += d;
+            // The turns of every stint on this encounter's cycle add up (a return does not reset
+            // them), whatever the direction of each stint.
+            self.angle += d.abs();
             self.last_angle = a;
             if !self.blocked && self.angle.abs() >= TAU * params.cfg.max_revolutions {
                 self.blocked = true;
@@ -659,6 +691,10 @@ impl Supervisor {
             // An `auto` obstacle is tried on its preferred side first ([`preferred_side`]), then
             // on the other; the current one (going back) only on the side it was left by.
             let back = current.map(|j| (j, self.reversed));
+            // A transition out that already failed once, sending the vehicle back onto the cycle,
+            // is failing again: going back a second time would be a livelock, not a wait. The
+            // obstacles whose direction the file fixed are then tried reversed before going back.
+            let returned = guarded && current.is_some() && self.returns > 0;
             let candidates = found
                 .iter()
                 .take_while(|c| c.0 != usize::MAX)
@@ -668,7 +704,7 @@ impl Supervisor {
                     let sides = if obs.is_auto() { 2 } else { 1 };
                     [(j, first), (j, !first)].into_iter().take(sides)
                 })
-                .chain(back);
+                .chain(back.filter(|_| !returned));
             let try_plan = |best: &mut Option<(usize, InPlan)>, j: usize, reversed: bool| {
                 let Some(plan) = self.plan_in(params, field, t, now, j, reversed) else { return false };
                 let clear = plan.clear >= -PLAN_TOLERANCE || !guarded;
@@ -683,13 +719,25 @@ impl Supervisor {
                 }
             }
             let unclear = |best: &Option<(usize, InPlan)>| best.as_ref().is_some_and(|b| b.1.clear < -PLAN_TOLERANCE);
+            let settled = |best: &Option<(usize, InPlan)>| best.as_ref().is_some_and(|b| b.1.clear >= -PLAN_TOLERANCE);
+            if returned && !settled(&best) {
+                let reversed_clear = found
+                    .iter()
+                    .take_while(|c| c.0 != usize::MAX)
+                    .any(|&(j, _)| !field.get(j).is_auto() && try_plan(&mut best, j, true));
+                if !reversed_clear {
+                    if let Some((j, r)) = back {
+                        try_plan(&mut best, j, r);
+                    }
+                }
+            }
             let can_wait = (self.kind == ModeKind::TransitionOut && step < self.verified_until)
                 || (self.kind == ModeKind::Nominal
                     && found.iter().take_while(|c| c.0 != usize::MAX).all(|&(j, _)| {
                         ray_entry_time(field.get(j).ellipse(), &now.pos, &now.vel)
                             .is_none_or(|te| te > (0.25f64).max(4.0 * params.dt))
                     }));
-            if guarded && unclear(&best) && !can_wait {
+            if guarded && !returned && unclear(&best) && !can_wait {
                 // Emergency: no clear plan with the obstacles' own directions and no time to
                 // wait. Safety comes first: the obstacles whose direction the file fixed are
                 // tried turning the other way.
@@ -708,6 +756,7 @@ impl Supervisor {
                     None
                 }
                 Some((j, plan)) => {
+                    self.begin_encounter(guarded, j);
                     self.obstacle = j;
                     self.reversed = plan.reversed;
                     self.switches += 1;
@@ -721,7 +770,7 @@ impl Supervisor {
                     // Non-finite data cannot be planned; fall back on the cycle itself.
                     let j = found[0].0;
                     let reversed = field.get(j).is_auto() && self.side_for(params, step, field, j, &now.pos, virt);
-                    self.enter_cycle_directly(field, now, j, reversed);
+                    self.enter_cycle_directly(field, now, j, reversed, guarded);
                     Some(j)
                 }
             }
@@ -730,7 +779,7 @@ impl Supervisor {
             // follower's position, whatever its velocity.
             let j = found[0].0;
             let reversed = field.get(j).is_auto() && self.side_for(params, step, field, j, &now.pos, virt);
-            self.enter_cycle_directly(field, now, j, reversed);
+            self.enter_cycle_directly(field, now, j, reversed, guarded);
             Some(j)
         };
         if let Some(j) = entered {
@@ -761,7 +810,15 @@ impl Supervisor {
         }
     }
 
-    fn enter_cycle_directly(&mut self, field: &ObstacleField, now: &Kinematics, j: usize, reversed: bool) {
+    fn enter_cycle_directly(
+        &mut self,
+        field: &ObstacleField,
+        now: &Kinematics,
+        j: usize,
+        reversed: bool,
+        guarded: bool,
+    ) {
+        self.begin_encounter(guarded, j);
         self.obstacle = j;
         self.reversed = reversed;
         self.switches += 1;
@@ -771,10 +828,30 @@ impl Supervisor {
         self.start_cycle(field);
     }
 
+    /// Starts measuring the angle on the cycle from the current cycle state. The angle already
+    /// travelled in this encounter is kept (it is reset when an encounter begins, in
+    /// [`Supervisor::begin_encounter`]).
     fn start_cycle(&mut self, field: &ObstacleField) {
         let u = field.get(self.obstacle).ellipse().to_unit(&self.z);
-        self.angle = 0.0;
         self.last_angle = u.y.atan2(u.x);
+    }
+
+    /// Whether detecting obstacle `j` now is a *return* onto the current encounter's obstacle
+    /// (guarded policy): going back onto the cycle being left, during the transition out, or an
+    /// emergency re-detection of it while the vehicle is still inside its safety region.
+    fn is_return(&self, guarded: bool, j: usize) -> bool {
+        guarded && j == self.obstacle && (self.kind == ModeKind::TransitionOut || self.last_cleared == Some(j))
+    }
+
+    /// Book-keeping of a detection of obstacle `j`: a return counts against [`MAX_RETURNS`] and
+    /// keeps the angle travelled so far; anything else begins a new encounter.
+    fn begin_encounter(&mut self, guarded: bool, j: usize) {
+        if self.is_return(guarded, j) {
+            self.returns = self.returns.saturating_add(1);
+        } else {
+            self.returns = 0;
+            self.angle = 0.0;
+        }
     }
 
     /// Plans the transition onto obstacle `j`'s cycle: the quintic from the vehicle's state to
@@ -888,6 +965,7 @@ impl Supervisor {
         // motions it joins (peak speed at most twice the larger of the vehicle's and the virtual
         // reference's, plus 1); failing that, the slowest clear blend.
         let j = self.obstacle;
+        let hold = self.returns >= MAX_RETURNS;
         let mut slowest: Option<(f64, usize, usize)> = None;
         for n in [out, 2 * out, 3 * out, (out / 2).max(1)] {
             if n > params.horizon_steps {
@@ -931,7 +1009,9 @@ impl Supervisor {
             }
             // Entering another obstacle's safety region right away leaves no room to plan onto
             // its cycle: the blend must run clear of the others for at least `T_in`.
-            if clear < -PLAN_TOLERANCE || verified < n.min(params.in_steps) {
+            // Holding (the returns are used up): only a blend that needs no further switch before
+            // it rejoins, clear of every other obstacle's safety region all along.
+            if clear < -PLAN_TOLERANCE || verified < n.min(params.in_steps) || (hold && verified < n) {
                 continue;
             }
             let calm = 2.0 * now.vel.norm().max(virt.at_step(n).vel.norm()) + 1.0;
