@@ -9,33 +9,35 @@
 use nalgebra::{Vector2, Vector4};
 use tvset::path::Path;
 use tvset::scenario::{PathSpec, Scenario};
-use tvset::sim::{simulate, SimOptions};
+use tvset::sim::{simulate, SimOptions, Simulation};
 
 fn deriv(x: &Vector4<f64>, u: &Vector2<f64>) -> Vector4<f64> {
     Vector4::new(x[2], x[3], u.x, u.y)
 }
 
-fn check(q: usize, sinusoid: bool, parallel: bool) {
+fn scenario(q: usize, sinusoid: bool) -> Scenario {
     let mut s = Scenario::grid(q, 0);
     if sinusoid {
         s.leader.path = PathSpec::Sinusoid { origin: [0.0, 0.0], speed: 1.0, amplitude: 2.0, frequency: 0.3 };
     }
+    s
+}
+
+/// Compares the states of a run (`states(n, i)`: follower `i` after `n` steps) with RK4
+/// written here.
+fn check_states(s: &Scenario, steps: usize, what: &str, mut states: impl FnMut(usize, usize) -> [f64; 4]) {
     let model = s.model().unwrap();
-    let (dt, steps) = (0.01, 150);
-    let opts = SimOptions { t_end: steps as f64 * dt, dt, record_every: 1, parallel, ..Default::default() };
-    let r = simulate(&s, &opts).unwrap();
-    assert_eq!(r.t.len(), steps + 1);
+    let dt = 0.01;
     let ctrl = model.controller;
     let mut xs = model.initial_states.clone();
     for n in 0..=steps {
         for (i, x) in xs.iter().enumerate() {
-            let got = &r.states[(n * q + i) * 4..(n * q + i) * 4 + 4];
+            let got = states(n, i);
             for k in 0..4 {
                 assert_eq!(
                     got[k].to_bits(),
                     x[k].to_bits(),
-                    "q = {q}, sinusoid = {sinusoid}, parallel = {parallel}: follower {i}, step {n}, component {k}: \
-                     {} vs {}",
+                    "{what}: follower {i}, step {n}, component {k}: {} vs {}",
                     got[k],
                     x[k]
                 );
@@ -65,6 +67,33 @@ fn check(q: usize, sinusoid: bool, parallel: bool) {
             *x = x1 + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
         }
     }
+}
+
+fn check(q: usize, sinusoid: bool, parallel: bool) {
+    let s = scenario(q, sinusoid);
+    let what = format!("q = {q}, sinusoid = {sinusoid}, parallel = {parallel}");
+    let steps = 150;
+    let opts = SimOptions { t_end: steps as f64 * 0.01, dt: 0.01, record_every: 1, parallel, ..Default::default() };
+    let r = simulate(&s, &opts).unwrap();
+    assert_eq!(r.t.len(), steps + 1);
+    check_states(&s, steps, &what, |n, i| std::array::from_fn(|k| r.states[(n * q + i) * 4 + k]));
+    // Recording nothing takes another path through the step (no per-follower bookkeeping):
+    // the same states, read after every step, and the same metrics.
+    let quiet = SimOptions { record_every: 0, ..opts };
+    let mut sim = Simulation::new(&s.model().unwrap(), &quiet).unwrap();
+    let mut at = vec![[0.0; 4]; (steps + 1) * q];
+    for n in 0..=steps {
+        for (i, slot) in at[n * q..(n + 1) * q].iter_mut().enumerate() {
+            *slot = sim.state(i).into();
+        }
+        sim.step().unwrap();
+    }
+    check_states(&s, steps, &format!("{what}, recording nothing"), |n, i| at[n * q + i]);
+    let r0 = sim.finish().unwrap();
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&r0.metrics.peak_control), bits(&r.metrics.peak_control), "{what}: peak |u|");
+    assert_eq!(bits(&r0.metrics.control_energy), bits(&r.metrics.control_energy), "{what}: energy");
+    assert_eq!(r0.metrics.final_formation_error.to_bits(), r.metrics.final_formation_error.to_bits(), "{what}");
 }
 
 #[test]
