@@ -142,3 +142,143 @@ def test_shape_errors_name_the_argument():
     with pytest.raises(tvset.InvalidParameterError, match=r"target\[2, 3\]"):
         ctrl.control(z4, bad, z4, z2)
     assert ctrl.control(np.zeros((0, 4)), np.zeros(4), np.zeros(4), np.zeros(2)).shape == (0, 2)
+
+
+# --------------------------------------------------------------------------- the batch path
+# A batch is computed four rows at a time by the simulator's vector path, reading C-contiguous
+# float64 input in place; a single row goes through the scalar `FormationController::control`.
+# Every row of a batch must equal the single-row call bit for bit, whatever the layout.
+
+
+def special_rows(n: int, seed: int) -> np.ndarray:
+    """(n, 14) rows [state, target, target_rate, feedforward] covering the vector path and the
+    rows it hands to the scalar path: on target (σ = 0), tiny σ (|σ| ~ 1e-170, with μ > 0),
+    extreme magnitudes (√λ by hypot), exact zeros, consistent and inconsistent references."""
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(-1, 1, (n, 14)) * 10.0 ** rng.integers(-9, 10, (n, 14))
+    r[rng.random((n, 14)) < 0.05] = 0.0
+    k = np.arange(n) % 7
+    r[k == 0, 4:8] = r[k == 0, 0:4]
+    r[k == 1, 0:2] = r[k == 1, 4:6]
+    r[k == 1, 2:4] = r[k == 1, 6:8] + np.array([1e-170, -1e-170])
+    r[k == 1, 8:10] = [-1.0, 1.0]
+    r[k == 2, 0] = 1e120
+    r[k == 3, 8:10] = r[k == 3, 6:8]
+    r[k == 3, 12:14] = r[k == 3, 10:12]
+    return r
+
+
+def split(r: np.ndarray):
+    return r[:, 0:4], r[:, 4:8], r[:, 8:12], r[:, 12:14]
+
+
+def one_by_one(ctrl, x, p, dp, ue) -> np.ndarray:
+    """The scalar path: one single-row call per row (broadcast rows as given)."""
+    n = max(len(a) for a in (x, p, dp, ue) if a.ndim == 2)
+    pick = lambda a, i: a if a.ndim == 1 else a[i]  # noqa: E731
+    return np.array([ctrl.control(pick(x, i), pick(p, i), pick(dp, i), pick(ue, i)) for i in range(n)]).reshape(n, 2)
+
+
+def assert_bits_equal(got: np.ndarray, want: np.ndarray) -> None:
+    assert got.shape == want.shape and got.dtype == np.float64
+    assert np.array_equal(got.view(np.uint64), want.view(np.uint64)), np.argwhere(got != want)[:5]
+
+
+def layouts(a: np.ndarray):
+    """`a` as C-contiguous, Fortran-ordered, strided (every other row of a larger array, and
+    columns of a wider one), byte-swapped, misaligned and read-only arrays."""
+    n, k = a.shape
+    yield "C", np.ascontiguousarray(a)
+    yield "F", np.asfortranarray(a)
+    big = np.zeros((2 * n, k + 3))
+    big[::2, 1 : k + 1] = a
+    yield "strided", big[::2, 1 : k + 1]
+    yield "byteswapped", a.astype(a.dtype.newbyteorder())
+    raw = np.zeros(a.size * 8 + 1, dtype=np.uint8)[1:]
+    mis = raw.view(np.float64).reshape(n, k)
+    mis[...] = a
+    assert not mis.flags.aligned
+    yield "misaligned", mis
+    ro = a.copy()
+    ro.flags.writeable = False
+    yield "readonly", ro
+
+
+@pytest.mark.parametrize("n", [1, 3, 4, 129, 1000])
+def test_batch_equals_single_rows_bit_for_bit(n):
+    ctrl = tvset.FormationController(0.3, 0.7)
+    x, p, dp, ue = split(special_rows(n, seed=n))
+    want = one_by_one(ctrl, x, p, dp, ue)
+    assert_bits_equal(ctrl.control(x.copy(), p.copy(), dp.copy(), ue.copy()), want)
+    for which in range(4):
+        args = [np.ascontiguousarray(a) for a in (x, p, dp, ue)]
+        for name, arr in layouts(args[which]):
+            args[which] = arr
+            assert_bits_equal(ctrl.control(*args), want)
+
+
+def test_batch_float32_and_integer_inputs_equal_their_float64_conversion():
+    ctrl = tvset.FormationController()
+    rng = np.random.default_rng(3)
+    x = rng.integers(-50, 50, (64, 4))
+    p = rng.integers(-50, 50, (64, 4)).astype(np.int32)
+    dp = rng.uniform(-5, 5, (64, 4)).astype(np.float32)
+    ue = rng.uniform(-5, 5, (64, 2)).astype(np.float32)
+    x[::9] = p[::9]  # some rows on target
+    want = one_by_one(ctrl, *(a.astype(np.float64) for a in (x, p, dp, ue)))
+    assert_bits_equal(ctrl.control(x, p, dp, ue), want)
+    assert_bits_equal(ctrl.control(x.tolist(), p.tolist(), dp.astype(np.float64), ue.astype(np.float64)), want)
+
+
+@given(gammas, c0s, st.integers(0, 40), st.integers(0, 15), st.integers(0, 2**32 - 1))
+def test_broadcasting_equals_single_rows(gamma, c0, n, mask, seed):
+    """Any subset of the arguments given as one (k,) row, the others as (n, k) rows."""
+    ctrl = tvset.FormationController(gamma, c0)
+    args = list(split(special_rows(max(n, 1), seed)))
+    for j in range(4):
+        if mask >> j & 1:
+            args[j] = args[j][0].copy()
+        else:
+            args[j] = args[j][:n].copy()
+    got = ctrl.control(*args)
+    if mask == 15:
+        assert got.shape == (2,)
+        assert_bits_equal(got[None], one_by_one(ctrl, *(a[None] for a in args)))
+    else:
+        assert got.shape == (n, 2)
+        assert_bits_equal(got, one_by_one(ctrl, *args))
+
+
+def test_batch_output_is_fresh_and_inputs_untouched():
+    ctrl = tvset.FormationController()
+    x, p, dp, ue = split(special_rows(50, seed=7))
+    args = [np.ascontiguousarray(a) for a in (x, p, dp, ue)]
+    before = [a.copy() for a in args]
+    u = ctrl.control(*args)
+    assert u.flags.c_contiguous and u.flags.writeable and u.flags.owndata
+    for a, b in zip(args, before):
+        assert_bits_equal(a, b)
+    # The same array passed as several arguments is fine (it is only read).
+    same = ctrl.control(args[0], args[0], args[0], args[3])
+    assert_bits_equal(same, one_by_one(ctrl, args[0], args[0], args[0], args[3]))
+
+
+def test_batch_non_finite_and_overflow_errors_name_the_place():
+    ctrl = tvset.FormationController()
+    x, p, dp, ue = (np.ascontiguousarray(a) for a in split(special_rows(300, seed=1)))
+    x[:, 0] = np.clip(x[:, 0], -1e6, 1e6)
+    p2 = p.copy()
+    p2[257, 3] = math.inf
+    with pytest.raises(tvset.InvalidParameterError, match=r"target\[257, 3\]"):
+        ctrl.control(x, p2, dp, ue)
+    x2 = x.copy()
+    x2[299, 1] = math.nan
+    # Arguments are checked in order: state before target, wherever the values are.
+    with pytest.raises(tvset.InvalidParameterError, match=r"state\[299, 1\]"):
+        ctrl.control(x2, p2, dp, ue)
+    with pytest.raises(tvset.InvalidParameterError, match=r"feedforward\[1\]"):
+        ctrl.control(x, p, dp, np.array([0.0, math.nan]))
+    big = x.copy()
+    big[200] = [1e300, 0.0, 1e300, 0.0]
+    with pytest.raises(tvset.InvalidParameterError, match=r"row 200"):
+        ctrl.control(big, p, dp, ue)

@@ -356,6 +356,284 @@ impl FormationController {
     }
 }
 
+/// One argument of [`FormationController::control_batch`]: `n` rows of `K` values in C order
+/// (`n·K` values, row after row), or a single row broadcast against every row of the batch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BatchRows<'a, const K: usize> {
+    name: &'a str,
+    data: &'a [f64],
+    broadcast: bool,
+}
+
+impl<'a, const K: usize> BatchRows<'a, K> {
+    /// `data.len() / K` rows; `name` is the argument's name in error messages.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `name` if `data.len()` is not a multiple of `K`.
+    pub fn rows(name: &'a str, data: &'a [f64]) -> Result<Self> {
+        if data.len() % K != 0 {
+            return Err(Error::invalid(name, format!("{} values", data.len()), format!("rows of {K} values")));
+        }
+        Ok(BatchRows { name, data, broadcast: false })
+    }
+
+    /// One row of `K` values, used for every row of the batch.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `name` if `row.len() != K`.
+    pub fn broadcast(name: &'a str, row: &'a [f64]) -> Result<Self> {
+        if row.len() != K {
+            return Err(Error::invalid(name, format!("{} values", row.len()), format!("one row of {K} values")));
+        }
+        Ok(BatchRows { name, data: row, broadcast: true })
+    }
+
+    /// The number of rows, or `None` for a broadcast row.
+    pub fn len(&self) -> Option<usize> {
+        (!self.broadcast).then_some(self.data.len() / K)
+    }
+
+    /// Whether this is a batch of no rows (a broadcast row is never empty).
+    pub fn is_empty(&self) -> bool {
+        self.len() == Some(0)
+    }
+
+    /// Row `i` (the broadcast row for every `i`); `i` is in range (checked by the caller).
+    #[inline(always)]
+    fn row(&self, i: usize) -> [f64; K] {
+        let start = if self.broadcast { 0 } else { i * K };
+        let r = &self.data[start..start + K];
+        std::array::from_fn(|k| r[k])
+    }
+
+    /// Rows `i .. i + LANES`, one vector per component.
+    #[inline(always)]
+    fn lanes(&self, i: usize) -> [Lanes; K] {
+        if self.broadcast {
+            let r = &self.data[..K];
+            return std::array::from_fn(|k| Lanes::splat(r[k]));
+        }
+        let g = &self.data[i * K..(i + LANES) * K];
+        std::array::from_fn(|k| Lanes::new(std::array::from_fn(|l| g[l * K + k])))
+    }
+
+    /// Whether rows `r0 .. r1` are finite (no branch per value: vectorizes).
+    #[inline]
+    fn finite_rows(&self, r0: usize, r1: usize) -> bool {
+        let s = if self.broadcast { self.data } else { &self.data[r0 * K..r1 * K] };
+        s.iter().fold(true, |ok, v| ok & v.is_finite())
+    }
+
+    /// The first non-finite value in C order, as the error naming `name[i, k]` (`name[k]` for
+    /// a broadcast row).
+    fn first_non_finite(&self) -> Option<Error> {
+        let flat = self.data.iter().position(|v| !v.is_finite())?;
+        let name = if self.broadcast {
+            format!("{}[{flat}]", self.name)
+        } else {
+            format!("{}[{}, {}]", self.name, flat / K, flat % K)
+        };
+        Some(Error::NonFinite { name, value: self.data[flat] })
+    }
+}
+
+/// The outcome of one chunk of [`FormationController::control_batch`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum ChunkStatus {
+    Ok,
+    /// Some input in the chunk is NaN or infinite (which one is found afterwards, in order).
+    NonFiniteInput,
+    /// The first row (of the whole batch) whose control is not finite.
+    Overflow(usize),
+}
+
+/// The rows [`FormationController::control_batch`] checks and computes together (their inputs,
+/// 10 kB, stay in the L1 cache between the finiteness check and the computation).
+const BLOCK_ROWS: usize = 128;
+/// The rows of one rayon task of a parallel [`FormationController::control_batch`].
+#[cfg(feature = "parallel")]
+const CHUNK_ROWS: usize = 16 * 1024;
+/// The batch size from which [`FormationController::control_batch`] spreads over rayon's pool.
+#[cfg(feature = "parallel")]
+pub const PARALLEL_MIN_ROWS: usize = 64 * 1024;
+
+/// The four arguments of a batch, as one value for the workers.
+#[derive(Clone, Copy)]
+struct BatchArgs<'a> {
+    x: BatchRows<'a, 4>,
+    p: BatchRows<'a, 4>,
+    pd: BatchRows<'a, 4>,
+    ue: BatchRows<'a, 2>,
+}
+
+impl FormationController {
+    /// [`FormationController::control`] for a batch of rows, written into `out` (`n` rows of
+    /// `[u_x, u_y]`, C order, `out.len() == 2 n`): row `i` of `out` is exactly (bit for bit)
+    /// `control` of row `i` of each argument, a broadcast argument giving the same row to every
+    /// `i`. No heap allocation (beyond rayon's own bookkeeping).
+    ///
+    /// Rows are computed four at a time by the simulator's vector path (`control_lanes`, the
+    /// same operations in the same order); a row that path does not cover exactly (`σ = 0`,
+    /// tiny `σ`, extreme magnitudes) is recomputed by `control`. With the `parallel` feature,
+    /// batches of [`PARALLEL_MIN_ROWS`] rows or more are split into chunks over rayon's pool;
+    /// every row is independent, so the result does not depend on the number of threads.
+    ///
+    /// # Errors
+    /// * [`Error::InvalidParameter`] naming the argument if `out.len()` is odd or an argument
+    ///   that is not broadcast has a number of rows other than `out.len() / 2`.
+    /// * [`Error::NonFinite`] naming the first NaN or infinite input, as `state[i, k]`
+    ///   (`state[k]` for a broadcast row), the arguments searched in the order of the signature.
+    /// * [`Error::InvalidParameter`] naming the first row whose control overflows float64
+    ///   (finite input of extreme magnitude), with its inputs.
+    ///
+    /// `out` holds no meaningful values after an error.
+    ///
+    /// ```
+    /// use nalgebra::{Vector2, Vector4};
+    /// use tvset_core::control::{BatchRows, FormationController};
+    ///
+    /// let c = FormationController::new(0.2, 0.2)?;
+    /// let states = [-20.0, -2.0, -1.0, -2.0, -1.0, -10.0, 3.0, -2.0];
+    /// let target = [-5.0, 7.0, 1.0, 0.6];
+    /// let (rate, ff) = ([1.0, 0.6, 0.0, 0.0], [0.0, 0.0]);
+    /// let mut out = [0.0; 4];
+    /// c.control_batch(
+    ///     BatchRows::rows("state", &states)?,
+    ///     BatchRows::broadcast("target", &target)?,
+    ///     BatchRows::broadcast("target_rate", &rate)?,
+    ///     BatchRows::broadcast("feedforward", &ff)?,
+    ///     &mut out,
+    /// )?;
+    /// let u = c.control(&Vector4::new(-1.0, -10.0, 3.0, -2.0), &target.into(), &rate.into(), &ff.into());
+    /// assert_eq!([out[2], out[3]], [u.x, u.y]);
+    /// # Ok::<(), tvset_core::Error>(())
+    /// ```
+    pub fn control_batch(
+        &self,
+        state: BatchRows<'_, 4>,
+        target: BatchRows<'_, 4>,
+        target_rate: BatchRows<'_, 4>,
+        feedforward: BatchRows<'_, 2>,
+        out: &mut [f64],
+    ) -> Result<()> {
+        self.control_batch_on(BatchArgs { x: state, p: target, pd: target_rate, ue: feedforward }, out, true)
+    }
+
+    fn control_batch_on(&self, a: BatchArgs<'_>, out: &mut [f64], parallel: bool) -> Result<()> {
+        if out.len() % 2 != 0 {
+            return Err(Error::invalid("out", format!("{} values", out.len()), "rows of 2 values"));
+        }
+        let n = out.len() / 2;
+        let check = |name: &str, len: Option<usize>| match len {
+            Some(m) if m != n => {
+                Err(Error::invalid(name, format!("{m} rows"), format!("{n} rows (one per output row)")))
+            }
+            _ => Ok(()),
+        };
+        check(a.x.name, a.x.len())?;
+        check(a.p.name, a.p.len())?;
+        check(a.pd.name, a.pd.len())?;
+        check(a.ue.name, a.ue.len())?;
+        let status = self.run_chunks(a, out, parallel);
+        if status.contains(&ChunkStatus::NonFiniteInput) {
+            let first = a.x.first_non_finite().or_else(|| a.p.first_non_finite());
+            let first = first.or_else(|| a.pd.first_non_finite()).or_else(|| a.ue.first_non_finite());
+            if let Some(e) = first {
+                return Err(e);
+            }
+        }
+        let overflow = status.iter().find_map(|s| match s {
+            ChunkStatus::Overflow(i) => Some(*i),
+            _ => None,
+        });
+        if let Some(i) = overflow {
+            let u = [out[2 * i], out[2 * i + 1]];
+            return Err(Error::invalid(
+                format!("state, target, target_rate, feedforward (row {i})"),
+                format!("({:?}, {:?}, {:?}, {:?})", a.x.row(i), a.p.row(i), a.pd.row(i), a.ue.row(i)),
+                format!(
+                    "inputs for which the control is finite in float64 (got {u:?}); use states of moderate magnitude"
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Every chunk's status, in order.
+    #[cfg(feature = "parallel")]
+    fn run_chunks(&self, a: BatchArgs<'_>, out: &mut [f64], parallel: bool) -> Vec<ChunkStatus> {
+        use rayon::prelude::*;
+        if parallel && out.len() / 2 >= PARALLEL_MIN_ROWS {
+            return out
+                .par_chunks_mut(2 * CHUNK_ROWS)
+                .enumerate()
+                .map(|(c, chunk)| self.control_chunk(&a, c * CHUNK_ROWS, chunk))
+                .collect();
+        }
+        vec![self.control_chunk(&a, 0, out)]
+    }
+
+    /// Every chunk's status, in order.
+    #[cfg(not(feature = "parallel"))]
+    fn run_chunks(&self, a: BatchArgs<'_>, out: &mut [f64], _parallel: bool) -> Vec<ChunkStatus> {
+        vec![self.control_chunk(&a, 0, out)]
+    }
+
+    /// Rows `r0 .. r0 + out.len() / 2`, block by block: check the inputs, compute, check the
+    /// outputs. Stops at the first block with a non-finite input or output.
+    fn control_chunk(&self, a: &BatchArgs<'_>, r0: usize, out: &mut [f64]) -> ChunkStatus {
+        for (b, block) in out.chunks_mut(2 * BLOCK_ROWS).enumerate() {
+            let start = r0 + b * BLOCK_ROWS;
+            let end = start + block.len() / 2;
+            let finite = a.x.finite_rows(start, end)
+                & a.p.finite_rows(start, end)
+                & a.pd.finite_rows(start, end)
+                & a.ue.finite_rows(start, end);
+            if !finite {
+                return ChunkStatus::NonFiniteInput;
+            }
+            self.control_block(a, start, block);
+            if !block.iter().fold(true, |ok, v| ok & v.is_finite()) {
+                let bad = block.chunks_exact(2).position(|u| !(u[0].is_finite() && u[1].is_finite()));
+                return ChunkStatus::Overflow(start + bad.unwrap_or(0));
+            }
+        }
+        ChunkStatus::Ok
+    }
+
+    /// Rows `r0 .. r0 + out.len() / 2` into `out`: groups of [`LANES`] rows by
+    /// [`FormationController::control_lanes`], the rows it does not cover and the tail by
+    /// [`FormationController::control`].
+    #[inline]
+    fn control_block(&self, a: &BatchArgs<'_>, r0: usize, out: &mut [f64]) {
+        let scalar = |i: usize| {
+            let u = self.control(
+                &Vector4::from(a.x.row(i)),
+                &Vector4::from(a.p.row(i)),
+                &Vector4::from(a.pd.row(i)),
+                &Vector2::from(a.ue.row(i)),
+            );
+            [u.x, u.y]
+        };
+        let mut groups = out.chunks_exact_mut(2 * LANES);
+        let mut i = r0;
+        for g in &mut groups {
+            let ([ux, uy], exact) = self.control_lanes(a.x.lanes(i), a.p.lanes(i), a.pd.lanes(i), a.ue.lanes(i));
+            let (ux, uy, exact) = (ux.to_array(), uy.to_array(), exact.to_bitmask());
+            for l in 0..LANES {
+                let u = if exact >> l & 1 == 1 { [ux[l], uy[l]] } else { scalar(i + l) };
+                g[2 * l] = u[0];
+                g[2 * l + 1] = u[1];
+            }
+            i += LANES;
+        }
+        for u in groups.into_remainder().chunks_exact_mut(2) {
+            u.copy_from_slice(&scalar(i));
+            i += 1;
+        }
+    }
+}
+
 /// A double integrator (eqs 23–26) tracking a target, as a generic [`ControlAffineAgent`]:
 /// the reference against which [`FormationController`]'s fast path is tested.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -474,6 +752,146 @@ mod tests {
             ok.to_bitmask()
         };
         assert_eq!([flags(1e-160), flags(1e200), flags(1.0), flags(0.0)], [0, 0, (1 << LANES) - 1, 0]);
+    }
+
+    /// Rows of `[state, target, target_rate, feedforward]` (14 values): magnitudes from 1e-9 to
+    /// 1e9, exact zeros, rows on target (`σ = 0`), tiny `σ` and extreme magnitudes (the cold
+    /// paths), consistent and inconsistent references.
+    fn batch_rows(n: usize, seed: u64) -> Vec<[f64; 14]> {
+        let mut state = seed;
+        let mut next = move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            let u = (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            if state % 17 == 0 {
+                0.0
+            } else {
+                u * 10f64.powi((state % 19) as i32 - 9)
+            }
+        };
+        (0..n)
+            .map(|i| {
+                let mut r = [0.0; 14];
+                r.iter_mut().for_each(|v| *v = next());
+                match i % 11 {
+                    0 => r.copy_within(0..4, 4),
+                    1 => (r[2], r[3]) = (r[6] + 1e-170, r[7] - 1e-170),
+                    2 => r[0] = 1e120,
+                    3 => (r[8], r[9], r[12], r[13]) = (r[6], r[7], r[10], r[11]),
+                    _ => {}
+                }
+                if i % 11 == 1 {
+                    (r[0], r[1]) = (r[4], r[5]);
+                    // e = (0, 0, ±1e-170): tiny σ, with μ > 0 through the rate.
+                    (r[8], r[9]) = (-1.0, 1.0);
+                }
+                r
+            })
+            .collect()
+    }
+
+    fn scalar_rows(c: &FormationController, rows: &[[f64; 14]], bcast: [bool; 4]) -> Vec<f64> {
+        let pick = |i: usize, b: bool| if b { 0 } else { i };
+        let v = |r: &[f64; 14], k: usize| Vector4::new(r[k], r[k + 1], r[k + 2], r[k + 3]);
+        (0..rows.len())
+            .flat_map(|i| {
+                let u = c.control(
+                    &v(&rows[pick(i, bcast[0])], 0),
+                    &v(&rows[pick(i, bcast[1])], 4),
+                    &v(&rows[pick(i, bcast[2])], 8),
+                    &Vector2::new(rows[pick(i, bcast[3])][12], rows[pick(i, bcast[3])][13]),
+                );
+                [u.x, u.y]
+            })
+            .collect()
+    }
+
+    fn columns(rows: &[[f64; 14]], k: usize, w: usize) -> Vec<f64> {
+        rows.iter().flat_map(|r| r[k..k + w].to_vec()).collect()
+    }
+
+    /// Enough rows for a parallel batch (where the feature is on).
+    #[cfg(feature = "parallel")]
+    const MIN_PARALLEL_TEST_ROWS: usize = PARALLEL_MIN_ROWS;
+    #[cfg(not(feature = "parallel"))]
+    const MIN_PARALLEL_TEST_ROWS: usize = 70_000;
+
+    #[test]
+    fn batch_is_bit_identical_to_scalar_control() {
+        let c = FormationController::new(0.2, 0.3).unwrap();
+        for (n, bcast) in [
+            (0, [false; 4]),
+            (3, [false; 4]),
+            (1001, [false; 4]),
+            (257, [false, true, true, true]),
+            (130, [true, false, true, false]),
+            (MIN_PARALLEL_TEST_ROWS + 5, [false; 4]),
+        ] {
+            let rows = batch_rows(n, 0x9e37_79b9 + n as u64);
+            let want = scalar_rows(&c, &rows, bcast);
+            let first = rows.first().copied().unwrap_or([0.0; 14]);
+            let cols: Vec<Vec<f64>> = [(0, 4), (4, 4), (8, 4), (12, 2)]
+                .iter()
+                .zip(bcast)
+                .map(|(&(k, w), b)| if b { first[k..k + w].to_vec() } else { columns(&rows, k, w) })
+                .collect();
+            let arg4 = |name, j: usize| {
+                if bcast[j] { BatchRows::<4>::broadcast(name, &cols[j]) } else { BatchRows::<4>::rows(name, &cols[j]) }
+                    .unwrap()
+            };
+            let ue = if bcast[3] {
+                BatchRows::broadcast("feedforward", &cols[3])
+            } else {
+                BatchRows::rows("feedforward", &cols[3])
+            };
+            let args =
+                BatchArgs { x: arg4("state", 0), p: arg4("target", 1), pd: arg4("target_rate", 2), ue: ue.unwrap() };
+            for parallel in [false, true] {
+                let mut out = vec![f64::NAN; 2 * n];
+                c.control_batch_on(args, &mut out, parallel).unwrap();
+                let same = out.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same && out.len() == want.len(), "n = {n}, broadcast {bcast:?}, parallel {parallel}");
+            }
+        }
+    }
+
+    #[test]
+    fn batch_errors_name_the_argument_row_and_value() {
+        let c = FormationController::new(0.2, 0.2).unwrap();
+        let x = vec![1.0; 4 * 300];
+        let mut p = vec![0.0; 4 * 300];
+        let z4 = [0.0; 4];
+        let z2 = [0.0; 2];
+        let mut out = vec![0.0; 600];
+        let run = |x: &[f64], p: &[f64], ue: &[f64], out: &mut [f64]| {
+            c.control_batch(
+                BatchRows::rows("state", x).unwrap(),
+                BatchRows::rows("target", p).unwrap(),
+                BatchRows::broadcast("target_rate", &z4).unwrap(),
+                BatchRows::broadcast("feedforward", ue).unwrap(),
+                out,
+            )
+            .map_err(|e| e.to_string())
+        };
+        assert_eq!(run(&x, &p, &z2, &mut out), Ok(()));
+        p[4 * 257 + 3] = f64::NAN;
+        let mut x2 = x.clone();
+        x2[4 * 299 + 1] = f64::INFINITY;
+        // The arguments are searched in order: `state` first, wherever the NaN in `target` is.
+        assert_eq!(run(&x2, &p, &z2, &mut out), Err("non-finite value in `state[299, 1]`: inf".into()));
+        assert_eq!(run(&x, &p, &z2, &mut out), Err("non-finite value in `target[257, 3]`: NaN".into()));
+        p[4 * 257 + 3] = 0.0;
+        assert_eq!(run(&x, &p, &[0.0, f64::NAN], &mut out), Err("non-finite value in `feedforward[1]`: NaN".into()));
+        // Finite input whose control overflows: the row and its inputs are named.
+        let mut big = x.clone();
+        big[4 * 200..4 * 201].copy_from_slice(&[1e300, 0.0, 1e300, 0.0]);
+        let e = run(&big, &p, &z2, &mut out).unwrap_err();
+        assert!(e.contains("(row 200)") && e.contains("1e300"), "{e}");
+        // Lengths.
+        let e = run(&x[..8], &p, &z2, &mut out).unwrap_err();
+        assert!(e.contains("`state` = 2 rows") && e.contains("300 rows"), "{e}");
+        assert!(BatchRows::<4>::rows("state", &x[..7]).unwrap_err().to_string().contains("`state` = 7 values"));
+        assert!(BatchRows::<2>::broadcast("feedforward", &z4).is_err());
+        assert!(run(&x, &p, &z2, &mut out[..3]).unwrap_err().contains("`out`"));
     }
 
     #[test]

@@ -3,9 +3,11 @@
 //!
 //! The conversion goes through numpy itself (`numpy.asarray`, then `numpy.require` with
 //! dtype `float64` and the C-contiguous and aligned flags), so lists, tuples, scalars, float32,
-//! integer dtypes, byte-swapped and non-contiguous arrays are all accepted. The data are copied
-//! into a Rust `Vec` while the GIL is held, so the computation that follows can release the GIL
-//! without any Python thread being able to modify what it reads.
+//! integer dtypes, byte-swapped and non-contiguous arrays are all accepted. [`F64Array`] copies
+//! the data into a Rust `Vec` while the GIL is held, so the computation that follows can release
+//! the GIL without any Python thread being able to modify what it reads. [`F64View`] (the large
+//! batches of `FormationController.control`) instead reads a C-contiguous float64 argument in
+//! place, and numpy's converted copy of any other argument, as numpy's own functions do.
 //!
 //! Before anything is copied, the size of the copy is checked against [`memory_limit`]
 //! ([`check_alloc`]): an argument (or a requested result) that would need more memory than the
@@ -18,7 +20,7 @@ use std::fmt::Write as _;
 use std::sync::OnceLock;
 
 use numpy::ndarray::{ArrayD, IxDyn};
-use numpy::{IntoPyArray, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::intern;
 use pyo3::prelude::*;
@@ -36,6 +38,46 @@ pub fn fmt_shape(shape: &[usize]) -> String {
             format!("({})", parts.join(", "))
         }
     }
+}
+
+/// `obj` (any array-like of a float or integer dtype) as a C-contiguous, aligned float64 numpy
+/// array: `obj` itself if it already is one, else numpy's converted copy.
+///
+/// # Errors
+/// `TypeError` for non-numeric dtypes (strings, objects, complex, bool, datetimes),
+/// `ValueError` for sequences numpy cannot make an array of (ragged lists), and an
+/// `InvalidParameterError` naming `name` for a copy larger than [`memory_limit`].
+pub fn f64_ndarray<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    let py = obj.py();
+    let np = py.import(intern!(py, "numpy"))?;
+    let arr = np.call_method1(intern!(py, "asarray"), (obj,)).map_err(|e| {
+        if e.is_instance_of::<PyValueError>(py) || e.is_instance_of::<PyTypeError>(py) {
+            let msg = format!("{name} could not be converted to a numeric array: {}", e.value(py));
+            if e.is_instance_of::<PyTypeError>(py) {
+                PyTypeError::new_err(msg)
+            } else {
+                PyValueError::new_err(msg)
+            }
+        } else {
+            e
+        }
+    })?;
+    let dtype = arr.getattr(intern!(py, "dtype"))?;
+    let kind: String = dtype.getattr(intern!(py, "kind"))?.extract()?;
+    if !matches!(kind.as_str(), "f" | "i" | "u") {
+        return Err(PyTypeError::new_err(format!(
+            "{name} must be a real numeric array (a float or integer dtype), got dtype {}",
+            dtype.str()?
+        )));
+    }
+    // Check the size of the float64 copy before numpy (or Rust) tries to make it: a
+    // broadcast view of 10¹² rows costs nothing until it is copied.
+    let shape: Vec<usize> = arr.getattr(intern!(py, "shape"))?.extract()?;
+    let elements = shape.iter().fold(1u128, |acc, &n| acc.saturating_mul(n as u128));
+    check_alloc(py, name, &shape, elements)?;
+    let f64_dtype = np.getattr(intern!(py, "float64"))?;
+    let converted = np.call_method1(intern!(py, "require"), (arr, f64_dtype, intern!(py, "CA")))?;
+    Ok(converted.cast_into::<PyArrayDyn<f64>>()?)
 }
 
 /// A real-valued array argument, copied into a contiguous `f64` buffer (row-major).
@@ -56,36 +98,7 @@ impl F64Array {
     /// `TypeError` for non-numeric dtypes (strings, objects, complex, bool, datetimes),
     /// `ValueError` for sequences numpy cannot make an array of (ragged lists).
     pub fn extract(obj: &Bound<'_, PyAny>, name: &'static str) -> PyResult<Self> {
-        let py = obj.py();
-        let np = py.import(intern!(py, "numpy"))?;
-        let arr = np.call_method1(intern!(py, "asarray"), (obj,)).map_err(|e| {
-            if e.is_instance_of::<PyValueError>(py) || e.is_instance_of::<PyTypeError>(py) {
-                let msg = format!("{name} could not be converted to a numeric array: {}", e.value(py));
-                if e.is_instance_of::<PyTypeError>(py) {
-                    PyTypeError::new_err(msg)
-                } else {
-                    PyValueError::new_err(msg)
-                }
-            } else {
-                e
-            }
-        })?;
-        let dtype = arr.getattr(intern!(py, "dtype"))?;
-        let kind: String = dtype.getattr(intern!(py, "kind"))?.extract()?;
-        if !matches!(kind.as_str(), "f" | "i" | "u") {
-            return Err(PyTypeError::new_err(format!(
-                "{name} must be a real numeric array (a float or integer dtype), got dtype {}",
-                dtype.str()?
-            )));
-        }
-        // Check the size of the float64 copy before numpy (or Rust) tries to make it: a
-        // broadcast view of 10¹² rows costs nothing until it is copied.
-        let shape: Vec<usize> = arr.getattr(intern!(py, "shape"))?.extract()?;
-        let elements = shape.iter().fold(1u128, |acc, &n| acc.saturating_mul(n as u128));
-        check_alloc(py, name, &shape, elements)?;
-        let f64_dtype = np.getattr(intern!(py, "float64"))?;
-        let converted = np.call_method1(intern!(py, "require"), (arr, f64_dtype, intern!(py, "CA")))?;
-        let converted = converted.cast_into::<PyArrayDyn<f64>>()?;
+        let converted = f64_ndarray(obj, name)?;
         let readonly = converted.try_readonly()?;
         let shape = readonly.shape().to_vec();
         let data = readonly.as_slice().map_err(|e| PyRuntimeError::new_err(format!("{name}: {e}")))?.to_vec();
@@ -114,6 +127,82 @@ impl F64Array {
                 Err(PyTvsetError(tvset_core::Error::NonFinite { name: label, value }))
             }
         }
+    }
+}
+
+/// A real-valued array argument read in place: a C-contiguous, aligned, native-endian float64
+/// numpy array is borrowed as it is; anything else (lists, other dtypes, byte-swapped,
+/// Fortran-ordered and strided arrays) is converted once by numpy ([`f64_ndarray`]) and the
+/// converted array borrowed.
+///
+/// The buffer is read after the GIL is released, as numpy's own functions read theirs: another
+/// Python thread writing into the same array meanwhile leaves the result unspecified.
+#[derive(Debug)]
+pub struct F64View<'py> {
+    /// The argument's name, for error messages.
+    pub name: &'static str,
+    /// The shape.
+    pub shape: Vec<usize>,
+    data: PyReadonlyArrayDyn<'py, f64>,
+}
+
+impl<'py> F64View<'py> {
+    /// Converts `obj` as [`F64Array::extract`] does, without a copy where it can.
+    ///
+    /// # Errors
+    /// As [`f64_ndarray`].
+    pub fn extract(obj: &Bound<'py, PyAny>, name: &'static str) -> PyResult<Self> {
+        let direct = obj
+            .cast::<PyArrayDyn<f64>>()
+            .ok()
+            .filter(|a| a.is_c_contiguous() && a.is_aligned() && a.dtype().is_native_byteorder() != Some(false));
+        let arr = match direct {
+            Some(a) => a.clone(),
+            None => f64_ndarray(obj, name)?,
+        };
+        let data = arr.try_readonly()?;
+        // Checked once here, so `as_slice` cannot fail later.
+        data.as_slice().map_err(|e| PyRuntimeError::new_err(format!("{name}: {e}")))?;
+        Ok(F64View { name, shape: arr.shape().to_vec(), data })
+    }
+
+    /// The values in C order.
+    pub fn as_slice(&self) -> PyResult<&[f64]> {
+        self.data.as_slice().map_err(|e| PyRuntimeError::new_err(format!("{}: {e}", self.name)))
+    }
+}
+
+/// A batch argument of rows of length `K` read in place ([`F64View`]): an `(N, K)` array, or
+/// one `(K,)` row (`single`, broadcast against the others).
+#[derive(Debug)]
+pub struct RowsView<'py, const K: usize> {
+    /// The values.
+    pub view: F64View<'py>,
+    /// Whether the argument was one `(K,)` row.
+    pub single: bool,
+}
+
+impl<'py, const K: usize> RowsView<'py, K> {
+    /// Converts `obj`, which must have shape `(N, K)` or `(K,)` (finiteness is the caller's
+    /// check, e.g. the core's batch functions).
+    pub fn extract(obj: &Bound<'py, PyAny>, name: &'static str) -> PyResult<Self> {
+        let view = F64View::extract(obj, name)?;
+        let single = match view.shape.as_slice() {
+            [k] if *k == K => true,
+            [_, k] if *k == K => false,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "{name} must have shape (N, {K}) or ({K},), got {}",
+                    fmt_shape(other)
+                )))
+            }
+        };
+        Ok(RowsView { view, single })
+    }
+
+    /// The number of rows (1 for a single row).
+    pub fn len(&self) -> usize {
+        self.view.shape.first().map_or(0, |&n| if self.single { 1 } else { n })
     }
 }
 
@@ -294,8 +383,6 @@ pub fn check_results<const M: usize>(
 /// A batch of rows of length `K`: an `(N, K)` array, or one `(K,)` row (`single`).
 #[derive(Debug, Clone)]
 pub struct Rows<const K: usize> {
-    /// The argument's name.
-    pub name: &'static str,
     /// The rows.
     pub rows: Vec<[f64; K]>,
     /// Whether the argument was one `(K,)` row (the result is then unbatched too).
@@ -326,7 +413,7 @@ impl<const K: usize> Rows<K> {
                 row
             })
             .collect();
-        Ok(Rows { name, rows, single })
+        Ok(Rows { rows, single })
     }
 
     /// The number of rows.
@@ -340,15 +427,6 @@ impl<const K: usize> Rows<K> {
             vec![K]
         } else {
             vec![self.rows.len(), K]
-        }
-    }
-
-    /// Row `i`, or the one row of a single `(K,)` argument (broadcast).
-    pub fn row(&self, i: usize) -> [f64; K] {
-        if self.single {
-            self.rows.first().copied().unwrap_or([0.0; K])
-        } else {
-            self.rows.get(i).copied().unwrap_or([0.0; K])
         }
     }
 }

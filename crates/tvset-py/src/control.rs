@@ -1,12 +1,12 @@
 //! `tvset.FormationController`: eq 11 for the double integrator (eqs 23–33).
 
-use nalgebra::{Vector2, Vector4};
-use pyo3::exceptions::PyValueError;
+use numpy::{PyArray1, PyArray2, PyArrayDyn, PyArrayMethods};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use tvset_core::control::FormationController as CoreController;
+use tvset_core::control::{BatchRows, FormationController as CoreController};
 
-use crate::arrays::{fmt_shape, opt_real, rows_out, Rows};
-use crate::errors::{core, PyTvsetError};
+use crate::arrays::{fmt_shape, opt_real, RowsView};
+use crate::errors::core;
 
 /// The distributed formation controller for planar double integrators (eqs 23–33).
 ///
@@ -94,6 +94,14 @@ impl FormationController {
     ///     The controls ``[u_x, u_y]``. A ``(k,)`` argument is broadcast against ``(N, k)``
     ///     ones; the result is ``(2,)`` only when every argument is a single row.
     ///
+    /// Notes
+    /// -----
+    /// C-contiguous float64 arrays are read in place (no copy); other layouts and dtypes are
+    /// converted to float64 once. The result array is allocated once and filled in Rust with
+    /// the GIL released, four rows at a time; large batches (from 65,536 rows) are spread over
+    /// the cores. Every row equals the single-row call bit for bit, whatever the layout, the
+    /// broadcasting or the number of threads.
+    ///
     /// Raises
     /// ------
     /// ValueError
@@ -113,24 +121,25 @@ impl FormationController {
         target_rate: &Bound<'py, PyAny>,
         feedforward: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let x = Rows::<4>::extract(state, "state")?;
-        let p = Rows::<4>::extract(target, "target")?;
-        let dp = Rows::<4>::extract(target_rate, "target_rate")?;
-        let ue = Rows::<2>::extract(feedforward, "feedforward")?;
-        let batches: [(&str, bool, usize, Vec<usize>); 4] = [
-            (x.name, x.single, x.len(), x.shape()),
-            (p.name, p.single, p.len(), p.shape()),
-            (dp.name, dp.single, dp.len(), dp.shape()),
-            (ue.name, ue.single, ue.len(), ue.shape()),
+        // Read in place where the arguments already are C-contiguous float64 arrays.
+        let x = RowsView::<4>::extract(state, "state")?;
+        let p = RowsView::<4>::extract(target, "target")?;
+        let dp = RowsView::<4>::extract(target_rate, "target_rate")?;
+        let ue = RowsView::<2>::extract(feedforward, "feedforward")?;
+        let batches: [(&str, bool, usize, &[usize]); 4] = [
+            (x.view.name, x.single, x.len(), &x.view.shape),
+            (p.view.name, p.single, p.len(), &p.view.shape),
+            (dp.view.name, dp.single, dp.len(), &dp.view.shape),
+            (ue.view.name, ue.single, ue.len(), &ue.view.shape),
         ];
         let mut n: Option<(&str, usize, &[usize])> = None;
-        for (name, single, len, shape) in &batches {
-            if *single {
+        for (name, single, len, shape) in batches {
+            if single {
                 continue;
             }
             match n {
-                None => n = Some((name, *len, shape)),
-                Some((first, m, first_shape)) if m != *len => {
+                None => n = Some((name, len, shape)),
+                Some((first, m, first_shape)) if m != len => {
                     return Err(PyValueError::new_err(format!(
                         "{first} and {name} disagree on N: shapes {} and {}",
                         fmt_shape(first_shape),
@@ -140,35 +149,40 @@ impl FormationController {
                 Some(_) => {}
             }
         }
-        let single = n.is_none();
         let count = n.map_or(1, |(_, m, _)| m);
-        let c = self.inner;
-        let out: Vec<[f64; 2]> = py.detach(|| {
-            (0..count)
-                .map(|i| {
-                    let u = c.control(
-                        &Vector4::from(x.row(i)),
-                        &Vector4::from(p.row(i)),
-                        &Vector4::from(dp.row(i)),
-                        &Vector2::from(ue.row(i)),
-                    );
-                    [u.x, u.y]
-                })
-                .collect()
-        });
-        if let Some(i) = out.iter().position(|u| !(u[0].is_finite() && u[1].is_finite())) {
-            // Finite input whose control overflows float64: name the row, never return inf/NaN.
-            return Err(PyTvsetError(tvset_core::Error::invalid(
-                format!("state, target, target_rate, feedforward (row {i})"),
-                format!("({:?}, {:?}, {:?}, {:?})", x.row(i), p.row(i), dp.row(i), ue.row(i)),
-                format!(
-                    "inputs for which the control is finite in float64 (got {:?}); use states of moderate magnitude",
-                    out[i]
-                ),
-            ))
-            .into());
+        // The result, allocated once by numpy; the core writes into it.
+        let out = if n.is_none() {
+            PyArray1::<f64>::zeros(py, 2, false).into_any().cast_into::<PyArrayDyn<f64>>()?
+        } else {
+            PyArray2::<f64>::zeros(py, [count, 2], false).into_any().cast_into::<PyArrayDyn<f64>>()?
+        };
+        {
+            let mut rw = out.try_readwrite()?;
+            let dst = rw.as_slice_mut().map_err(|e| PyRuntimeError::new_err(format!("result: {e}")))?;
+            let (xs, ps, dps, ues) = (x.view.as_slice()?, p.view.as_slice()?, dp.view.as_slice()?, ue.view.as_slice()?);
+            let arg4 = |name: &'static str, single: bool, data| {
+                if single {
+                    BatchRows::<4>::broadcast(name, data)
+                } else {
+                    BatchRows::<4>::rows(name, data)
+                }
+            };
+            let args = (
+                core(arg4("state", x.single, xs))?,
+                core(arg4("target", p.single, ps))?,
+                core(arg4("target_rate", dp.single, dps))?,
+                core(if ue.single {
+                    BatchRows::broadcast("feedforward", ues)
+                } else {
+                    BatchRows::rows("feedforward", ues)
+                })?,
+            );
+            let c = self.inner;
+            // NaN or inf input, and finite input whose control overflows float64, are errors
+            // naming the argument and index (or the row): never a silent inf or NaN.
+            core(py.detach(|| c.control_batch(args.0, args.1, args.2, args.3, dst)))?;
         }
-        rows_out(py, single, out)
+        Ok(out.into_any())
     }
 
     fn __repr__(&self) -> String {
