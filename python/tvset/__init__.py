@@ -23,7 +23,9 @@ arrays are accepted and converted to float64. ``docs/bad_inputs.md`` (section "P
   (:meth:`Scenario.paper`).
 * :func:`simulate` -- runs a scenario (leader, followers, avoidance supervisor) and returns a
   :class:`SimResult` of numpy arrays; :meth:`SimResult.save` and :func:`load` store it in
-  ``.npz`` files. :func:`simulate_many` runs many scenarios on all cores.
+  ``.npz`` files. :func:`simulate_many` runs many scenarios on all cores (a list of results,
+  or with ``stack=True`` one :class:`BatchResult` of stacked arrays; ``progress=True`` for a
+  progress line on stderr).
 * :mod:`tvset.plot` -- the paper's figures and an animation (needs ``pip install tvset[plot]``).
 * ``python -m tvset`` -- the command line (``run``, ``validate``).
 * :class:`TvsetError` and its subclasses -- every error raised on purpose.
@@ -64,7 +66,7 @@ from ._errors import (
     TvsetError,
     TvsetIOError,
 )
-from ._result import SimResult, load, simulate, simulate_many
+from ._result import BatchResult, SimResult, load, simulate, simulate_many
 from ._tvset import (
     EVENT_KINDS,
     MODE_NAMES,
@@ -86,6 +88,7 @@ __all__ = [
     "simulate",
     "simulate_many",
     "SimResult",
+    "BatchResult",
     "load",
     "MODE_NAMES",
     "EVENT_KINDS",

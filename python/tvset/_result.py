@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import json
 import os
+import sys
+import time
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
+from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
 from . import _tvset
-from ._errors import TvsetIOError
+from ._errors import InvalidParameterError, TvsetIOError
 from ._tvset import EVENT_KINDS, MODE_NAMES, Scenario
 
-__all__ = ["SimResult", "simulate", "simulate_many", "load", "MODE_NAMES", "EVENT_KINDS"]
+__all__ = ["SimResult", "BatchResult", "simulate", "simulate_many", "load", "MODE_NAMES", "EVENT_KINDS"]
 
 # Bumped whenever the layout of the .npz files written by SimResult.save changes.
 _FORMAT = "tvset.SimResult/1"
@@ -487,6 +489,206 @@ def simulate(
     return SimResult(raw, scenario)
 
 
+# The per-run arrays of a result, stacked along the records axis by BatchResult (the others
+# are per-vehicle totals).
+_PER_RECORD = ("t", "states", "leader", "controls", "modes", "mode_obstacles", "formation_error")
+
+
+class BatchResult:
+    """The results of many runs stacked into arrays with a leading scenario axis (returned by
+    :func:`simulate_many` with ``stack=True``, or built from a list of :class:`SimResult`).
+
+    With ``S`` scenarios, ``n`` recorded times, ``q`` followers and ``m`` obstacles (the same
+    for every run), each array of :class:`SimResult` gains a first axis of length ``S``:
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (S, n)
+    states : numpy.ndarray, shape (S, n, q, 4)
+    leader : numpy.ndarray, shape (S, n, 6)
+    controls : numpy.ndarray, shape (S, n, q, 2)
+    modes : numpy.ndarray of uint8, shape (S, n, q + 1)
+    mode_obstacles : numpy.ndarray of int32, shape (S, n, q + 1)
+    formation_error : numpy.ndarray, shape (S, n)
+    min_level : numpy.ndarray, shape (S, q + 1, m)
+    peak_control, control_energy : numpy.ndarray, shape (S, q)
+    switches : numpy.ndarray of uint32, shape (S, q + 1)
+    blocked : numpy.ndarray of bool, shape (S, q + 1)
+    final_formation_error, dt : numpy.ndarray, shape (S,)
+    policy : list of str
+        Each run's policy.
+    events : list of list of dict
+        Each run's event log (as :attr:`SimResult.events`).
+    q, m : int
+        The numbers of followers and obstacles (common to every run).
+    scenarios : list of Scenario or None
+        The scenarios run.
+
+    ``len(batch)`` is ``S``; ``batch[i]`` is run ``i`` as a :class:`SimResult` (views into the
+    stacked arrays), equal to what :func:`simulate` returns for it.
+
+    Parameters
+    ----------
+    results : sequence of SimResult
+        At least one result; all with the same ``q``, ``m`` and number of recorded times
+        (same ``t_end``, ``dt`` and ``record_every``, or any that give as many records).
+
+    Raises
+    ------
+    InvalidParameterError
+        Naming the first result that does not fit the first one, and the field
+        (``results[i].q``, ``results[i].m``, or ``results[i].t`` for the number of records),
+        or for an empty sequence (also a ``ValueError``).
+    TypeError
+        If ``results`` is not a sequence of :class:`SimResult`.
+
+    Examples
+    --------
+    >>> import tvset
+    >>> s = tvset.Scenario.paper()
+    >>> batch = tvset.simulate_many([s, s, s], t_end=2.0, record_every=10, stack=True)
+    >>> len(batch), batch.states.shape, batch.min_level.shape
+    (3, (3, 21, 2, 4), (3, 3, 3))
+    >>> batch[1] == tvset.simulate(s, t_end=2.0, record_every=10)
+    True
+    >>> tvset.BatchResult(list(batch)).states.shape
+    (3, 21, 2, 4)
+    """
+
+    __module__ = "tvset"
+
+    t: np.ndarray
+    states: np.ndarray
+    leader: np.ndarray
+    controls: np.ndarray
+    modes: np.ndarray
+    mode_obstacles: np.ndarray
+    formation_error: np.ndarray
+    min_level: np.ndarray
+    peak_control: np.ndarray
+    control_energy: np.ndarray
+    switches: np.ndarray
+    blocked: np.ndarray
+    final_formation_error: np.ndarray
+    dt: np.ndarray
+    policy: List[str]
+    events: List[List[Dict[str, Any]]]
+    q: int
+    m: int
+    scenarios: List[Optional[Scenario]]
+
+    def __init__(self, results: Sequence[SimResult]) -> None:
+        self._fill(results, "results")
+
+    def _fill(self, results: Sequence[SimResult], _name: str) -> None:
+        """Stacks ``results``; errors call the sequence ``_name``."""
+        if isinstance(results, (SimResult, str, bytes, Mapping)) or not hasattr(results, "__iter__"):
+            raise TypeError(f"{_name} must be a sequence of tvset.SimResult, got {type(results).__name__}")
+        items = list(results)
+        for i, r in enumerate(items):
+            if not isinstance(r, SimResult):
+                raise TypeError(f"{_name}[{i}] must be a tvset.SimResult, got {type(r).__name__}")
+        if not items:
+            raise InvalidParameterError(
+                f"invalid parameter `{_name}` = []: at least one result to stack (the shapes come from it)"
+            )
+        first = items[0]
+        for i, r in enumerate(items[1:], start=1):
+            for field, got, want, what in (
+                ("q", r.q, first.q, "followers"),
+                ("m", r.m, first.m, "obstacles"),
+                ("t", len(r.t), len(first.t), "recorded times (set by t_end, dt and record_every)"),
+            ):
+                if got != want:
+                    shown = f"{got} records" if field == "t" else str(got)
+                    raise InvalidParameterError(
+                        f"invalid parameter `{_name}[{i}].{field}` = {shown}: the same number of {what} "
+                        f"as {_name}[0] ({want}) to stack the results; use the list form "
+                        f"(stack=False) for runs of different shapes"
+                    )
+        for name in _ARRAYS:
+            setattr(self, name, np.stack([getattr(r, name) for r in items]))
+        self.final_formation_error = np.array([r.final_formation_error for r in items], dtype=np.float64)
+        self.dt = np.array([r.dt for r in items], dtype=np.float64)
+        self.policy = [r.policy for r in items]
+        self.events = [[dict(e) for e in r.events] for r in items]
+        self.q = first.q
+        self.m = first.m
+        self.scenarios = [r.scenario for r in items]
+
+    def __len__(self) -> int:
+        return len(self.scenarios)
+
+    def __getitem__(self, i: int) -> SimResult:
+        """Run ``i`` (negative indices count from the end) as a :class:`SimResult`."""
+        if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)):
+            raise TypeError(f"a BatchResult index must be an integer, got {type(i).__name__} {i!r:.60}")
+        n = len(self)
+        k = int(i) + n if i < 0 else int(i)
+        if not 0 <= k < n:
+            raise IndexError(f"run index {i} out of range for a batch of {n} runs")
+        data: Dict[str, Any] = {name: getattr(self, name)[k] for name in _ARRAYS}
+        data.update(
+            events=self.events[k],
+            final_formation_error=float(self.final_formation_error[k]),
+            policy=self.policy[k],
+            dt=float(self.dt[k]),
+            q=self.q,
+            m=self.m,
+        )
+        return SimResult(data, self.scenarios[k])
+
+    def __iter__(self) -> Iterator[SimResult]:
+        return (self[k] for k in range(len(self)))
+
+    def __repr__(self) -> str:
+        return f"BatchResult(runs={len(self)}, n={self.t.shape[1]}, q={self.q}, m={self.m})"
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+class _StderrProgress:
+    """``progress=True`` of :func:`simulate_many`: one line on stderr, ``done/total``, the
+    elapsed time and an estimate of the time left; redrawn in place on a terminal, otherwise a
+    line at most every 2 s (and the last one)."""
+
+    def __init__(self) -> None:
+        self.start = time.perf_counter()
+        self.last_line = -float("inf")
+
+    def __call__(self, done: int, total: int) -> None:
+        stream = sys.stderr
+        now = time.perf_counter()
+        elapsed = now - self.start
+        if 0 < done < total:
+            eta = f"{elapsed * (total - done) / done:.1f} s"
+        else:
+            eta = "0.0 s" if done >= total else "?"
+        pct = 100.0 * done / total if total else 100.0
+        line = f"tvset.simulate_many: {done}/{total} scenarios ({pct:.0f}%), elapsed {elapsed:.1f} s, ETA {eta}"
+        tty = bool(getattr(stream, "isatty", lambda: False)())
+        if tty:
+            stream.write("\r" + line.ljust(78) + ("\n" if done >= total else ""))
+        elif done >= total or now - self.last_line >= 2.0:
+            stream.write(line + "\n")
+            self.last_line = now
+        stream.flush()
+
+
+def _progress_arg(progress: Any) -> Optional[Callable[[int, int], Any]]:
+    if progress is None or progress is False:
+        return None
+    if progress is True:
+        return _StderrProgress()
+    if isinstance(progress, (bool, np.bool_)):
+        return _StderrProgress() if progress else None
+    if callable(progress):
+        return progress  # type: ignore[no-any-return]
+    raise TypeError(
+        f"progress must be a bool or a callable progress(done, total), got {type(progress).__name__} {progress!r:.60}"
+    )
+
+
 def simulate_many(
     scenarios: Sequence[Scenario],
     t_end: Optional[float] = None,
@@ -495,12 +697,16 @@ def simulate_many(
     record_every: Optional[int] = None,
     threads: Optional[int] = None,
     return_errors: bool = False,
-) -> List[Any]:
+    stack: bool = False,
+    progress: Union[bool, Callable[[int, int], Any]] = False,
+) -> Any:
     """Simulates many scenarios at once (Monte Carlo over initial states, gains, obstacles),
     spread over ``threads`` threads with the GIL released.
 
     Each result is bit for bit what :func:`simulate` returns for that scenario alone (each
-    scenario runs sequentially inside; the scenarios run in parallel).
+    scenario runs sequentially inside; the scenarios run in parallel). Ctrl-C cancels the
+    batch: the scenarios not yet started are skipped, the running ones finish, and
+    ``KeyboardInterrupt`` is raised.
 
     Parameters
     ----------
@@ -513,21 +719,37 @@ def simulate_many(
     return_errors : bool, optional
         ``False`` (default): the first failing scenario raises its error, the message
         prefixed with ``scenarios[i]:``. ``True``: a failing scenario's slot holds its
-        exception object instead, and the others are still returned.
+        exception object instead, and the others are still returned (list form only).
+    stack : bool, optional
+        ``False`` (default): a list with one :class:`SimResult` per scenario. ``True``: one
+        :class:`BatchResult` whose arrays have a leading axis of ``len(scenarios)``; every run
+        must then have the same numbers of followers, obstacles and recorded times.
+    progress : bool or callable, optional
+        ``False`` (default): quiet. ``True``: a progress line on stderr (scenarios done of the
+        total, elapsed time, estimated time left). A callable: called as
+        ``progress(done, total)`` from the calling thread, about every 0.1 s while ``done``
+        grows and once at the end with ``done == total``; ``done`` never decreases. An
+        exception it raises cancels the batch (as Ctrl-C) and propagates.
 
     Returns
     -------
-    list of SimResult
+    list of SimResult, or BatchResult
         In the order of ``scenarios`` (with exception objects for failures if
-        ``return_errors``).
+        ``return_errors``); a :class:`BatchResult` if ``stack``.
 
     Raises
     ------
     TypeError
         If ``scenarios`` is not a sequence of :class:`Scenario` (naming the first bad item),
-        or an option has the wrong type (as :func:`simulate`).
+        ``stack`` or ``return_errors`` is not a bool, ``progress`` neither a bool nor a
+        callable, or an option has the wrong type (as :func:`simulate`).
     InvalidParameterError, SimulationError, ScenarioError
         As :func:`simulate`, for the first failing scenario (unless ``return_errors``).
+        With ``stack``: an ``InvalidParameterError`` naming the first scenario whose shape
+        differs from the first one's and the field (``scenarios[i].q``, ``.m``, or ``.t``
+        for the number of records), for an empty batch, or with ``return_errors=True``.
+    KeyboardInterrupt
+        On Ctrl-C during the batch.
 
     Examples
     --------
@@ -536,11 +758,36 @@ def simulate_many(
     >>> many = tvset.simulate_many([s, s], t_end=2.0, threads=2)
     >>> many[0] == many[1] == tvset.simulate(s, t_end=2.0)
     True
+    >>> seen = []
+    >>> batch = tvset.simulate_many([s] * 4, t_end=2.0, stack=True, progress=lambda d, n: seen.append((d, n)))
+    >>> batch.states.shape, seen[-1]
+    ((4, 201, 2, 4), (4, 4))
     """
     if not isinstance(return_errors, bool):
         raise TypeError(f"return_errors must be a bool, got {type(return_errors).__name__} {return_errors!r:.60}")
+    if not isinstance(stack, bool):
+        raise TypeError(f"stack must be a bool, got {type(stack).__name__} {stack!r:.60}")
+    callback = _progress_arg(progress)
+    if stack and return_errors:
+        raise InvalidParameterError(
+            "invalid parameter `return_errors` = True: False with stack=True (a failed run has "
+            "no arrays to stack; use the list form to collect failures)"
+        )
+    if stack and isinstance(scenarios, Sequence) and all(isinstance(s, Scenario) for s in scenarios):
+        # The shapes known before running (the number of records is checked after).
+        for i, s in enumerate(scenarios[1:], start=1):
+            for field, got, want, what in (
+                ("q", s.n_followers, scenarios[0].n_followers, "followers"),
+                ("m", s.n_obstacles, scenarios[0].n_obstacles, "obstacles"),
+            ):
+                if got != want:
+                    raise InvalidParameterError(
+                        f"invalid parameter `scenarios[{i}].{field}` = {got}: the same number of {what} "
+                        f"as scenarios[0] ({want}) to stack the results; use the list form "
+                        f"(stack=False) for runs of different shapes"
+                    )
     raw = _tvset.simulate_many_arrays(
-        scenarios, t_end=t_end, dt=dt, policy=policy, record_every=record_every, threads=threads
+        scenarios, t_end=t_end, dt=dt, policy=policy, record_every=record_every, threads=threads, progress=callback
     )
     items = list(scenarios)
     out: List[Any] = []
@@ -551,6 +798,14 @@ def simulate_many(
             out.append(entry)
         else:
             out.append(SimResult(entry, scenario))
+    if stack:
+        if not out:
+            raise InvalidParameterError(
+                "invalid parameter `scenarios` = []: at least one scenario to stack (the shapes come from it)"
+            )
+        batch = BatchResult.__new__(BatchResult)
+        batch._fill(out, "scenarios")
+        return batch
     return out
 
 
@@ -610,4 +865,5 @@ def load(path: PathLike) -> SimResult:
 
 simulate.__module__ = "tvset"
 simulate_many.__module__ = "tvset"
+BatchResult.__module__ = "tvset"
 load.__module__ = "tvset"

@@ -197,6 +197,14 @@ BAD: Dict[str, List[Bad]] = {
         Bad("bad shapes", {**RES.to_dict(), "states": np.zeros((2, 2, 4))}, ValueError, False),
     ],
     "flag": [Bad("int", 1, TypeError), Bad("str", "yes", TypeError)],
+    "progress": [Bad("int", 1, TypeError), Bad("str", "yes", TypeError), Bad("float", 1.0, TypeError)],
+    "results": [
+        Bad("None", None, TypeError),
+        Bad("one result", RES, TypeError),
+        Bad("empty", [], IPE),
+        Bad("a None inside", [RES, None], TypeError),
+        Bad("different lengths", [RES, tvset.simulate(SC, t_end=0.2, record_every=10)], IPE),
+    ],
 }
 
 
@@ -341,8 +349,11 @@ SPEC: Dict[str, Entry] = {
             "record_every": "int?",
             "threads": "threads?",
             "return_errors": "flag",
+            "stack": "flag",
+            "progress": "progress",
         },
     ),
+    "BatchResult": Entry(tvset.BatchResult, {"results": [RES, RES]}, {"results": "results"}),
     "load": Entry(tvset.load, {}, {"path": "result-path"}),
     "SimResult": Entry(tvset.SimResult, {"data": RES.to_dict(), "scenario": SC}, {"data": "result-data", "scenario": "scenario?"}),
     "SimResult.mode_names": Entry(_method(RES, "mode_names"), {"vehicle": 1}, {"vehicle": "vehicle"}),

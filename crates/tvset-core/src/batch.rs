@@ -24,6 +24,7 @@
 //! # Ok::<(), tvset_core::Error>(())
 //! ```
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Mutex;
 
 use crate::error::Result;
@@ -49,27 +50,82 @@ pub fn simulate_many_with_progress(
     progress: Option<Progress<'_>>,
 ) -> Vec<Result<SimResult>> {
     let opts = SimOptions { parallel: false, ..*options };
-    let total = scenarios.len();
-    let done = Mutex::new(0usize);
-    let one = |s: &Scenario| {
+    let counter = Counter::new(scenarios.len(), progress);
+    run_all(scenarios, threads, &|s: &Scenario| {
         let r = simulate(s, &opts);
-        if let Some(cb) = progress {
-            // A poisoned lock only means another callback panicked; keep counting.
-            let mut d = done.lock().unwrap_or_else(|e| e.into_inner());
-            *d += 1;
-            cb(*d, total);
-        }
+        counter.finished();
         r
-    };
-    run_all(scenarios, threads, &one)
+    })
+}
+
+/// What [`simulate_many_with`] reports to, and hears from, its caller while it runs.
+#[derive(Clone, Copy, Default)]
+pub struct BatchHooks<'a> {
+    /// Called after each finished scenario (see [`Progress`]).
+    pub progress: Option<Progress<'a>>,
+    /// Cancellation: once another thread sets it, the scenarios not yet started are skipped
+    /// (those running finish).
+    pub cancel: Option<&'a AtomicBool>,
+}
+
+/// [`simulate_many`] with [`BatchHooks`]: progress reports and cancellation. A scenario skipped
+/// because `cancel` was set before it started has `None` in its slot; every other slot is
+/// exactly what [`simulate`] returns for that scenario.
+///
+/// ```
+/// use std::sync::atomic::AtomicBool;
+/// use tvset_core::batch::{simulate_many_with, BatchHooks};
+/// use tvset_core::scenario::Scenario;
+/// use tvset_core::sim::SimOptions;
+///
+/// let scenarios = vec![Scenario::paper(); 3];
+/// let opts = SimOptions { t_end: 1.0, ..Default::default() };
+/// let cancel = AtomicBool::new(true); // cancelled before the start: nothing runs
+/// let out = simulate_many_with(&scenarios, &opts, Some(1), BatchHooks { cancel: Some(&cancel), ..Default::default() });
+/// assert!(out.iter().all(Option::is_none));
+/// ```
+pub fn simulate_many_with(
+    scenarios: &[Scenario],
+    options: &SimOptions,
+    threads: Option<usize>,
+    hooks: BatchHooks<'_>,
+) -> Vec<Option<Result<SimResult>>> {
+    let opts = SimOptions { parallel: false, ..*options };
+    let counter = Counter::new(scenarios.len(), hooks.progress);
+    run_all(scenarios, threads, &|s: &Scenario| {
+        if hooks.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+            return None;
+        }
+        let r = simulate(s, &opts);
+        counter.finished();
+        Some(r)
+    })
+}
+
+/// Counts finished scenarios and reports them to a [`Progress`] callback, one call at a time.
+struct Counter<'a> {
+    done: Mutex<usize>,
+    total: usize,
+    progress: Option<Progress<'a>>,
+}
+
+impl<'a> Counter<'a> {
+    fn new(total: usize, progress: Option<Progress<'a>>) -> Self {
+        Counter { done: Mutex::new(0), total, progress }
+    }
+
+    fn finished(&self) {
+        if let Some(cb) = self.progress {
+            // A poisoned lock only means another callback panicked; keep counting.
+            let mut d = self.done.lock().unwrap_or_else(|e| e.into_inner());
+            *d += 1;
+            cb(*d, self.total);
+        }
+    }
 }
 
 #[cfg(feature = "parallel")]
-fn run_all(
-    scenarios: &[Scenario],
-    threads: Option<usize>,
-    one: &(dyn Fn(&Scenario) -> Result<SimResult> + Sync),
-) -> Vec<Result<SimResult>> {
+fn run_all<T: Send>(scenarios: &[Scenario], threads: Option<usize>, one: &(dyn Fn(&Scenario) -> T + Sync)) -> Vec<T> {
     use rayon::prelude::*;
     let par = || scenarios.par_iter().with_max_len(1).map(one).collect::<Vec<_>>();
     match threads {
@@ -84,18 +140,14 @@ fn run_all(
 }
 
 #[cfg(not(feature = "parallel"))]
-fn run_all(
-    scenarios: &[Scenario],
-    _threads: Option<usize>,
-    one: &(dyn Fn(&Scenario) -> Result<SimResult> + Sync),
-) -> Vec<Result<SimResult>> {
+fn run_all<T: Send>(scenarios: &[Scenario], _threads: Option<usize>, one: &(dyn Fn(&Scenario) -> T + Sync)) -> Vec<T> {
     scenarios.iter().map(one).collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::atomic::AtomicUsize;
 
     /// Variations of the paper preset: initial states, gains, an extra obstacle, and one
     /// scenario that fails (a follower starts inside an obstacle).
@@ -113,6 +165,45 @@ mod tests {
         bad.followers[0].initial_state[..2].copy_from_slice(&bad.obstacles[0].center);
         v.insert(3, bad);
         v
+    }
+
+    #[test]
+    fn cancelling_skips_the_scenarios_not_started() {
+        let scenarios = scenarios();
+        let opts = SimOptions { t_end: 5.0, dt: 0.01, record_every: 5, ..Default::default() };
+        let single: Vec<_> = scenarios.iter().map(|s| simulate(s, &opts)).collect();
+        for threads in [Some(1), Some(2), None] {
+            // Cancel from the progress callback once three scenarios have finished: on one
+            // thread exactly the first three ran; on more, at most one more per thread.
+            let cancel = AtomicBool::new(false);
+            let cb = |done: usize, _total: usize| {
+                if done == 3 {
+                    cancel.store(true, Ordering::SeqCst);
+                }
+            };
+            let hooks = BatchHooks { progress: Some(&cb), cancel: Some(&cancel) };
+            let out = simulate_many_with(&scenarios, &opts, threads, hooks);
+            assert_eq!(out.len(), scenarios.len());
+            let ran = out.iter().filter(|r| r.is_some()).count();
+            if threads == Some(1) {
+                assert_eq!(ran, 3);
+                assert!(out[3..].iter().all(Option::is_none));
+            } else if threads == Some(2) {
+                assert!((3..=5).contains(&ran), "{ran}");
+            } else {
+                assert!(ran >= 3, "{ran}");
+            }
+            for (k, r) in out.iter().enumerate() {
+                match (r, &single[k]) {
+                    (None, _) => {}
+                    (Some(Ok(a)), Ok(b)) => assert!(a == b, "scenario {k}"),
+                    (Some(Err(a)), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+                    _ => panic!("scenario {k}: one failed, the other did not"),
+                }
+            }
+        }
+        let none = simulate_many_with(&scenarios, &opts, Some(2), BatchHooks::default());
+        assert!(none.iter().all(Option::is_some));
     }
 
     #[test]

@@ -6,12 +6,15 @@
 
 use std::io::Read as _;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc::{self, RecvTimeoutError};
+use std::time::Duration;
 
-use pyo3::exceptions::PyTypeError;
+use pyo3::exceptions::{PyRuntimeError, PyTypeError};
 use pyo3::intern;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyCFunction, PyDict, PyList, PyString, PyTuple};
-use tvset_core::batch::simulate_many as core_simulate_many;
+use tvset_core::batch::{simulate_many_with, BatchHooks};
 use tvset_core::path::Path as _;
 use tvset_core::scenario::Scenario as CoreScenario;
 use tvset_core::sim::{simulate as core_simulate, SimOptions, SimResult};
@@ -730,8 +733,15 @@ pub fn simulate_arrays<'py>(
 /// inside, and returns one entry per scenario, in order: the raw result dict (as
 /// :func:`simulate_arrays`) or, for a scenario that failed, its exception object. Use
 /// :func:`tvset.simulate_many`.
+///
+/// The batch runs with the GIL released on a worker thread while the calling thread wakes every
+/// 0.1 s: it calls ``progress(done, total)`` (if given, and ``done`` has grown) and checks for
+/// signals. Ctrl-C (``KeyboardInterrupt``), or an exception raised by ``progress``, cancels the
+/// batch: the scenarios not yet started are skipped and the exception is raised once the
+/// running ones have finished.
 #[pyfunction]
-#[pyo3(signature = (scenarios, t_end = None, dt = None, policy = None, record_every = None, threads = None))]
+#[pyo3(signature = (scenarios, t_end = None, dt = None, policy = None, record_every = None, threads = None, progress = None))]
+#[allow(clippy::too_many_arguments)]
 pub fn simulate_many_arrays<'py>(
     py: Python<'py>,
     scenarios: &Bound<'py, PyAny>,
@@ -740,6 +750,7 @@ pub fn simulate_many_arrays<'py>(
     policy: Option<&Bound<'py, PyAny>>,
     record_every: Option<&Bound<'py, PyAny>>,
     threads: Option<&Bound<'py, PyAny>>,
+    progress: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyList>> {
     if scenarios.is_instance_of::<PyString>() || scenarios.cast::<Scenario>().is_ok() {
         return Err(PyTypeError::new_err(format!(
@@ -769,6 +780,19 @@ pub fn simulate_many_arrays<'py>(
         }
         _ => None,
     };
+    let progress: Option<Py<PyAny>> = match progress {
+        Some(p) if !p.is_none() => {
+            if !p.is_callable() {
+                return Err(PyTypeError::new_err(format!(
+                    "progress must be a callable progress(done, total) or None, got {} {}",
+                    p.get_type().name().map(|n| n.to_string()).unwrap_or_default(),
+                    short_repr(p)
+                )));
+            }
+            Some(p.clone().unbind())
+        }
+        _ => None,
+    };
     // Scenarios sharing their options run as one batch; the memory of every result counts.
     let options: Vec<SimOptions> = list.iter().map(|s| args.options(s)).collect();
     for (i, (s, o)) in list.iter().zip(&options).enumerate() {
@@ -785,24 +809,51 @@ pub fn simulate_many_arrays<'py>(
             "; record fewer samples (a larger record_every, or 0), a shorter run or fewer scenarios at once",
         )?;
     }
-    let mut results: Vec<Option<tvset_core::Result<SimResult>>> = (0..list.len()).map(|_| None).collect();
-    let mut done = vec![false; list.len()];
+    // Scenarios sharing their options (compared bit for bit: a NaN option, an error for every
+    // scenario, groups with itself) run as one batch.
+    let same = |a: &SimOptions, b: &SimOptions| {
+        (a.t_end.to_bits(), a.dt.to_bits(), a.record_every, a.parallel, a.policy)
+            == (b.t_end.to_bits(), b.dt.to_bits(), b.record_every, b.parallel, b.policy)
+    };
+    let mut grouped = vec![false; list.len()];
+    let mut groups: Vec<Vec<usize>> = Vec::new();
     for i in 0..list.len() {
-        if done[i] {
-            continue;
+        if !grouped[i] {
+            let group: Vec<usize> =
+                (i..list.len()).filter(|&j| !grouped[j] && same(&options[j], &options[i])).collect();
+            group.iter().for_each(|&j| grouped[j] = true);
+            groups.push(group);
         }
-        // Compared bit for bit: a NaN option (an error for every scenario) groups with itself.
-        let same = |a: &SimOptions, b: &SimOptions| {
-            (a.t_end.to_bits(), a.dt.to_bits(), a.record_every, a.parallel, a.policy)
-                == (b.t_end.to_bits(), b.dt.to_bits(), b.record_every, b.parallel, b.policy)
+    }
+    let total = list.len();
+    let done = AtomicUsize::new(0);
+    let cancel = AtomicBool::new(false);
+    let run = || {
+        let mut results: Vec<Option<tvset_core::Result<SimResult>>> = (0..total).map(|_| None).collect();
+        let tick = |_: usize, _: usize| {
+            done.fetch_add(1, Ordering::SeqCst);
         };
-        let group: Vec<usize> = (i..list.len()).filter(|&j| !done[j] && same(&options[j], &options[i])).collect();
-        let batch: Vec<CoreScenario> = group.iter().map(|&j| list[j].clone()).collect();
-        let opts = options[i];
-        let out = py.detach(|| core_simulate_many(&batch, &opts, threads));
-        for (&j, r) in group.iter().zip(out) {
-            done[j] = true;
-            results[j] = Some(r);
+        for group in &groups {
+            let batch: Vec<CoreScenario> = group.iter().map(|&j| list[j].clone()).collect();
+            let opts = options[group[0]];
+            let hooks = BatchHooks { progress: Some(&tick), cancel: Some(&cancel) };
+            for (&j, r) in group.iter().zip(simulate_many_with(&batch, &opts, threads, hooks)) {
+                results[j] = r;
+            }
+        }
+        results
+    };
+    let (results, failure, reported) = py.detach(|| run_polled(run, &done, &cancel, total, progress.as_ref()));
+    if let Some(err) = failure {
+        return Err(err);
+    }
+    let results = results?;
+    if let Some(cb) = &progress {
+        // The last report: `done` ends at `total` (reported once, also for a batch shorter
+        // than one poll).
+        let now = done.load(Ordering::SeqCst);
+        if now != reported {
+            cb.call1(py, (now, total))?;
         }
     }
     let out = PyList::empty(py);
@@ -814,6 +865,58 @@ pub fn simulate_many_arrays<'py>(
         }
     }
     Ok(out)
+}
+
+/// How often [`run_polled`] reports progress and checks for signals.
+const POLL: Duration = Duration::from_millis(100);
+
+/// Runs `work` on a new thread while the calling thread (which must not hold the GIL) wakes
+/// every [`POLL`] until it finishes: it takes the GIL for a moment to call `progress(done,
+/// total)` when `done` has grown, and to check for signals (Ctrl-C). The first exception (a
+/// `KeyboardInterrupt`, or one raised by `progress`) sets `cancel` and is returned alongside
+/// `work`'s result, which comes once `work` has wound down, with the last `done` reported. A panic in `work` (a bug) is an
+/// error, not a panic crossing into Python.
+fn run_polled<T: Send>(
+    work: impl FnOnce() -> T + Send,
+    done: &AtomicUsize,
+    cancel: &AtomicBool,
+    total: usize,
+    progress: Option<&Py<PyAny>>,
+) -> (PyResult<T>, Option<PyErr>, usize) {
+    let (finished, wait) = mpsc::channel::<()>();
+    std::thread::scope(|scope| {
+        let worker = scope.spawn(move || {
+            let out = work();
+            // Dropping the sender (also on a panic) wakes the poller at once.
+            drop(finished);
+            out
+        });
+        let mut reported = 0;
+        let mut failure: Option<PyErr> = None;
+        while let Err(RecvTimeoutError::Timeout) = wait.recv_timeout(POLL) {
+            if failure.is_some() {
+                continue;
+            }
+            let outcome = Python::attach(|py| -> PyResult<()> {
+                let now = done.load(Ordering::SeqCst);
+                if let Some(cb) = progress {
+                    if now != reported {
+                        reported = now;
+                        cb.call1(py, (now, total))?;
+                    }
+                }
+                py.check_signals()
+            });
+            if let Err(e) = outcome {
+                cancel.store(true, Ordering::SeqCst);
+                failure = Some(e);
+            }
+        }
+        let out = worker
+            .join()
+            .map_err(|_| PyRuntimeError::new_err("simulate_many: a worker thread panicked (a bug in tvset)"));
+        (out, failure, reported)
+    })
 }
 
 fn result_dict(py: Python<'_>, r: SimResult) -> PyResult<Bound<'_, PyDict>> {
