@@ -10,9 +10,15 @@
     less work than tvset (its cost model is the controller and the integrator).
 (b) ``FormationController.control`` on 1,000,000 rows against the vectorized numpy expression
     of eq 11 (the generic form of tests/python/numpy_reference.py).
+    Measured twice: with the default thread pool (batches from 65,536 rows are spread over
+    rayon's threads, one per core) and, in a subprocess with ``RAYON_NUM_THREADS=1``, on one
+    thread -- each against its own numpy run in the same process.
 (c) A formation of 100,000 followers without obstacles, ``n`` RK4 steps: a numpy RK4
     vectorized over the followers against ``tvset.simulate`` (recording nothing), sequential
     and parallel.
+(d) ``tvset.simulate_many`` of 64 variants of the paper preset (t in [0, 20], recording
+    every step): the list of ``SimResult`` against ``stack=True`` (one ``BatchResult``), and
+    the list stacked by hand with ``numpy.stack`` -- the cost of the stacked form.
 
 Each figure is the best of a few repetitions (the machine may be shared). Ratios > 1 mean tvset
 is faster.
@@ -22,6 +28,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -159,27 +168,8 @@ def formation_scenario(offsets, x0):
     )
 
 
-# --------------------------------------------------------------------------- main
-def row(name, target, numpy_s, tvset_s, unit="s"):
-    ratio = numpy_s / tvset_s
-    ok = "meets" if ratio >= target else "MISSES"
-    print(f"{name:<58} numpy {numpy_s:10.4g} {unit}  tvset {tvset_s:10.4g} {unit}  "
-          f"ratio {ratio:8.1f}x  (target >= {target}x: {ok})")
-
-
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer repetitions, shorter (c)")
-    args = ap.parse_args()
-    rep = 2 if args.quick else 5
-
-    # (a)
-    paper = tvset.Scenario.paper()
-    t_tv = best_of(lambda: tvset.simulate(paper, t_end=80.0, dt=0.01, record_every=1), rep * 4)
-    t_np = best_of(numpy_paper_nominal, 1)
-    row("(a) paper preset, 8,000 steps (numpy: nominal only)", 1000, t_np, t_tv)
-
-    # (b)
+# --------------------------------------------------------------------------- (b) the controller
+def bench_control(rep: int) -> None:
     n = 1_000_000
     rng = np.random.default_rng(1)
     state = rng.uniform(-20, 20, (n, 4))
@@ -191,9 +181,84 @@ def main() -> None:
     u_np = control_rows(state, target, rate, ue)
     err = np.max(np.abs(u_tv - u_np) / np.maximum(1.0, np.abs(u_np)))
     assert err < 1e-9, f"tvset and numpy disagree: {err:e}"
-    t_tv = best_of(lambda: ctrl.control(state, target, rate, ue), rep)
-    t_np = best_of(lambda: control_rows(state, target, rate, ue), rep)
-    row("(b) FormationController.control, 1,000,000 rows", 10, t_np, t_tv)
+    # Alternate the two, so that both see the same load; keep each one's fastest.
+    t_tv = t_np = math.inf
+    for _ in range(rep):
+        t_tv = min(t_tv, best_of(lambda: ctrl.control(state, target, rate, ue), 3))
+        t_np = min(t_np, best_of(lambda: control_rows(state, target, rate, ue), 1))
+    threads = os.environ.get("RAYON_NUM_THREADS")
+    label = "one thread" if threads == "1" else f"{threads} threads" if threads else f"default pool, {os.cpu_count()} cores"
+    row(f"(b) FormationController.control, 1,000,000 rows ({label})", 10, t_np, t_tv)
+    # Non-contiguous input (every other row of a larger array) is converted once.
+    wide_state = np.zeros((2 * n, 4))
+    wide_state[::2] = state
+    strided = wide_state[::2]
+    t_st = best_of(lambda: ctrl.control(strided, target, rate, ue), rep)
+    print(f"    strided state (converted once): tvset {t_st * 1e3:.1f} ms; C-contiguous: {t_tv * 1e3:.1f} ms")
+
+
+# --------------------------------------------------------------------------- (d) batches
+def paper_variants(k: int):
+    base = tvset.Scenario.paper().to_dict()
+    out = []
+    for i in range(k):
+        d = {**base, "followers": [dict(f) for f in base["followers"]], "controller": dict(base["controller"])}
+        d["followers"][0] = {**d["followers"][0], "initial_state": list(d["followers"][0]["initial_state"])}
+        d["followers"][0]["initial_state"][0] -= 0.05 * i
+        d["controller"]["c0"] = 0.2 + 0.01 * i
+        out.append(tvset.Scenario.from_dict(d))
+    return out
+
+
+def bench_many(rep: int) -> None:
+    scenarios = paper_variants(64)
+    opts = dict(t_end=20.0, record_every=1)
+    listed = tvset.simulate_many(scenarios, **opts)
+    batch = tvset.simulate_many(scenarios, stack=True, **opts)
+    assert all(batch[k] == r for k, r in enumerate(listed)), "stacked and listed results differ"
+    t_list = t_stack = t_hand = math.inf
+    for _ in range(rep):
+        t_list = min(t_list, best_of(lambda: tvset.simulate_many(scenarios, **opts), 1))
+        t_stack = min(t_stack, best_of(lambda: tvset.simulate_many(scenarios, stack=True, **opts), 1))
+        t_hand = min(
+            t_hand,
+            best_of(lambda: np.stack([r.states for r in tvset.simulate_many(scenarios, **opts)]), 1),
+        )
+    print(f"(d) simulate_many, 64 paper variants, t_end = 20, every step recorded: list {t_list * 1e3:.1f} ms, "
+          f"stack=True {t_stack * 1e3:.1f} ms ({t_stack / t_list:.2f}x the list), "
+          f"list + numpy.stack of the states alone {t_hand * 1e3:.1f} ms")
+
+
+# --------------------------------------------------------------------------- main
+def row(name, target, numpy_s, tvset_s, unit="s"):
+    ratio = numpy_s / tvset_s
+    ok = "meets" if ratio >= target else "MISSES"
+    print(f"{name:<58} numpy {numpy_s:10.4g} {unit}  tvset {tvset_s:10.4g} {unit}  "
+          f"ratio {ratio:8.1f}x  (target >= {target}x: {ok})")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions, shorter (c)")
+    ap.add_argument("--only-b", action="store_true", help="only (b) (run with RAYON_NUM_THREADS=1 for one thread)")
+    args = ap.parse_args()
+    rep = 2 if args.quick else 5
+    if args.only_b:
+        bench_control(rep)
+        return
+
+    # (a)
+    paper = tvset.Scenario.paper()
+    t_tv = best_of(lambda: tvset.simulate(paper, t_end=80.0, dt=0.01, record_every=1), rep * 4)
+    t_np = best_of(numpy_paper_nominal, 1)
+    row("(a) paper preset, 8,000 steps (numpy: nominal only)", 1000, t_np, t_tv)
+
+    # (b), with the default pool here and on one thread in a subprocess
+    bench_control(rep)
+    if os.environ.get("RAYON_NUM_THREADS") is None:
+        env = dict(os.environ, RAYON_NUM_THREADS="1")
+        cmd = [sys.executable, os.path.abspath(__file__), "--only-b"] + (["--quick"] if args.quick else [])
+        subprocess.run(cmd, env=env, check=True)
 
     # (c)
     q = 100_000
@@ -215,6 +280,9 @@ def main() -> None:
         row(f"(c) q = 100,000, {steps} steps, no obstacles, tvset {label}", 20, t_np, t_tv)
         print(f"    tvset {label}: {q * steps / t_tv / 1e6:.1f} M follower-steps/s; "
               f"numpy: {q * steps / t_np / 1e6:.2f} M follower-steps/s")
+
+    # (d)
+    bench_many(rep)
 
 
 if __name__ == "__main__":

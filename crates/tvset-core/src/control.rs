@@ -417,11 +417,10 @@ impl<'a, const K: usize> BatchRows<'a, K> {
         std::array::from_fn(|k| Lanes::new(std::array::from_fn(|l| g[l * K + k])))
     }
 
-    /// Whether rows `r0 .. r1` are finite (no branch per value: vectorizes).
+    /// Whether rows `r0 .. r1` are finite.
     #[inline]
     fn finite_rows(&self, r0: usize, r1: usize) -> bool {
-        let s = if self.broadcast { self.data } else { &self.data[r0 * K..r1 * K] };
-        s.iter().fold(true, |ok, v| ok & v.is_finite())
+        all_finite(if self.broadcast { self.data } else { &self.data[r0 * K..r1 * K] })
     }
 
     /// The first non-finite value in C order, as the error naming `name[i, k]` (`name[k]` for
@@ -435,6 +434,22 @@ impl<'a, const K: usize> BatchRows<'a, K> {
         };
         Some(Error::NonFinite { name, value: self.data[flat] })
     }
+}
+
+/// Whether every value is finite, four at a time without a branch: `v − v` is `+0` for finite
+/// `v` and NaN for ±inf and NaN, and a sum of such terms is `0` exactly when all are.
+#[inline]
+#[allow(clippy::eq_op)] // `v − v` on purpose: it is what tells non-finite values apart
+fn all_finite(values: &[f64]) -> bool {
+    let mut chunks = values.chunks_exact(2 * LANES);
+    let (mut a, mut b) = (Lanes::splat(0.0), Lanes::splat(0.0));
+    for c in &mut chunks {
+        let (u, v) = (Lanes::new([c[0], c[1], c[2], c[3]]), Lanes::new([c[4], c[5], c[6], c[7]]));
+        a += u - u;
+        b += v - v;
+    }
+    let rest = chunks.remainder().iter().fold(0.0, |acc, v| acc + (v - v));
+    (a + b).to_array().iter().all(|&z| z == 0.0) && rest == 0.0
 }
 
 /// The outcome of one chunk of [`FormationController::control_batch`].
@@ -579,12 +594,15 @@ impl FormationController {
         vec![self.control_chunk(&a, 0, out)]
     }
 
-    /// Rows `r0 .. r0 + out.len() / 2`, block by block: check the inputs, compute, check the
+    /// Rows `r0 .. r0 + out.len() / 2`, block by block: compute, check the inputs and the
     /// outputs. Stops at the first block with a non-finite input or output.
     fn control_chunk(&self, a: &BatchArgs<'_>, r0: usize, out: &mut [f64]) -> ChunkStatus {
         for (b, block) in out.chunks_mut(2 * BLOCK_ROWS).enumerate() {
             let start = r0 + b * BLOCK_ROWS;
             let end = start + block.len() / 2;
+            // Compute first, while the inputs stream in from memory; check them afterwards,
+            // from the cache (a non-finite input discards the whole result anyway).
+            self.control_block(a, start, block);
             let finite = a.x.finite_rows(start, end)
                 & a.p.finite_rows(start, end)
                 & a.pd.finite_rows(start, end)
@@ -592,8 +610,7 @@ impl FormationController {
             if !finite {
                 return ChunkStatus::NonFiniteInput;
             }
-            self.control_block(a, start, block);
-            if !block.iter().fold(true, |ok, v| ok & v.is_finite()) {
+            if !all_finite(block) {
                 let bad = block.chunks_exact(2).position(|u| !(u[0].is_finite() && u[1].is_finite()));
                 return ChunkStatus::Overflow(start + bad.unwrap_or(0));
             }
@@ -850,6 +867,22 @@ mod tests {
                 c.control_batch_on(args, &mut out, parallel).unwrap();
                 let same = out.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits());
                 assert!(same && out.len() == want.len(), "n = {n}, broadcast {bcast:?}, parallel {parallel}");
+            }
+        }
+    }
+
+    #[test]
+    fn all_finite_finds_every_non_finite_value() {
+        for n in 0..20 {
+            let mut v: Vec<f64> = (0..n).map(|i| [1e308, -0.0, 5e-324, -1e308][i % 4]).collect();
+            assert!(all_finite(&v), "{n}");
+            for i in 0..n {
+                for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    let keep = v[i];
+                    v[i] = bad;
+                    assert!(!all_finite(&v), "{n} {i} {bad}");
+                    v[i] = keep;
+                }
             }
         }
     }
