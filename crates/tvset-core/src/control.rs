@@ -485,7 +485,7 @@ impl FormationController {
     /// [`FormationController::control`] for a batch of rows, written into `out` (`n` rows of
     /// `[u_x, u_y]`, C order, `out.len() == 2 n`): row `i` of `out` is exactly (bit for bit)
     /// `control` of row `i` of each argument, a broadcast argument giving the same row to every
-    /// `i`. No heap allocation (beyond rayon's own bookkeeping).
+    /// `i`. The only heap allocation is one status per chunk (and rayon's own bookkeeping).
     ///
     /// Rows are computed four at a time by the simulator's vector path (`control_lanes`, the
     /// same operations in the same order); a row that path does not cover exactly (`σ = 0`,
