@@ -443,7 +443,7 @@ impl<'a, const K: usize> BatchRows<'a, K> {
     }
 }
 
-/// Whether every value is finite, four at a time without a branch: `v − v` is `+0` for finite
+/// Whether every value is finite, [`LANES`] at a time without a branch: `v − v` is `+0` for finite
 /// `v` and NaN for ±inf and NaN, and a sum of such terms is `0` exactly when all are.
 #[inline]
 #[allow(clippy::eq_op)] // `v − v` on purpose: it is what tells non-finite values apart
@@ -451,7 +451,7 @@ fn all_finite(values: &[f64]) -> bool {
     let mut chunks = values.chunks_exact(2 * LANES);
     let (mut a, mut b) = (Lanes::splat(0.0), Lanes::splat(0.0));
     for c in &mut chunks {
-        let (u, v) = (Lanes::new([c[0], c[1], c[2], c[3]]), Lanes::new([c[4], c[5], c[6], c[7]]));
+        let (u, v) = (Lanes::new(std::array::from_fn(|k| c[k])), Lanes::new(std::array::from_fn(|k| c[LANES + k])));
         a += u - u;
         b += v - v;
     }
@@ -494,7 +494,7 @@ impl FormationController {
     /// `control` of row `i` of each argument, a broadcast argument giving the same row to every
     /// `i`. The only heap allocation is one status per chunk (and rayon's own bookkeeping).
     ///
-    /// Rows are computed four at a time by the simulator's vector path (`control_lanes`, the
+    /// Rows are computed four at a time (eight in AVX-512 builds) by the simulator's vector path (`control_lanes`, the
     /// same operations in the same order); a row that path does not cover exactly (`σ = 0`,
     /// tiny `σ`, extreme magnitudes) is recomputed by `control`. With the `parallel` feature,
     /// batches of [`PARALLEL_MIN_ROWS`] rows or more are split into chunks over rayon's pool;
