@@ -815,32 +815,15 @@ fn step_pack(
     let idle = busy & all != all;
     if idle {
         nominal_step(pack, live, ls, cx.controller, dt, out);
-        if rec.is_none() && cx.field.is_empty() {
-            // Nothing to record and no obstacle to measure: the idle lanes' results go in with
-            // one pass over the pack, and only the other lanes are visited.
-            let take = out.ok & !busy & all;
-            for l in 0..W {
-                let t = take >> l & 1 != 0;
-                for k in 0..4 {
-                    pack.x[k][l] = if t { out.x[k][l] } else { pack.x[k][l] };
-                }
-                pack.acc[0][l] = if t { out.u4[0][l] } else { pack.acc[0][l] };
-                pack.acc[1][l] = if t { out.u4[1][l] } else { pack.acc[1][l] };
-                pack.peak_sq[l] = if t { out.peak_sq[l] } else { pack.peak_sq[l] };
-                pack.energy[l] = if t { out.energy[l] } else { pack.energy[l] };
-            }
-            let (mut rest, mut next_busy) = (all & !take, 0u8);
-            pack.slow = rest;
-            while rest != 0 {
-                let l = rest.trailing_zeros() as usize;
-                rest &= rest - 1;
-                let i = base + l;
-                let mut f = pack.lane(l);
-                let b = f.step(&mut cold[l], cx, busy >> l & 1 != 0, None, &mut min_level[i * m..(i + 1) * m]);
-                pack.set_lane(l, &f);
-                next_busy |= u8::from(b) << l;
-            }
-            pack.busy = next_busy;
+        if rec.is_none() && cx.field.is_empty() && out.ok & !busy & all == all {
+            // Every lane idle and exact, nothing to record and no obstacle to measure: the
+            // results go in with one pass over the pack.
+            pack.x = out.x;
+            pack.acc = out.u4;
+            pack.peak_sq = out.peak_sq;
+            pack.energy = out.energy;
+            pack.busy = 0;
+            pack.slow = 0;
             return;
         }
     }
