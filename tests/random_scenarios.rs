@@ -195,3 +195,12 @@ fn random_scenarios_keep_the_guarantees() {
 fn random_scenarios_with_auto_direction_keep_the_guarantees() {
     run_suite(true);
 }
+
+/// Seed 1860 (fixed directions): a follower's exit blend caught up with a formation target far
+/// ahead and reached the next obstacle's safety region at speed 11, with only a six-step
+/// transition in left; its tracking lag ended inside the ellipse (min l = −4.9e-6). The exit now
+/// prefers a blend with a gentle handover (supervisor docs, **Exit** (iv)).
+#[test]
+fn seed_1860_fast_exit_hands_over_gently() {
+    check(1860, false).unwrap();
+}

@@ -62,8 +62,22 @@
 //!   reference over `T_out` (else `2T_out`, `3T_out`, `T_out/2`, within the horizon) stays out of
 //!   this ellipse, and out of every other one until it first enters that one's safety region
 //!   (after at least `T_in`), and is not much faster than the motions it joins (peak speed at
-//!   most twice the larger of the vehicle's and the virtual reference's, plus 1; failing that,
-//!   the slowest clear blend).
+//!   most twice the larger of the vehicle's and the virtual reference's, plus 1).
+//!   (iv) **Handover**: where the blend first enters another obstacle's safety region, the
+//!   transition in that detection will plan there — from the blend's kinematics at that step,
+//!   onto that obstacle's cycle on the side detection would choose, `T_in` first, then
+//!   `T_in/2, …` — must be clear with a duration of at least `T_in/2` (a *gentle* handover).
+//!   A clear but shorter plan is too violent to track: a blend that catches up with a virtual
+//!   reference that has run far ahead (speeds of 10–20) reaches the next safety region with no
+//!   room to slow down, and the only clear plan then sheds that speed in a few steps (seed 1860:
+//!   six steps, `|u| ≈ 300`); the follower's RK4 step lags such a quintic by about `1e-5`, and
+//!   the cycle solution after it approaches the ellipse with no margin, so the lag ends up
+//!   inside it (min `l` = −4.9e-6). The blend taken is the first calm one with a gentle
+//!   handover; failing that the slowest clear one with a gentle handover; failing that (no
+//!   blend has one) the first calm clear blend, else the slowest clear blend, as without the
+//!   handover rule (staying on the cycle until a gentle one appears lets the virtual reference
+//!   run further ahead, which makes every later exit faster, and in the random suite did more
+//!   harm than good).
 //! * **Returns** (guarded): an *encounter* of obstacle `j` begins with a detection of `j` and
 //!   ends when the vehicle detects another obstacle, or has rejoined and left `j`'s safety
 //!   region. Within it, a *return* is a detection of `j` again: going back onto its cycle during
@@ -606,7 +620,7 @@ impl Supervisor {
                 if step % params.future_stride as u64 != 0 {
                     return;
                 }
-                self.guarded_exit(params, field, now, virt)
+                self.guarded_exit(params, field, t, now, virt)
             } else {
                 self.paper_exit(params, field, role, t, now, virt)
             };
@@ -932,11 +946,41 @@ impl Supervisor {
         Quintic::new(t, t + n as f64 * params.dt, now, &end).ok().map(|q| ExitPlan::Quintic(q, n))
     }
 
+    /// Whether a vehicle with kinematics `at` (time `t`, `ahead` steps from now, where an exit
+    /// blend first enters obstacle `m`'s safety region) can be planned onto `m`'s cycle by a
+    /// clear transition in of at least `T_in/2`: the plan detection would make there, on the
+    /// side it would choose ([`preferred_side`] for a [`Rotation::Auto`] obstacle, judged
+    /// against the virtual future from then on), `T_in` tried first as detection does. A
+    /// shorter plan (down to two steps) is clear on the reference but too violent to be tracked
+    /// to `1e-6`: a follower's RK4 step lags a quintic that sheds a speed of 10 in 0.1 s by
+    /// about `1e-5`, and the cycle solution after it approaches the ellipse with no margin, so
+    /// that lag ends up inside.
+    #[allow(clippy::too_many_arguments)]
+    fn gentle_handover<V: VirtualFuture + ?Sized>(
+        &self,
+        params: &SupervisorParams,
+        field: &ObstacleField,
+        t: f64,
+        at: &Kinematics,
+        m: usize,
+        ahead: usize,
+        virt: &V,
+    ) -> bool {
+        let obs = field.get(m);
+        let reversed = obs.is_auto() && {
+            let later = Ahead { virt, ahead, horizon: params.horizon_steps, dt: params.dt };
+            !preferred_side(params, obs, &at.pos, &later)
+        };
+        self.plan_in(params, field, t, at, m, reversed)
+            .is_some_and(|p| p.clear >= -PLAN_TOLERANCE && 2 * p.steps >= params.in_steps)
+    }
+
     /// The guarded exit: line of sight, virtual reference past the obstacle, clear blend.
     fn guarded_exit<V: VirtualFuture + ?Sized>(
         &self,
         params: &SupervisorParams,
         field: &ObstacleField,
+        t: f64,
         now: &Kinematics,
         virt: &V,
     ) -> Option<ExitPlan> {
@@ -966,7 +1010,8 @@ impl Supervisor {
         // reference's, plus 1); failing that, the slowest clear blend.
         let j = self.obstacle;
         let hold = self.returns >= MAX_RETURNS;
-        let mut slowest: Option<(f64, usize, usize)> = None;
+        let mut slowest: Option<(f64, bool, usize, usize)> = None;
+        let mut first_calm: Option<(usize, usize)> = None;
         for n in [out, 2 * out, 3 * out, (out / 2).max(1)] {
             if n > params.horizon_steps {
                 continue;
@@ -990,20 +1035,26 @@ impl Supervisor {
             let mut prev = sample(0, &mut z);
             let mut clear = f64::INFINITY;
             let mut verified = n;
+            // The obstacle whose safety region the blend enters first (the most deeply, if
+            // several at once), and the blend's kinematics there: the handover to detection.
+            let mut handover: Option<(usize, Kinematics)> = None;
             for i in 1..=n {
                 let cur = sample(i, &mut z);
                 let len = (cur.pos - prev.pos).norm();
                 let others = verified == n;
-                let mut entered = false;
+                let mut entered: Option<(usize, f64)> = None;
                 field.for_each_near(&prev.pos, len, |m, obs| {
                     if m == j || others {
                         let l = hermite_min_level(obs.ellipse(), &prev, &cur, dt);
                         clear = clear.min(l);
-                        entered |= m != j && l < k;
+                        if m != j && l < k && entered.is_none_or(|(_, le)| l < le) {
+                            entered = Some((m, l));
+                        }
                     }
                 });
-                if others && entered {
+                if let (true, Some((m, _))) = (others, entered) {
                     verified = i;
+                    handover = Some((m, cur));
                 }
                 prev = cur;
             }
@@ -1014,15 +1065,50 @@ impl Supervisor {
             if clear < -PLAN_TOLERANCE || verified < n.min(params.in_steps) || (hold && verified < n) {
                 continue;
             }
+            // The handover: where the blend enters another obstacle's safety region, detection
+            // should find a gentle clear plan onto that obstacle's cycle (module docs, **Exit**).
+            let gentle = handover.is_none_or(|(m, at)| {
+                self.gentle_handover(params, field, t + verified as f64 * dt, &at, m, verified, virt)
+            });
             let calm = 2.0 * now.vel.norm().max(virt.at_step(n).vel.norm()) + 1.0;
-            if peak <= calm {
+            if peak <= calm && gentle {
                 return Some(ExitPlan::Blend(n, verified));
             }
-            if slowest.is_none_or(|(p, _, _)| peak < p) {
-                slowest = Some((peak, n, verified));
+            let rank = |p: f64, g: bool| (!g, p);
+            if slowest.is_none_or(|(p, g, _, _)| rank(peak, gentle) < rank(p, g)) {
+                slowest = Some((peak, gentle, n, verified));
+            }
+            if peak <= calm && first_calm.is_none() {
+                first_calm = Some((n, verified));
             }
         }
-        slowest.map(|(_, n, v)| ExitPlan::Blend(n, v))
+        // No calm blend with a gentle handover: the slowest with one; else, as before, the first
+        // calm blend, or the slowest of all.
+        match slowest {
+            Some((_, true, n, v)) => Some(ExitPlan::Blend(n, v)),
+            _ => first_calm.or(slowest.map(|(_, _, n, v)| (n, v))).map(|(n, v)| ExitPlan::Blend(n, v)),
+        }
+    }
+}
+
+/// A virtual future seen `ahead` steps later; beyond the horizon it is extrapolated along its
+/// last velocity (as [`detour_cost`] does).
+struct Ahead<'a, V: ?Sized> {
+    virt: &'a V,
+    ahead: usize,
+    horizon: usize,
+    dt: f64,
+}
+
+impl<V: VirtualFuture + ?Sized> VirtualFuture for Ahead<'_, V> {
+    fn at_step(&self, k: usize) -> Kinematics {
+        let k = self.ahead + k;
+        if k <= self.horizon {
+            return self.virt.at_step(k);
+        }
+        let last = self.virt.at_step(self.horizon);
+        let pos = last.pos + last.vel * ((k - self.horizon) as f64 * self.dt);
+        Kinematics::new(pos, last.vel, Vector2::zeros())
     }
 }
 
