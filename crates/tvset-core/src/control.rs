@@ -717,20 +717,23 @@ mod tests {
         assert_eq!(universal_gain(0.0, 0.0), 0.0);
     }
 
+    /// The next value of a 64-bit LCG (Knuth's MMIX constants) as a number of magnitude from
+    /// 1e-9 to 1e9, or an exact zero (one in 17).
+    fn wide_range_value(state: &mut u64) -> f64 {
+        *state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        let u = (*state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+        if *state % 17 == 0 {
+            0.0
+        } else {
+            u * 10f64.powi((*state % 19) as i32 - 9)
+        }
+    }
+
     #[test]
     fn lane_control_is_bit_identical() {
         let c = FormationController::new(0.2, 0.3).unwrap();
         let mut state = 0x1234_5678_u64;
-        let mut next = move || {
-            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-            let u = (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-            // Magnitudes from 1e-9 to 1e9, and exact zeros.
-            if state % 17 == 0 {
-                0.0
-            } else {
-                u * 10f64.powi((state % 19) as i32 - 9)
-            }
-        };
+        let mut next = move || wide_range_value(&mut state);
         let (mut exact, mut total) = (0, 0);
         for _ in 0..5_000 {
             let mut rows = [[0.0; 14]; LANES];
@@ -783,15 +786,7 @@ mod tests {
     /// paths), consistent and inconsistent references.
     fn batch_rows(n: usize, seed: u64) -> Vec<[f64; 14]> {
         let mut state = seed;
-        let mut next = move || {
-            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-            let u = (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-            if state % 17 == 0 {
-                0.0
-            } else {
-                u * 10f64.powi((state % 19) as i32 - 9)
-            }
-        };
+        let mut next = move || wide_range_value(&mut state);
         (0..n)
             .map(|i| {
                 let mut r = [0.0; 14];

@@ -182,21 +182,24 @@ pub struct RowsView<'py, const K: usize> {
     pub single: bool,
 }
 
+/// Whether `shape` is one row `(K,)` (else it is `(N, K)`); a `ValueError` naming the
+/// argument for any other shape.
+fn single_row<const K: usize>(shape: &[usize], name: &str) -> PyResult<bool> {
+    match shape {
+        [k] if *k == K => Ok(true),
+        [_, k] if *k == K => Ok(false),
+        other => {
+            Err(PyValueError::new_err(format!("{name} must have shape (N, {K}) or ({K},), got {}", fmt_shape(other))))
+        }
+    }
+}
+
 impl<'py, const K: usize> RowsView<'py, K> {
     /// Converts `obj`, which must have shape `(N, K)` or `(K,)` (finiteness is the caller's
     /// check, e.g. the core's batch functions).
     pub fn extract(obj: &Bound<'py, PyAny>, name: &'static str) -> PyResult<Self> {
         let view = F64View::extract(obj, name)?;
-        let single = match view.shape.as_slice() {
-            [k] if *k == K => true,
-            [_, k] if *k == K => false,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "{name} must have shape (N, {K}) or ({K},), got {}",
-                    fmt_shape(other)
-                )))
-            }
-        };
+        let single = single_row::<K>(&view.shape, name)?;
         Ok(RowsView { view, single })
     }
 
@@ -393,16 +396,7 @@ impl<const K: usize> Rows<K> {
     /// Converts `obj`, which must have shape `(N, K)` or `(K,)` and be finite.
     pub fn extract(obj: &Bound<'_, PyAny>, name: &'static str) -> PyResult<Self> {
         let arr = F64Array::extract(obj, name)?;
-        let single = match arr.shape.as_slice() {
-            [k] if *k == K => true,
-            [_, k] if *k == K => false,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "{name} must have shape (N, {K}) or ({K},), got {}",
-                    fmt_shape(other)
-                )))
-            }
-        };
+        let single = single_row::<K>(&arr.shape, name)?;
         arr.check_finite()?;
         let rows = arr
             .data
