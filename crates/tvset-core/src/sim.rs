@@ -695,15 +695,19 @@ impl Lane {
 fn level_along(cx: &StepContext<'_>, a: &Kinematics, b: &Kinematics, min_row: &mut [f64]) -> bool {
     let dt = cx.params.dt;
     let len = (b.pos - a.pos).norm();
-    // One column per obstacle, or one for them all.
-    let per_pair = min_row.len() > 1;
     cx.field.for_each_near_step(&a.pos, &b.pos, len, |j, obs| {
-        let l = hermite_min_level(obs.ellipse(), a, b, dt);
-        let k = if per_pair { j } else { 0 };
-        if l < min_row[k] {
-            min_row[k] = l;
-        }
+        fold_level(min_row, j, hermite_min_level(obs.ellipse(), a, b, dt));
     })
+}
+
+/// Folds the level `l` of obstacle `j` into a vehicle's row of [`Metrics::min_level`]: into
+/// column `j` when the row has one per obstacle, into its only column otherwise.
+#[inline]
+fn fold_level(row: &mut [f64], j: usize, l: f64) {
+    let k = if row.len() > 1 { j } else { 0 };
+    if l < row[k] {
+        row[k] = l;
+    }
 }
 
 /// What [`nominal_step`] computes for each lane of a pack.
@@ -1048,9 +1052,9 @@ impl Simulation {
         let cols = if options.pair_levels.per_pair(q, m) { m } else { m.min(1) };
         let mut min_level = vec![f64::INFINITY; (q + 1) * cols];
         for (v, p) in Self::start_positions(model)?.enumerate() {
+            let row = &mut min_level[v * cols..(v + 1) * cols];
             for (j, o) in field.obstacles().iter().enumerate() {
-                let k = v * cols + if cols > 1 { j } else { 0 };
-                min_level[k] = min_level[k].min(o.ellipse().level(&p));
+                fold_level(row, j, o.ellipse().level(&p));
             }
         }
         Self::check_start(model)?;
@@ -1276,11 +1280,7 @@ impl Simulation {
             let len = (next.pos - a.pos).norm();
             let row = &mut self.result.metrics.min_level[..cols];
             self.field.for_each_near(&a.pos, len, |j, obs| {
-                let l = hermite_min_level(obs.ellipse(), &a, &next, self.params.dt);
-                let k = if cols > 1 { j } else { 0 };
-                if l < row[k] {
-                    row[k] = l;
-                }
+                fold_level(row, j, hermite_min_level(obs.ellipse(), &a, &next, self.params.dt));
             });
         }
         let r = self.n_records;
