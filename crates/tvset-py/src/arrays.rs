@@ -260,11 +260,13 @@ pub fn short_repr(obj: &Bound<'_, PyAny>) -> String {
     }
 }
 
-fn type_name(obj: &Bound<'_, PyAny>) -> String {
+/// The name of `obj`'s type (`?` if it has none), for error messages.
+pub fn type_name(obj: &Bound<'_, PyAny>) -> String {
     obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".to_owned())
 }
 
-fn not_a(obj: &Bound<'_, PyAny>, name: &str, what: &str) -> PyErr {
+/// A `TypeError`: ``{name} must be {what}, got {type} {repr}`` (the repr shortened).
+pub fn not_a(obj: &Bound<'_, PyAny>, name: &str, what: &str) -> PyErr {
     PyTypeError::new_err(format!("{name} must be {what}, got {} {}", type_name(obj), short_repr(obj)))
 }
 

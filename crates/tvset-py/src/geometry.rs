@@ -40,11 +40,7 @@ fn fit_options(
 fn ellipse_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<CoreEllipse> {
     match obj.cast::<Ellipse>() {
         Ok(e) => Ok(e.get().inner),
-        Err(_) => Err(pyo3::exceptions::PyTypeError::new_err(format!(
-            "{name} must be a tvset.Ellipse, got {} {}",
-            obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".to_owned()),
-            crate::arrays::short_repr(obj)
-        ))),
+        Err(_) => Err(crate::arrays::not_a(obj, name, "a tvset.Ellipse")),
     }
 }
 

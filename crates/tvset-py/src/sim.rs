@@ -22,8 +22,8 @@ use tvset_core::supervisor::{EventKind, ModeKind, Policy};
 use tvset_core::{Error, VehicleId};
 
 use crate::arrays::{
-    bool_array, check_alloc, check_bytes, check_results, f64_array, integer, opt_real, scalar_or_vector, short_repr,
-    typed_array,
+    bool_array, check_alloc, check_bytes, check_results, f64_array, integer, not_a, opt_real, scalar_or_vector,
+    short_repr, type_name, typed_array,
 };
 use crate::errors::{core, PyTvsetError};
 
@@ -47,11 +47,7 @@ fn in_file(py: Python<'_>, path: &Path, e: Error) -> PyErr {
 fn text_arg(obj: &Bound<'_, PyAny>) -> PyResult<String> {
     match obj.cast::<PyString>() {
         Ok(s) => Ok(s.to_cow()?.into_owned()),
-        Err(_) => Err(PyTypeError::new_err(format!(
-            "text must be a str, got {} {}",
-            obj.get_type().name().map(|n| n.to_string()).unwrap_or_default(),
-            short_repr(obj)
-        ))),
+        Err(_) => Err(not_a(obj, "text", "a str")),
     }
 }
 
@@ -244,13 +240,9 @@ impl Scenario {
     #[staticmethod]
     fn load(py: Python<'_>, path: &Bound<'_, PyAny>) -> PyResult<Self> {
         let not_bytes = if path.is_instance_of::<pyo3::types::PyBytes>() { Err(()) } else { Ok(()) };
-        let path: PathBuf = not_bytes.and_then(|()| path.extract().map_err(|_| ())).map_err(|()| {
-            PyTypeError::new_err(format!(
-                "path must be a str or os.PathLike, got {} {}",
-                path.get_type().name().map(|n| n.to_string()).unwrap_or_default(),
-                short_repr(path)
-            ))
-        })?;
+        let path: PathBuf = not_bytes
+            .and_then(|()| path.extract().map_err(|_| ()))
+            .map_err(|()| not_a(path, "path", "a str or os.PathLike"))?;
         let parsed = py.detach(|| {
             let text = read_scenario_file(&path)?;
             if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
@@ -290,11 +282,7 @@ impl Scenario {
     #[staticmethod]
     fn from_dict(py: Python<'_>, data: &Bound<'_, PyAny>) -> PyResult<Self> {
         if !data.is_instance_of::<PyDict>() {
-            return Err(PyTypeError::new_err(format!(
-                "data must be a dict, got {} {}",
-                data.get_type().name().map(|n| n.to_string()).unwrap_or_default(),
-                short_repr(data)
-            )));
+            return Err(not_a(data, "data", "a dict"));
         }
         let json = py.import(intern!(py, "json"))?;
         // numpy arrays and scalars become lists and numbers; anything else is refused by name.
@@ -305,7 +293,7 @@ impl Scenario {
             }
             Err(PyTypeError::new_err(format!(
                 "data must hold only dicts, lists, numbers, strings and numpy arrays, got {} {}",
-                obj.get_type().name().map(|n| n.to_string()).unwrap_or_default(),
+                type_name(&obj),
                 short_repr(&obj)
             )))
         })?;
@@ -580,13 +568,7 @@ impl RunArgs {
         let dt = opt_real(dt, "dt")?;
         let policy = match policy {
             Some(p) if !p.is_none() => {
-                let text = p.cast::<PyString>().map_err(|_| {
-                    PyTypeError::new_err(format!(
-                        "policy must be a str (\"guarded\" or \"paper\"), got {} {}",
-                        p.get_type().name().map(|n| n.to_string()).unwrap_or_default(),
-                        short_repr(p)
-                    ))
-                })?;
+                let text = p.cast::<PyString>().map_err(|_| not_a(p, "policy", "a str (\"guarded\" or \"paper\")"))?;
                 Some(core(Policy::parse(&text.to_cow()?))?)
             }
             _ => None,
@@ -611,11 +593,7 @@ impl RunArgs {
                 if p.is_instance_of::<PyBool>() || is_numpy_bool {
                     p.is_truthy()?
                 } else {
-                    return Err(PyTypeError::new_err(format!(
-                        "parallel must be a bool, got {} {}",
-                        p.get_type().name().map(|n| n.to_string()).unwrap_or_default(),
-                        short_repr(p)
-                    )));
+                    return Err(not_a(p, "parallel", "a bool"));
                 }
             }
         };
@@ -695,10 +673,8 @@ fn check_horizon_memory(py: Python<'_>, sc: &CoreScenario, options: &SimOptions)
 }
 
 fn scenario_arg<'a, 'py>(obj: &'a Bound<'py, PyAny>, name: &str) -> PyResult<&'a Bound<'py, Scenario>> {
-    obj.cast::<Scenario>().map_err(|_| {
-        let ty = obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".to_owned());
-        PyTypeError::new_err(format!("{name} must be a tvset.Scenario, got {ty}"))
-    })
+    obj.cast::<Scenario>()
+        .map_err(|_| PyTypeError::new_err(format!("{name} must be a tvset.Scenario, got {}", type_name(obj))))
 }
 
 /// Runs a scenario and returns the raw result as a dict of numpy arrays; use
@@ -784,11 +760,7 @@ pub fn simulate_many_arrays<'py>(
     let progress: Option<Py<PyAny>> = match progress {
         Some(p) if !p.is_none() => {
             if !p.is_callable() {
-                return Err(PyTypeError::new_err(format!(
-                    "progress must be a callable progress(done, total) or None, got {} {}",
-                    p.get_type().name().map(|n| n.to_string()).unwrap_or_default(),
-                    short_repr(p)
-                )));
+                return Err(not_a(p, "progress", "a callable progress(done, total) or None"));
             }
             Some(p.clone().unbind())
         }
