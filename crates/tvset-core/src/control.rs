@@ -16,19 +16,13 @@
 
 use nalgebra::{SMatrix, SVector, Vector2, Vector4};
 
-/// The vector type of [`FormationController::control_lanes`]: four `f64` lanes, two SSE2
-/// registers on a baseline x86-64 (two independent dependency chains through each stage's
-/// square root and division: faster than one `f64x2` chain, although it spills more).
-#[cfg(not(target_feature = "avx512f"))]
+/// The vector type of [`FormationController::control_lanes`], the portable vector path
+/// ([`crate::lanes::Isa::Baseline`]): four `f64` lanes, two SSE2 registers on a baseline
+/// x86-64 (two independent dependency chains through each stage's square root and division:
+/// faster than one `f64x2` chain, although it spills more).
 pub(crate) type Lanes = wide::f64x4;
-/// The vector type of [`FormationController::control_lanes`]: eight `f64` lanes, one AVX-512
-/// register, where the build enables AVX-512 (`RUSTFLAGS="-C target-cpu=native"` on such a
-/// machine; 1.4× the four-lane build's stepping rate, measured side by side). The arithmetic is
-/// the same IEEE operations in the same order, so results are the same bit for bit.
-#[cfg(target_feature = "avx512f")]
-pub(crate) type Lanes = wide::f64x8;
 /// The number of lanes of [`Lanes`].
-pub(crate) const LANES: usize = if cfg!(target_feature = "avx512f") { 8 } else { 4 };
+pub(crate) const LANES: usize = 4;
 
 use crate::error::{finite, positive, Error, Result};
 
@@ -297,6 +291,32 @@ impl FormationController {
         (u, exact)
     }
 
+    /// [`FormationController::control_lanes`] for one lane: the same operations on scalars,
+    /// with no branch, for loops over lanes that the compiler vectorizes (each iteration a
+    /// lane, each `if` a select): the AVX2 and AVX-512 paths ([`crate::lanes`]). The result is
+    /// the same bit for bit as [`FormationController::control`]'s wherever the flag is set.
+    #[inline(always)]
+    pub(crate) fn control_lane(&self, x: [f64; 4], p: [f64; 4], pd: [f64; 4], ue: [f64; 2]) -> ([f64; 2], bool) {
+        let e = [x[0] - p[0], x[1] - p[1], x[2] - p[2], x[3] - p[3]];
+        let v = e[0] * e[0] + e[1] * e[1] + e[2] * e[2] + e[3] * e[3] + e[0] * e[2] + e[1] * e[3];
+        let gx = 2.0 * e[0] + e[2];
+        let gy = 2.0 * e[1] + e[3];
+        let sx = e[0] + 2.0 * e[2];
+        let sy = e[1] + 2.0 * e[3];
+        let mu =
+            gx * (x[2] - pd[0]) + gy * (x[3] - pd[1]) + sx * (ue[0] - pd[2]) + sy * (ue[1] - pd[3]) + self.gamma * v;
+        let s = sx * sx + sy * sy;
+        let root = (mu * mu + s * s).sqrt();
+        let nonneg = mu >= 0.0;
+        let num = if nonneg { mu + root } else { s };
+        let den = if nonneg { s } else { root - mu };
+        let gain = num / den;
+        let u = [ue[0] - (self.c0 + gain) * sx, ue[1] - (self.c0 + gain) * sy];
+        // The range of `control_lanes`'s flag.
+        let exact = (1e-140..1e150).contains(&s) & (mu.abs() < 1e150);
+        (u, exact)
+    }
+
     /// `(μ + √λ)/|σ|²` overflows for tiny `σ`: apply it as `((μ + √λ)/|σ|)·(σ/|σ|)`.
     #[cold]
     #[inline(never)]
@@ -378,7 +398,7 @@ impl<'a, const K: usize> BatchRows<'a, K> {
     /// # Errors
     /// [`Error::InvalidParameter`] naming `name` if `data.len()` is not a multiple of `K`.
     pub fn rows(name: &'a str, data: &'a [f64]) -> Result<Self> {
-        if data.len() % K != 0 {
+        if !data.len().is_multiple_of(K) {
             return Err(Error::invalid(name, format!("{} values", data.len()), format!("rows of {K} values")));
         }
         Ok(BatchRows { name, data, broadcast: false })
@@ -494,7 +514,7 @@ impl FormationController {
     /// `control` of row `i` of each argument, a broadcast argument giving the same row to every
     /// `i`. The only heap allocation is one status per chunk (and rayon's own bookkeeping).
     ///
-    /// Rows are computed four at a time (eight in AVX-512 builds) by the simulator's vector path (`control_lanes`, the
+    /// Rows are computed four or eight at a time ([`crate::lanes`]) by the simulator's vector path (`control_lanes`, the
     /// same operations in the same order); a row that path does not cover exactly (`σ = 0`,
     /// tiny `σ`, extreme magnitudes) is recomputed by `control`. With the `parallel` feature,
     /// batches of [`PARALLEL_MIN_ROWS`] rows or more are split into chunks over rayon's pool;
@@ -542,7 +562,7 @@ impl FormationController {
     }
 
     fn control_batch_on(&self, a: BatchArgs<'_>, out: &mut [f64], parallel: bool) -> Result<()> {
-        if out.len() % 2 != 0 {
+        if !out.len().is_multiple_of(2) {
             return Err(Error::invalid("out", format!("{} values", out.len()), "rows of 2 values"));
         }
         let n = out.len() / 2;
@@ -722,7 +742,7 @@ mod tests {
     fn wide_range_value(state: &mut u64) -> f64 {
         *state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
         let u = (*state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-        if *state % 17 == 0 {
+        if (*state).is_multiple_of(17) {
             0.0
         } else {
             u * 10f64.powi((*state % 19) as i32 - 9)
@@ -760,9 +780,15 @@ mod tests {
                 let v = |k: usize| Vector4::new(r[k], r[k + 1], r[k + 2], r[k + 3]);
                 let u = c.control(&v(0), &v(4), &v(8), &Vector2::new(r[12], r[13]));
                 total += 1;
+                // The one-lane form (the AVX paths' loop body) flags the same rows and, where
+                // flagged, gives the same bits.
+                let a = |k: usize| [r[k], r[k + 1], r[k + 2], r[k + 3]];
+                let (u1, ok1) = c.control_lane(a(0), a(4), a(8), [r[12], r[13]]);
+                assert_eq!(ok1, ok >> l & 1 == 1, "{r:?}");
                 if ok >> l & 1 == 1 {
                     exact += 1;
                     assert_eq!((ux[l].to_bits(), uy[l].to_bits()), (u.x.to_bits(), u.y.to_bits()), "{r:?}");
+                    assert_eq!((u1[0].to_bits(), u1[1].to_bits()), (u.x.to_bits(), u.y.to_bits()), "{r:?}");
                 }
             }
         }

@@ -43,6 +43,7 @@ pub mod ellipse;
 pub mod enclosing;
 pub mod error;
 pub mod kinematics;
+pub mod lanes;
 pub mod limit_cycle;
 pub mod obstacle;
 pub mod path;

@@ -617,7 +617,7 @@ impl Supervisor {
             }
             // The guarded exit plans (and checks) quintics: try it every `future_stride` steps.
             let exit = if guarded {
-                if step % params.future_stride as u64 != 0 {
+                if !step.is_multiple_of(params.future_stride as u64) {
                     return;
                 }
                 self.guarded_exit(params, field, t, now, virt)

@@ -629,7 +629,7 @@ fn record_bytes(options: &SimOptions, q: usize) -> Option<u128> {
     let every = options.record_every as u128;
     let n_records = match n_steps.checked_div(every) {
         None => 0,
-        Some(full) => full + 1 + u128::from(n_steps % every != 0),
+        Some(full) => full + 1 + u128::from(!n_steps.is_multiple_of(every)),
     };
     // t, leader (6), formation error: 8 f64; states (4q), controls (2q): 6q f64;
     // modes (u8) and mode obstacles (i32) per vehicle: 5 (q + 1) bytes.
