@@ -436,6 +436,7 @@ def simulate(
     policy: Optional[str] = None,
     record_every: Optional[int] = None,
     parallel: bool = False,
+    pair_levels: Optional[str] = None,
 ) -> SimResult:
     """Simulates a scenario: the leader, the followers under eq 11 and the avoidance supervisor.
 
@@ -459,6 +460,12 @@ def simulate(
         ``simulation.record_every``.
     parallel : bool, optional
         Step the followers in parallel (bit-identical results).
+    pair_levels : {"auto", "all", "per_vehicle"}, optional
+        What ``min_level`` keeps. ``"all"``: the minimum level of every vehicle and obstacle,
+        shape ``(q + 1, m)``. ``"per_vehicle"``: the minimum over the obstacles, shape
+        ``(q + 1, 1)`` (the row minima of the full table, bit for bit; memory ``O(q + m)``).
+        ``"auto"`` (default): ``"all"`` while ``(q + 1) * m <= 2**20``, else
+        ``"per_vehicle"``.
 
     Returns
     -------
@@ -467,7 +474,7 @@ def simulate(
     Raises
     ------
     InvalidParameterError
-        For an unknown policy, ``dt <= 0``, ``t_end < 0``, a non-finite ``t_end`` or ``dt``,
+        For an unknown policy or ``pair_levels``, ``dt <= 0``, ``t_end < 0``, a non-finite ``t_end`` or ``dt``,
         a negative ``record_every``, more than 1e12 steps, or recorded arrays that would need
         more than half of the machine's memory (checked before anything is allocated; also a
         ``ValueError``). The message names the parameter and the value.
@@ -475,7 +482,8 @@ def simulate(
         If the run diverges (a non-finite or exploding state; also a ``RuntimeError``).
     TypeError
         If ``scenario`` is not a :class:`Scenario`, ``t_end`` or ``dt`` not a real number,
-        ``record_every`` not an integer, ``policy`` not a str or ``parallel`` not a bool
+        ``record_every`` not an integer, ``policy`` or ``pair_levels`` not a str or
+        ``parallel`` not a bool
         (booleans are not numbers here, as numeric arrays refuse bool dtypes).
 
     Examples
@@ -491,7 +499,13 @@ def simulate(
     ['detected', 'reached_cycle', 'leaving', 'rejoined']
     """
     raw = _tvset.simulate_arrays(
-        scenario, t_end=t_end, dt=dt, policy=policy, record_every=record_every, parallel=parallel
+        scenario,
+        t_end=t_end,
+        dt=dt,
+        policy=policy,
+        record_every=record_every,
+        parallel=parallel,
+        pair_levels=pair_levels,
     )
     return SimResult(raw, scenario)
 
@@ -706,6 +720,7 @@ def simulate_many(
     return_errors: bool = False,
     stack: bool = False,
     progress: Union[bool, Callable[[int, int], Any]] = False,
+    pair_levels: Optional[str] = None,
 ) -> Any:
     """Simulates many scenarios at once (Monte Carlo over initial states, gains, obstacles),
     spread over ``threads`` threads with the GIL released.
@@ -721,6 +736,8 @@ def simulate_many(
         What to simulate.
     t_end, dt, policy, record_every : optional
         As for :func:`simulate`; ``None`` takes each scenario's own value.
+    pair_levels : {"auto", "all", "per_vehicle"}, optional
+        As for :func:`simulate` (default ``"auto"``).
     threads : int, optional
         Threads to use (``>= 1``); default one per core.
     return_errors : bool, optional
@@ -794,7 +811,14 @@ def simulate_many(
                         f"(stack=False) for runs of different shapes"
                     )
     raw = _tvset.simulate_many_arrays(
-        scenarios, t_end=t_end, dt=dt, policy=policy, record_every=record_every, threads=threads, progress=callback
+        scenarios,
+        t_end=t_end,
+        dt=dt,
+        policy=policy,
+        record_every=record_every,
+        threads=threads,
+        progress=callback,
+        pair_levels=pair_levels,
     )
     items = list(scenarios)
     out: List[Any] = []

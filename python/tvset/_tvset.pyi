@@ -135,6 +135,8 @@ class Scenario:
     @staticmethod
     def paper() -> Scenario: ...
     @staticmethod
+    def grid(q: int, m: int = 0) -> Scenario: ...
+    @staticmethod
     def from_json(text: str) -> Scenario: ...
     @staticmethod
     def from_toml(text: str) -> Scenario: ...
@@ -182,6 +184,7 @@ def simulate_arrays(
     policy: Optional[str] = None,
     record_every: Optional[int] = None,
     parallel: bool = False,
+    pair_levels: Optional[str] = None,
 ) -> Dict[str, Any]: ...
 
 def simulate_many_arrays(
@@ -192,4 +195,5 @@ def simulate_many_arrays(
     record_every: Optional[int] = None,
     threads: Optional[int] = None,
     progress: Optional[Callable[[int, int], Any]] = None,
+    pair_levels: Optional[str] = None,
 ) -> List[Union[Dict[str, Any], BaseException]]: ...

@@ -5,6 +5,7 @@ loads and summarises like the full table."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import tvset
 
@@ -53,3 +54,54 @@ def test_one_column_past_the_bound_and_it_is_the_row_minimum(tmp_path):
 def test_small_runs_keep_one_column_per_obstacle():
     r = tvset.simulate(grid(30, 20), t_end=0.05, record_every=0)
     assert r.min_level.shape == (31, 20)
+
+
+def test_the_pair_levels_option_chooses_the_table_and_per_vehicle_is_its_row_minimum():
+    # Obstacles in the formation's rows: levels vary from column to column.
+    s = tvset.Scenario.grid(60, 12)
+    full = tvset.simulate(s, t_end=2.0, record_every=0, pair_levels="all")
+    auto = tvset.simulate(s, t_end=2.0, record_every=0)
+    per = tvset.simulate(s, t_end=2.0, record_every=0, pair_levels="per_vehicle")
+    assert full.min_level.shape == auto.min_level.shape == (61, 12)
+    assert np.array_equal(full.min_level, auto.min_level)
+    assert per.min_level.shape == (61, 1)
+    # Bit for bit the row minima, and the run is otherwise the same.
+    assert np.array_equal(per.min_level[:, 0], full.min_level.min(axis=1))
+    assert np.array_equal(per.states, full.states) and per.events == full.events
+    # Past the bound "all" still keeps every column.
+    big = tvset.simulate(grid(Q, M), t_end=0.02, record_every=0, pair_levels="all")
+    assert big.min_level.shape == (Q + 1, M)
+    # simulate_many passes it to every run.
+    many = tvset.simulate_many([s, s], t_end=2.0, record_every=0, pair_levels="per_vehicle", threads=2)
+    assert all(np.array_equal(r.min_level, per.min_level) for r in many)
+
+
+def test_a_bad_pair_levels_is_named():
+    s = tvset.Scenario.grid(3)
+    with pytest.raises(tvset.InvalidParameterError, match=r"pair_levels.*'both'|pair_levels.*\"both\""):
+        tvset.simulate(s, t_end=0.1, pair_levels="both")
+    with pytest.raises(TypeError, match="pair_levels must be a str"):
+        tvset.simulate(s, t_end=0.1, pair_levels=1)
+    with pytest.raises(tvset.InvalidParameterError, match="pair_levels"):
+        tvset.simulate_many([s], t_end=0.1, pair_levels="")
+
+
+def test_grid_matches_its_description_and_names_bad_sizes():
+    s = tvset.Scenario.grid(10, 3)
+    d = s.to_dict()
+    assert (s.n_followers, s.n_obstacles) == (10, 3)
+    side = 4  # ceil(sqrt(10))
+    for i, f in enumerate(d["followers"]):
+        r, c = divmod(i, side)
+        assert f["offset"] == [-(5.0 + 4.0 * c), 4.0 * (r - (side - 1) / 2)]
+        x, y, vx, vy = f["initial_state"]
+        assert abs(x - f["offset"][0]) <= 0.15 and abs(y - f["offset"][1]) <= 0.15
+        assert abs(vx - 1.0) <= 0.1 and abs(vy) <= 0.1
+    assert tvset.Scenario.grid(10, 3) == s  # deterministic
+    assert tvset.Scenario.grid(5).n_obstacles == 0
+    for q, m, name in [(0, 0, "q"), (-3, 0, "q"), (10_000_001, 0, "q"), (4, 5, "m"), (4, -1, "m")]:
+        with pytest.raises(tvset.InvalidParameterError, match=rf"`{name}`"):
+            tvset.Scenario.grid(q, m)
+    for bad in [2.5, "3", True]:
+        with pytest.raises(TypeError, match="q must be"):
+            tvset.Scenario.grid(bad)

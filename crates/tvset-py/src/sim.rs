@@ -17,7 +17,7 @@ use pyo3::types::{PyBool, PyCFunction, PyDict, PyList, PyString, PyTuple};
 use tvset_core::batch::{simulate_many_with, BatchHooks};
 use tvset_core::path::Path as _;
 use tvset_core::scenario::Scenario as CoreScenario;
-use tvset_core::sim::{simulate as core_simulate, SimOptions, SimResult};
+use tvset_core::sim::{simulate as core_simulate, PairLevels, SimOptions, SimResult};
 use tvset_core::supervisor::{EventKind, ModeKind, Policy};
 use tvset_core::{Error, VehicleId};
 
@@ -146,6 +146,59 @@ impl Scenario {
     #[staticmethod]
     fn paper() -> Self {
         Scenario { inner: CoreScenario::paper() }
+    }
+
+    /// A square grid formation for benchmarks and scaling studies: ``q`` followers behind a
+    /// leader on the line ``x_L = t``, ``y_L = 0``, and ``m`` obstacles in their rows (the
+    /// scenario of the Rust benchmarks, ``Scenario::grid``).
+    ///
+    /// The grid has ``ceil(sqrt(q))`` columns at spacing 4; each follower starts near its slot
+    /// with a deterministic jitter (at most ±0.15 in position, ±0.1 in velocity around
+    /// ``(1, 0)``). Obstacle ``j`` (semi-axes 0.6 and 0.9) sits 2 ahead of follower
+    /// ``j * (q // m)``. The controller and the supervisor are :meth:`paper`'s.
+    ///
+    /// Parameters
+    /// ----------
+    /// q : int
+    ///     Followers, ``1 <= q <= 10_000_000``.
+    /// m : int, optional
+    ///     Obstacles, ``0 <= m <= q`` (default 0).
+    ///
+    /// Returns
+    /// -------
+    /// Scenario
+    ///
+    /// Raises
+    /// ------
+    /// InvalidParameterError
+    ///     For ``q`` or ``m`` out of range (naming it and the value; also a ``ValueError``).
+    /// TypeError
+    ///     If ``q`` or ``m`` is not an integer.
+    ///
+    /// Examples
+    /// --------
+    /// >>> import tvset
+    /// >>> s = tvset.Scenario.grid(100, 10)
+    /// >>> s.n_followers, s.n_obstacles
+    /// (100, 10)
+    #[staticmethod]
+    #[pyo3(signature = (q, m = None), text_signature = "(q, m=0)")]
+    fn grid(q: &Bound<'_, PyAny>, m: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+        const MAX_Q: i64 = 10_000_000;
+        let q_expected = format!("a number of followers from 1 to {MAX_Q}");
+        let qn = integer(q, "q", &q_expected)?;
+        if !(1..=MAX_Q).contains(&qn) {
+            return Err(invalid("q", qn, &q_expected));
+        }
+        let m_expected = format!("a number of obstacles from 0 to q = {qn}");
+        let mn = match m {
+            Some(m) if !m.is_none() => integer(m, "m", &m_expected)?,
+            _ => 0,
+        };
+        if !(0..=qn).contains(&mn) {
+            return Err(invalid("m", mn, &m_expected));
+        }
+        Ok(Scenario { inner: CoreScenario::grid(qn as usize, mn as usize) })
     }
 
     /// Parses and validates a scenario in JSON.
@@ -554,6 +607,7 @@ struct RunArgs {
     policy: Option<Policy>,
     record_every: Option<usize>,
     parallel: bool,
+    pair_levels: PairLevels,
 }
 
 impl RunArgs {
@@ -563,6 +617,7 @@ impl RunArgs {
         policy: Option<&Bound<'_, PyAny>>,
         record_every: Option<&Bound<'_, PyAny>>,
         parallel: Option<&Bound<'_, PyAny>>,
+        pair_levels: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let t_end = opt_real(t_end, "t_end")?;
         let dt = opt_real(dt, "dt")?;
@@ -597,7 +652,16 @@ impl RunArgs {
                 }
             }
         };
-        Ok(RunArgs { t_end, dt, policy, record_every, parallel })
+        let pair_levels = match pair_levels {
+            Some(p) if !p.is_none() => {
+                let text = p
+                    .cast::<PyString>()
+                    .map_err(|_| not_a(p, "pair_levels", "a str (\"auto\", \"all\" or \"per_vehicle\")"))?;
+                core(PairLevels::parse(&text.to_cow()?))?
+            }
+            _ => PairLevels::Auto,
+        };
+        Ok(RunArgs { t_end, dt, policy, record_every, parallel, pair_levels })
     }
 
     /// The options for one scenario (its own values where none were given).
@@ -609,7 +673,7 @@ impl RunArgs {
             record_every: self.record_every.unwrap_or(defaults.record_every),
             parallel: self.parallel,
             policy: self.policy,
-            ..Default::default()
+            pair_levels: self.pair_levels,
         }
     }
 }
@@ -684,9 +748,10 @@ fn scenario_arg<'a, 'py>(obj: &'a Bound<'py, PyAny>, name: &str) -> PyResult<&'a
 /// The whole run happens with the GIL released.
 #[pyfunction]
 #[pyo3(
-    signature = (scenario, t_end = None, dt = None, policy = None, record_every = None, parallel = None),
-    text_signature = "(scenario, t_end=None, dt=None, policy=None, record_every=None, parallel=False)"
+    signature = (scenario, t_end = None, dt = None, policy = None, record_every = None, parallel = None, pair_levels = None),
+    text_signature = "(scenario, t_end=None, dt=None, policy=None, record_every=None, parallel=False, pair_levels=None)"
 )]
+#[allow(clippy::too_many_arguments)]
 pub fn simulate_arrays<'py>(
     py: Python<'py>,
     scenario: &Bound<'py, PyAny>,
@@ -695,9 +760,10 @@ pub fn simulate_arrays<'py>(
     policy: Option<&Bound<'py, PyAny>>,
     record_every: Option<&Bound<'py, PyAny>>,
     parallel: Option<&Bound<'py, PyAny>>,
+    pair_levels: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let scenario = scenario_arg(scenario, "scenario")?;
-    let args = RunArgs::extract(t_end, dt, policy, record_every, parallel)?;
+    let args = RunArgs::extract(t_end, dt, policy, record_every, parallel, pair_levels)?;
     let sc = &scenario.get().inner;
     let options = args.options(sc);
     check_horizon_memory(py, sc, &options)?;
@@ -717,7 +783,7 @@ pub fn simulate_arrays<'py>(
 /// batch: the scenarios not yet started are skipped and the exception is raised once the
 /// running ones have finished.
 #[pyfunction]
-#[pyo3(signature = (scenarios, t_end = None, dt = None, policy = None, record_every = None, threads = None, progress = None))]
+#[pyo3(signature = (scenarios, t_end = None, dt = None, policy = None, record_every = None, threads = None, progress = None, pair_levels = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate_many_arrays<'py>(
     py: Python<'py>,
@@ -728,6 +794,7 @@ pub fn simulate_many_arrays<'py>(
     record_every: Option<&Bound<'py, PyAny>>,
     threads: Option<&Bound<'py, PyAny>>,
     progress: Option<&Bound<'py, PyAny>>,
+    pair_levels: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyList>> {
     if scenarios.is_instance_of::<PyString>() || scenarios.cast::<Scenario>().is_ok() {
         return Err(PyTypeError::new_err(format!(
@@ -748,7 +815,7 @@ pub fn simulate_many_arrays<'py>(
     for (i, item) in items.iter().enumerate() {
         list.push(scenario_arg(item, &format!("scenarios[{i}]"))?.get().inner.clone());
     }
-    let args = RunArgs::extract(t_end, dt, policy, record_every, None)?;
+    let args = RunArgs::extract(t_end, dt, policy, record_every, None, pair_levels)?;
     const THREADS: &str = "a number of threads >= 1 (None: one per core)";
     let threads = match threads {
         Some(t) if !t.is_none() => {
