@@ -17,9 +17,11 @@
 //!
 //! Most followers, most of the time, are *idle*: nominal, with no obstacle within the broad
 //! phase's reach, so the switching rules would do nothing ([`Supervisor::is_quiescent`],
-//! [`ObstacleField::any_near`]). Their step skips the supervisor and integrates them eight at a
-//! time from a compact structure of arrays, in a loop without branches over SIMD vectors; every other follower (and any lane whose control leaves eq 11's fast path, or
-//! that diverges) is stepped one at a time. Both do the same arithmetic in the same order, so
+//! [`ObstacleField::any_near`]). Their step skips the supervisor and integrates them sixteen at
+//! a time from a compact structure of arrays, in a loop without branches over SIMD vectors
+//! (AVX-512F, AVX2 or the portable path, chosen at run time: [`crate::lanes`]); every other
+//! follower (and any lane whose control leaves eq 11's fast path, or that diverges) is stepped
+//! one at a time. Both do the same arithmetic in the same order, so
 //! the results are the same bit for bit as stepping every follower through the supervisor.
 //!
 //! [`Simulation::step`] performs no heap allocation, in any mode and across switches: every
