@@ -26,6 +26,8 @@ arrays are accepted and converted to float64. ``docs/bad_inputs.md`` (section "P
   ``.npz`` files. :func:`simulate_many` runs many scenarios on all cores (a list of results,
   or with ``stack=True`` one :class:`BatchResult` of stacked arrays; ``progress=True`` for a
   progress line on stderr).
+* :func:`instruction_set` -- the SIMD instruction set the simulator's vector loop runs on
+  (chosen at run time; results are the same bit for bit on every one).
 * :mod:`tvset.plot` -- the paper's figures and an animation (needs ``pip install tvset[plot]``).
 * ``python -m tvset`` -- the command line (``run``, ``validate``).
 * :class:`TvsetError` and its subclasses -- every error raised on purpose.
@@ -76,6 +78,7 @@ from ._tvset import (
     Quintic,
     Scenario,
     __version__,
+    instruction_set,
 )
 
 __all__ = [
@@ -87,6 +90,7 @@ __all__ = [
     "Scenario",
     "simulate",
     "simulate_many",
+    "instruction_set",
     "SimResult",
     "BatchResult",
     "load",

@@ -21,6 +21,7 @@ __all__ = [
     "simulate_many_arrays",
     "MODE_NAMES",
     "EVENT_KINDS",
+    "instruction_set",
 ]
 
 __version__: str
@@ -197,3 +198,5 @@ def simulate_many_arrays(
     progress: Optional[Callable[[int, int], Any]] = None,
     pair_levels: Optional[str] = None,
 ) -> List[Union[Dict[str, Any], BaseException]]: ...
+
+def instruction_set() -> str: ...

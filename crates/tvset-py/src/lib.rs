@@ -24,5 +24,27 @@ fn _tvset(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<trajectory::Quintic>()?;
     m.add_class::<control::FormationController>()?;
     sim::register(m)?;
+    m.add_function(wrap_pyfunction!(instruction_set, m)?)?;
     Ok(())
+}
+
+/// The instruction set of the simulator's vector loop in this process: ``"avx512"``,
+/// ``"avx2"`` or ``"baseline"`` (the portable path).
+///
+/// The widest the processor runs, chosen once at the first use; the environment variable
+/// ``TVSET_SIMD`` (set before the first simulation) narrows the choice. Results are the same
+/// bit for bit on every instruction set; only the speed differs.
+///
+/// Returns
+/// -------
+/// str
+///
+/// Examples
+/// --------
+/// >>> import tvset
+/// >>> tvset.instruction_set() in ("avx512", "avx2", "baseline")
+/// True
+#[pyfunction]
+fn instruction_set() -> &'static str {
+    tvset_core::lanes::isa().as_str()
 }
