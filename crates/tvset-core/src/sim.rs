@@ -877,62 +877,95 @@ fn nominal_step_loop(
     fn step(x: &[f64; 4], h: f64, k: &[f64; 4]) -> [f64; 4] {
         [x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3]]
     }
+    /// One stage for every chain: its control and the RK4 slope `k = [ẋ, ẏ, u_x, u_y]`.
     #[inline(always)]
-    fn lane(
+    #[allow(clippy::type_complexity)]
+    fn stage_all<const C: usize>(
+        ctrl: &FormationController,
+        s: &[f64; 6],
+        x: [[f64; 4]; C],
+        off: &[(f64, f64); C],
+        ok: &mut [bool; C],
+    ) -> ([[f64; 2]; C], [[f64; 4]; C]) {
+        let mut u = [[0.0; 2]; C];
+        let mut k = [[0.0; 4]; C];
+        for c in 0..C {
+            let (uc, okc) = stage(ctrl, s, x[c], off[c].0, off[c].1);
+            (u[c], ok[c]) = (uc, ok[c] & okc);
+            k[c] = [x[c][2], x[c][3], uc[0], uc[1]];
+        }
+        (u, k)
+    }
+    /// `x1 + h·k` for every chain.
+    #[inline(always)]
+    fn advance_all<const C: usize>(x1: &[[f64; 4]; C], h: f64, k: &[[f64; 4]; C]) -> [[f64; 4]; C] {
+        let mut x = [[0.0; 4]; C];
+        for c in 0..C {
+            x[c] = step(&x1[c], h, &k[c]);
+        }
+        x
+    }
+    /// Lanes `ls` (`C` independent chains), stage by stage in turn, so that the instructions
+    /// of the chains interleave and the processor overlaps one chain's square root and
+    /// division with the others' work.
+    #[inline(always)]
+    fn lanes<const C: usize>(
         pack: &Pack,
-        l: usize,
+        ls: [usize; C],
         st: &[[f64; 6]; 4],
         ctrl: &FormationController,
         dt: f64,
         out: &mut NominalStep,
-    ) -> bool {
+        good: &mut [bool; W],
+    ) {
         let (h2, c6) = (0.5 * dt, dt / 6.0);
         let lim = DIVERGENCE_LIMIT;
-        let (ox, oy) = (pack.off[0][l], pack.off[1][l]);
-        let x1 = [pack.x[0][l], pack.x[1][l], pack.x[2][l], pack.x[3][l]];
-        let (u1, ok1) = stage(ctrl, &st[0], x1, ox, oy);
-        let k1 = [x1[2], x1[3], u1[0], u1[1]];
-        let x2 = step(&x1, h2, &k1);
-        let (u2, ok2) = stage(ctrl, &st[1], x2, ox, oy);
-        let k2 = [x2[2], x2[3], u2[0], u2[1]];
-        let x3 = step(&x1, h2, &k2);
-        let (u3, ok3) = stage(ctrl, &st[2], x3, ox, oy);
-        let k3 = [x3[2], x3[3], u3[0], u3[1]];
-        let x4 = step(&x1, dt, &k3);
-        let (u4, ok4) = stage(ctrl, &st[3], x4, ox, oy);
-        let k4 = [x4[2], x4[3], u4[0], u4[1]];
-        let mut g = ok1 & ok2 & ok3 & ok4;
-        for i in 0..4 {
-            let xn = x1[i] + c6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-            out.x[i][l] = xn;
-            // (A non-finite control makes the velocity it is integrated into non-finite.)
-            g &= xn.abs() <= lim;
+        let mut off = [(0.0, 0.0); C];
+        let mut x1 = [[0.0; 4]; C];
+        for c in 0..C {
+            let l = ls[c];
+            off[c] = (pack.off[0][l], pack.off[1][l]);
+            x1[c] = [pack.x[0][l], pack.x[1][l], pack.x[2][l], pack.x[3][l]];
         }
-        let (n1, n2) = (u1[0] * u1[0] + u1[1] * u1[1], u2[0] * u2[0] + u2[1] * u2[1]);
-        let (n3, n4) = (u3[0] * u3[0] + u3[1] * u3[1], u4[0] * u4[0] + u4[1] * u4[1]);
-        // In a good lane both are finite and not −0, where `maxpd` is `f64::max`.
-        let p = pack.peak_sq[l];
-        out.peak_sq[l] = if p > n1 { p } else { n1 };
-        out.energy[l] = pack.energy[l] + c6 * (n1 + 2.0 * n2 + 2.0 * n3 + n4);
-        out.u1[0][l] = u1[0];
-        out.u1[1][l] = u1[1];
-        out.u4[0][l] = u4[0];
-        out.u4[1][l] = u4[1];
-        g
+        let mut ok = [true; C];
+        let (u1, k1) = stage_all(ctrl, &st[0], x1, &off, &mut ok);
+        let (u2, k2) = stage_all(ctrl, &st[1], advance_all(&x1, h2, &k1), &off, &mut ok);
+        let (u3, k3) = stage_all(ctrl, &st[2], advance_all(&x1, h2, &k2), &off, &mut ok);
+        let (u4, k4) = stage_all(ctrl, &st[3], advance_all(&x1, dt, &k3), &off, &mut ok);
+        for c in 0..C {
+            let l = ls[c];
+            let (k1, k2, k3, k4) = (k1[c], k2[c], k3[c], k4[c]);
+            let mut g = ok[c];
+            for i in 0..4 {
+                let xn = x1[c][i] + c6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+                out.x[i][l] = xn;
+                // (A non-finite control makes the velocity it is integrated into non-finite.)
+                g &= xn.abs() <= lim;
+            }
+            let (u1, u2, u3, u4) = (u1[c], u2[c], u3[c], u4[c]);
+            let (n1, n2) = (u1[0] * u1[0] + u1[1] * u1[1], u2[0] * u2[0] + u2[1] * u2[1]);
+            let (n3, n4) = (u3[0] * u3[0] + u3[1] * u3[1], u4[0] * u4[0] + u4[1] * u4[1]);
+            // In a good lane both are finite and not −0, where `maxpd` is `f64::max`.
+            let p = pack.peak_sq[l];
+            out.peak_sq[l] = if p > n1 { p } else { n1 };
+            out.energy[l] = pack.energy[l] + c6 * (n1 + 2.0 * n2 + 2.0 * n3 + n4);
+            out.u1[0][l] = u1[0];
+            out.u1[1][l] = u1[1];
+            out.u4[0][l] = u4[0];
+            out.u4[1][l] = u4[1];
+            good[l] = g;
+        }
     }
     let mut good = [false; W];
-    #[allow(clippy::needless_range_loop)] // `l` indexes the pack's arrays inside `lane` too
     if n <= W / 2 {
         for l in 0..W / 2 {
-            good[l] = lane(pack, l, &st, ctrl, dt, out);
+            lanes(pack, [l], &st, ctrl, dt, out, &mut good);
         }
     } else {
-        // Two lanes per iteration, `W/2` apart: two independent chains through each stage's
-        // square root and division, which the processor overlaps (AVX-512: 14 % faster than
-        // one chain over the `W` lanes, side by side).
+        // Two lanes per iteration, `W/2` apart: two independent chains (AVX-512: 14 % faster
+        // than one chain over the `W` lanes, side by side).
         for l in 0..W / 2 {
-            good[l] = lane(pack, l, &st, ctrl, dt, out);
-            good[l + W / 2] = lane(pack, l + W / 2, &st, ctrl, dt, out);
+            lanes(pack, [l, l + W / 2], &st, ctrl, dt, out, &mut good);
         }
     }
     let mut ok: LaneBits = 0;
