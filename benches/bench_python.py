@@ -243,6 +243,7 @@ def main() -> None:
     ap.add_argument("--only-b", action="store_true", help="only (b) (run with RAYON_NUM_THREADS=1 for one thread)")
     args = ap.parse_args()
     rep = 2 if args.quick else 5
+    print(f"tvset {tvset.__version__}, vector loop on {tvset.instruction_set()} (TVSET_SIMD narrows it)")
     if args.only_b:
         bench_control(rep)
         return
