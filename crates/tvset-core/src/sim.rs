@@ -813,6 +813,13 @@ fn nominal_step_portable(
 /// results are the same bit for bit, on whichever instruction set [`crate::lanes::isa`] picks.
 #[inline(never)]
 fn nominal_step(pack: &Pack, n: usize, ls: &LeaderStep, ctrl: &FormationController, dt: f64, out: &mut NominalStep) {
+    if n <= LANES {
+        // One portable vector already holds every lane in two interleaved chains; a wider
+        // register would only add a longer dependency chain or wider lanes of padding (and on
+        // AVX-512, a lower clock for the scalar work around it: the paper preset ran 10–20 %
+        // slower with it, side by side).
+        return nominal_step_portable(pack, n, ls, ctrl, dt, out);
+    }
     match crate::lanes::isa() {
         // SAFETY: `isa()` returns `Avx512` only where the processor has AVX-512F, the one
         // feature `nominal_step_avx512` is compiled for.
@@ -838,7 +845,7 @@ fn nominal_step_avx512(
     dt: f64,
     out: &mut NominalStep,
 ) {
-    nominal_step_loop(pack, n, ls, ctrl, dt, out)
+    nominal_step_loop::<8>(pack, n, ls, ctrl, dt, out)
 }
 
 /// [`nominal_step`] in four AVX2 lanes.
@@ -852,15 +859,16 @@ fn nominal_step_avx2(
     dt: f64,
     out: &mut NominalStep,
 ) {
-    nominal_step_loop(pack, n, ls, ctrl, dt, out)
+    nominal_step_loop::<4>(pack, n, ls, ctrl, dt, out)
 }
 
-/// [`nominal_step`] as a loop over a pack's lanes (the first half only if `n ≤ W/2`), each
-/// iteration one follower's step in scalars ([`FormationController::control_lane`]), which the
-/// compiler vectorizes as wide as the instruction set of the function it is inlined into
-/// allows (the AVX2 and AVX-512 paths).
+/// [`nominal_step`] as a loop over a pack's lanes, each iteration one follower's step in
+/// scalars ([`FormationController::control_lane`]), which the compiler vectorizes `VW` lanes
+/// per register (the instruction set of the function it is inlined into: the AVX2 and AVX-512
+/// paths). The first `n` lanes are covered by one register's worth, two, or (AVX2) the whole
+/// pack, in two interleaved chains where there are two registers' worth or more.
 #[inline(always)]
-fn nominal_step_loop(
+fn nominal_step_loop<const VW: usize>(
     pack: &Pack,
     n: usize,
     ls: &LeaderStep,
@@ -957,13 +965,18 @@ fn nominal_step_loop(
         }
     }
     let mut good = [false; W];
-    if n <= W / 2 {
-        for l in 0..W / 2 {
+    // Two lanes per iteration, a register's worth (or half the pack) apart: two independent
+    // chains, stage by stage in turn (AVX-512, q = 10,000: 37 M follower-steps/s against 27 M
+    // for one chain over the pack, side by side).
+    if n <= VW {
+        for l in 0..VW {
             lanes(pack, [l], &st, ctrl, dt, out, &mut good);
         }
+    } else if n <= 2 * VW {
+        for l in 0..VW {
+            lanes(pack, [l, l + VW], &st, ctrl, dt, out, &mut good);
+        }
     } else {
-        // Two lanes per iteration, `W/2` apart: two independent chains (AVX-512: 14 % faster
-        // than one chain over the `W` lanes, side by side).
         for l in 0..W / 2 {
             lanes(pack, [l, l + W / 2], &st, ctrl, dt, out, &mut good);
         }
