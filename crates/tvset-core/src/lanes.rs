@@ -17,7 +17,7 @@
 //! use tvset_core::lanes::{isa, Isa};
 //!
 //! // Never wider than the processor allows.
-//! assert!(isa() <= Isa::detected());
+//! assert!(isa() <= Isa::detected() && isa().available());
 //! println!("stepping with {}", isa().as_str());
 //! ```
 
@@ -43,18 +43,28 @@ impl Isa {
         }
     }
 
+    /// Whether this processor runs this instruction set (the feature its code is compiled
+    /// for, detected at run time).
+    pub fn available(self) -> bool {
+        match self {
+            Isa::Baseline => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+
     /// The widest instruction set this processor runs.
     pub fn detected() -> Isa {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                return Isa::Avx512;
-            }
-            if std::arch::is_x86_feature_detected!("avx2") {
-                return Isa::Avx2;
-            }
-        }
-        Isa::Baseline
+        Isa::widest_up_to(Isa::Avx512)
+    }
+
+    /// The widest available instruction set no wider than `limit`.
+    fn widest_up_to(limit: Isa) -> Isa {
+        [Isa::Avx512, Isa::Avx2].into_iter().find(|&i| i <= limit && i.available()).unwrap_or(Isa::Baseline)
     }
 }
 
@@ -65,12 +75,13 @@ impl Isa {
 pub fn isa() -> Isa {
     static ISA: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
     *ISA.get_or_init(|| {
-        let best = Isa::detected();
         let asked = match std::env::var("TVSET_SIMD").as_deref() {
             Ok("baseline") => Isa::Baseline,
             Ok("avx2") => Isa::Avx2,
             _ => Isa::Avx512,
         };
-        best.min(asked)
+        // Each candidate is checked for its own feature: `Avx2` is returned only where AVX2
+        // is detected, `Avx512` only where AVX-512F is (the dispatch relies on it).
+        Isa::widest_up_to(asked)
     })
 }
