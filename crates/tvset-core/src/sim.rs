@@ -1243,13 +1243,18 @@ impl Simulation {
         let m = field.len();
         let cols = if options.pair_levels.per_pair(q, m) { m } else { m.min(1) };
         let mut min_level = vec![f64::INFINITY; (q + 1) * cols];
+        // The start levels, checked as `check_start` does (the same first vehicle and obstacle
+        // in the same order) in the same pass.
         for (v, p) in Self::start_positions(model)?.enumerate() {
             let row = &mut min_level[v * cols..(v + 1) * cols];
             for (j, o) in field.obstacles().iter().enumerate() {
-                fold_level(row, j, o.ellipse().level(&p));
+                let l = o.ellipse().level(&p);
+                if l <= 0.0 {
+                    return Err(Self::starts_inside(v, j, l));
+                }
+                fold_level(row, j, l);
             }
         }
-        Self::check_start(model)?;
         let ring_len = params.horizon_steps + 2;
         let mut leader = Leader {
             path: model.path.clone(),
@@ -1379,12 +1384,18 @@ impl Simulation {
             for (j, o) in model.obstacles.obstacles().iter().enumerate() {
                 let l = o.ellipse().level(&p);
                 if l <= 0.0 {
-                    let vehicle = if v == 0 { VehicleId::Leader } else { VehicleId::Follower(v - 1) };
-                    return Err(Error::StartsInsideObstacle { vehicle, obstacle: j, level: l });
+                    return Err(Self::starts_inside(v, j, l));
                 }
             }
         }
         Ok(())
+    }
+
+    /// The error of vehicle `v` (0 the leader, `i + 1` follower `i`) starting at level `l` of
+    /// obstacle `j`.
+    fn starts_inside(v: usize, j: usize, level: f64) -> Error {
+        let vehicle = if v == 0 { VehicleId::Leader } else { VehicleId::Follower(v - 1) };
+        Error::StartsInsideObstacle { vehicle, obstacle: j, level }
     }
 
     /// Current time `n·dt`.
