@@ -38,8 +38,6 @@
 //! # Ok::<(), tvset_core::Error>(())
 //! ```
 
-use std::cell::OnceCell;
-
 use nalgebra::{Vector2, Vector4};
 
 use crate::control::{FormationController, Lanes, LANES};
@@ -296,8 +294,9 @@ struct Leader {
 }
 
 impl Leader {
-    /// The reference's kinematics at `t`; `nominal_now()` is the path at `t`.
-    fn kinematics_now(&self, t: f64, field: &ObstacleField, nominal_now: impl Fn() -> Kinematics) -> Kinematics {
+    /// The reference's kinematics at `t`; `nominal_now()` is the path at `t` (called at most
+    /// once, and only when the reference needs it).
+    fn kinematics_now(&self, t: f64, field: &ObstacleField, nominal_now: impl FnOnce() -> Kinematics) -> Kinematics {
         match self.sup.reference(field) {
             Reference::Nominal => nominal_now(),
             Reference::Quintic(q) => q.eval(t),
@@ -318,13 +317,12 @@ impl Leader {
         let dt = params.dt;
         let t = m as f64 * dt;
         // The path is sampled at most once at each of `t`, `t + dt/2` (stages 2 and 3 share it)
-        // and `t + dt`, however often the step asks for it (a sinusoid's `sin_cos` was a tenth
-        // of the paper preset's run time when sampled five times per step).
+        // and `t + dt`, and only when the reference asks for it (a sinusoid's `sin_cos` was a
+        // tenth of the paper preset's run time when sampled five times per step).
         let path = &self.path;
         let h2 = 0.5 * dt;
-        let (at_t, at_mid) = (OnceCell::new(), OnceCell::new());
-        let sample_t = || *at_t.get_or_init(|| path.sample(t));
-        let now = self.kinematics_now(t, field, sample_t);
+        let (mut at_t, mut at_mid) = (None, None);
+        let now = self.kinematics_now(t, field, || *at_t.insert(path.sample(t)));
         if !reference_ok(&now) {
             return Err(diverged(t, VehicleId::Leader, "reference", &now));
         }
@@ -340,8 +338,8 @@ impl Leader {
             self.sup.supervise(params, field, Role::Leader, m, t, &now, self.prev.as_ref(), &fut, &mut emit);
         }
         let (stages, z_next) = reference_stages(&self.sup.reference(field), t, dt, |k| match k {
-            0 => sample_t(),
-            1 | 2 => *at_mid.get_or_init(|| path.sample(t + h2)),
+            0 => *at_t.get_or_insert_with(|| path.sample(t)),
+            1 | 2 => *at_mid.get_or_insert_with(|| path.sample(t + h2)),
             _ => path.sample(t + dt),
         });
         if let Some(z) = z_next {
@@ -900,7 +898,7 @@ fn reference_stages(
     reference: &Reference,
     t: f64,
     dt: f64,
-    nominal: impl Fn(usize) -> Kinematics,
+    mut nominal: impl FnMut(usize) -> Kinematics,
 ) -> ([Kinematics; 4], Option<Vector2<f64>>) {
     let h2 = 0.5 * dt;
     let times = [t, t + h2, t + h2, t + dt];
