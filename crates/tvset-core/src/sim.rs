@@ -290,7 +290,10 @@ struct Leader {
     sup: Supervisor,
     ring: Vec<LeaderStep>,
     next: u64,
-    prev: Option<Kinematics>,
+    /// The last path sample taken at a step's end `t + dt`, with its time: the sample at the
+    /// start of the next step whenever `(m + 1)·dt` is the same `f64` as `m·dt + dt` (the same
+    /// argument, so the same result bit for bit).
+    end: Option<(f64, Kinematics)>,
 }
 
 impl Leader {
@@ -318,40 +321,49 @@ impl Leader {
         let t = m as f64 * dt;
         // The path is sampled at most once at each of `t`, `t + dt/2` (stages 2 and 3 share it)
         // and `t + dt`, and only when the reference asks for it (a sinusoid's `sin_cos` was a
-        // tenth of the paper preset's run time when sampled five times per step).
+        // tenth of the paper preset's run time when sampled five times per step); the sample
+        // at `t` is the last step's at its end when that was taken at the same time.
         let path = &self.path;
         let h2 = 0.5 * dt;
-        let (mut at_t, mut at_mid) = (None, None);
-        let now = self.kinematics_now(t, field, || *at_t.insert(path.sample(t)));
+        let mut at_t = self.end.filter(|e| e.0.to_bits() == t.to_bits()).map(|e| e.1);
+        let mut at_mid = None;
+        let now = self.kinematics_now(t, field, || *at_t.get_or_insert_with(|| path.sample(t)));
         if !reference_ok(&now) {
             return Err(diverged(t, VehicleId::Leader, "reference", &now));
         }
-        let mut step = LeaderStep::default();
+        let Leader { path, sup, ring, next, end } = self;
+        let len = ring.len() as u64;
+        // The kinematics at the start of the last step (the ring still holds it).
+        let prev = (m > 0).then(|| ring[((m - 1) % len) as usize].stages[0]);
+        let step = &mut ring[(m % len) as usize];
+        step.n_events = 0;
         {
-            let fut = PathFuture { path: &self.path, t, dt };
+            let fut = PathFuture { path, t, dt };
             let mut emit = |k: EventKind, j: usize| {
                 if (step.n_events as usize) < step.events.len() {
                     step.events[step.n_events as usize] = (k, j);
                     step.n_events += 1;
                 }
             };
-            self.sup.supervise(params, field, Role::Leader, m, t, &now, self.prev.as_ref(), &fut, &mut emit);
+            sup.supervise(params, field, Role::Leader, m, t, &now, prev.as_ref(), &fut, &mut emit);
         }
-        let (stages, z_next) = reference_stages(&self.sup.reference(field), t, dt, |k| match k {
+        let (stages, z_next) = reference_stages(&sup.reference(field), t, dt, |k| match k {
             0 => *at_t.get_or_insert_with(|| path.sample(t)),
             1 | 2 => *at_mid.get_or_insert_with(|| path.sample(t + h2)),
-            _ => path.sample(t + dt),
+            _ => {
+                let t1 = t + dt;
+                let s = path.sample(t1);
+                *end = Some((t1, s));
+                s
+            }
         });
         if let Some(z) = z_next {
-            self.sup.set_cycle_state(z);
+            sup.set_cycle_state(z);
         }
         step.stages = stages;
-        step.mode = self.sup.mode();
-        step.obstacle = self.sup.obstacle().map_or(-1, |j| j as i32);
-        self.prev = Some(step.stages[0]);
-        let len = self.ring.len() as u64;
-        self.ring[(m % len) as usize] = step;
-        self.next += 1;
+        step.mode = sup.mode();
+        step.obstacle = sup.obstacle().map_or(-1, |j| j as i32);
+        *next += 1;
         Ok(())
     }
 }
@@ -1062,7 +1074,7 @@ impl Simulation {
             sup: Supervisor::new(),
             ring: vec![LeaderStep::default(); ring_len],
             next: 0,
-            prev: None,
+            end: None,
         };
         for _ in 0..=params.horizon_steps {
             leader.generate(&params, &field)?;
