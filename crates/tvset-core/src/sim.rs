@@ -1017,6 +1017,9 @@ pub struct Simulation {
     n_records: usize,
     /// Scratch: each follower's formation error at a recorded step (reduced in index order).
     errors: Vec<f64>,
+    /// Scratch of the sequential step ([`step_pack`]'s `out`), kept from step to step rather
+    /// than zeroed at each.
+    scratch: NominalStep,
 }
 
 impl Simulation {
@@ -1149,6 +1152,7 @@ impl Simulation {
             result,
             n_records,
             errors: vec![0.0; q],
+            scratch: NominalStep::default(),
         };
         // Start rayon's pool now, and wait until every worker runs, rather than in the first
         // step (which must not allocate).
@@ -1279,13 +1283,14 @@ impl Simulation {
         let cols = self.result.metrics.min_level_columns;
         let record = self.should_record(n);
         let li = self.ring_index(n);
-        let ls = self.leader.ring[li];
+        let next_li = self.ring_index(n + 1);
+        let ls = &self.leader.ring[li];
         // Leader bookkeeping: events, metrics, recording.
         for &(kind, j) in &ls.events[..ls.n_events as usize] {
             self.result.events.push(Event { t, vehicle: VehicleId::Leader, kind, obstacle: j });
         }
         if integrate {
-            let next = self.leader.ring[self.ring_index(n + 1)].stages[0];
+            let next = self.leader.ring[next_li].stages[0];
             let a = ls.stages[0];
             let len = (next.pos - a.pos).norm();
             let row = &mut self.result.metrics.min_level[..cols];
@@ -1308,7 +1313,7 @@ impl Simulation {
             field: &self.field,
             controller: &self.controller,
             ring: &self.leader.ring,
-            ls: &self.leader.ring[li],
+            ls,
             n,
             t,
             integrate,
@@ -1328,7 +1333,7 @@ impl Simulation {
                 min_level: &mut res.metrics.min_level[cols..],
                 rec,
             };
-            run_followers(self.parallel, block, &cx, cols);
+            run_followers(self.parallel, block, &cx, cols, &mut self.scratch);
             if record {
                 // The formation error: a maximum reduced in index order, whatever the threads did.
                 res.formation_error.push(self.errors.iter().fold(0.0f64, |acc, &e| acc.max(e)));
@@ -1449,20 +1454,20 @@ const PARALLEL_GRAIN: usize = 256;
 /// from outside goes through rayon's global injector, which allocates a block every 63
 /// hand-offs, and [`Simulation::step`] must not allocate. [`Simulation::run`] and
 /// [`Simulation::step_to_end`] move their loop onto a pool thread.
-fn run_followers(parallel: bool, block: Block<'_>, cx: &StepContext<'_>, m: usize) {
+fn run_followers(parallel: bool, block: Block<'_>, cx: &StepContext<'_>, m: usize, out: &mut NominalStep) {
     #[cfg(feature = "parallel")]
     if parallel && block.cold.len() >= PARALLEL_MIN_FOLLOWERS && rayon::current_thread_index().is_some() {
         run_parallel(block, cx, m);
         return;
     }
     let _ = parallel;
-    run_sequential(block, cx, m);
+    run_sequential(block, cx, m, out);
 }
 
 #[cfg(feature = "parallel")]
 fn run_parallel(block: Block<'_>, cx: &StepContext<'_>, m: usize) {
     if block.cold.len() <= PARALLEL_GRAIN {
-        run_sequential(block, cx, m);
+        run_sequential(block, cx, m, &mut NominalStep::default());
         return;
     }
     let half = block.packs.len() / 2;
@@ -1470,12 +1475,13 @@ fn run_parallel(block: Block<'_>, cx: &StepContext<'_>, m: usize) {
     rayon::join(|| run_parallel(a, cx, m), || run_parallel(b, cx, m));
 }
 
-fn run_sequential(block: Block<'_>, cx: &StepContext<'_>, m: usize) {
+/// Steps (or, at the final record, records) every follower of `block` in index order; `out` is
+/// [`step_pack`]'s scratch.
+fn run_sequential(block: Block<'_>, cx: &StepContext<'_>, m: usize, out: &mut NominalStep) {
     let Block { packs, cold, min_level, mut rec } = block;
-    let mut out = NominalStep::default();
     for (p, (pack, cold)) in packs.iter_mut().zip(cold.chunks_mut(W)).enumerate() {
         if cx.integrate {
-            step_pack(pack, cold, cx, &mut rec, p * W, min_level, m, &mut out);
+            step_pack(pack, cold, cx, &mut rec, p * W, min_level, m, out);
         } else {
             record_pack(pack, cold, cx, &mut rec, p * W);
         }
