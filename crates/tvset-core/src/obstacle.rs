@@ -162,6 +162,9 @@ struct Grid {
     cell: f64,
     nx: usize,
     ny: usize,
+    /// `nx` and `ny` as `f64` (exact), for the bounds test of a query.
+    nx_f: f64,
+    ny_f: f64,
     /// `starts[c]..starts[c+1]` indexes `items` for cell `c`.
     starts: Vec<u32>,
     items: Vec<u32>,
@@ -169,7 +172,16 @@ struct Grid {
 
 impl Grid {
     fn empty() -> Self {
-        Grid { origin: Vector2::zeros(), cell: 1.0, nx: 0, ny: 0, starts: vec![0], items: Vec::new() }
+        Grid {
+            origin: Vector2::zeros(),
+            cell: 1.0,
+            nx: 0,
+            ny: 0,
+            nx_f: 0.0,
+            ny_f: 0.0,
+            starts: vec![0],
+            items: Vec::new(),
+        }
     }
 
     fn build(centers: &[Vector2<f64>], reach: &[f64]) -> Self {
@@ -226,20 +238,20 @@ impl Grid {
                 }
             }
         }
-        Grid { origin: lo, cell, nx, ny, starts, items }
+        Grid { origin: lo, cell, nx, ny, nx_f: nx as f64, ny_f: ny as f64, starts, items }
     }
 
     #[inline]
     fn cell_items(&self, p: &Vector2<f64>) -> &[u32] {
-        if self.nx == 0 {
-            return &[];
-        }
+        // (An empty grid has `nx_f = 0`: every point is outside.)
         let fx = (p.x - self.origin.x) / self.cell;
         let fy = (p.y - self.origin.y) / self.cell;
-        if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64) {
+        if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx_f && fy < self.ny_f) {
             return &[];
         }
-        let k = fy as usize * self.nx + fx as usize;
+        // `0 <= fx < nx` (and so for `fy`): the signed conversion truncates to the same cell
+        // as an unsigned one, with fewer instructions.
+        let k = fy as i64 as usize * self.nx + fx as i64 as usize;
         &self.items[self.starts[k] as usize..self.starts[k + 1] as usize]
     }
 }
@@ -361,7 +373,14 @@ impl ObstacleField {
         mut f: impl FnMut(usize, &Obstacle),
     ) -> bool {
         let mut near_b = false;
-        let mut visit = |j: usize| {
+        // One loop over the candidates, `i`-th of `a`'s cell or of every obstacle: one copy of
+        // its body, inlined (two loops calling one closure, or an iterator chain, cost more).
+        let use_cell = 3.0 * len <= self.pad;
+        let cell = if use_cell { self.grid.cell_items(a) } else { &[] };
+        let n = if use_cell { cell.len() } else { self.obstacles.len() };
+        #[allow(clippy::needless_range_loop)]
+        for i in 0..n {
+            let j = if use_cell { cell[i] as usize } else { i };
             let o = &self.obstacles[j];
             let c = o.ellipse().center();
             let r = self.reach[j] + len;
@@ -369,15 +388,6 @@ impl ObstacleField {
                 f(j, o);
             }
             near_b |= (b - c).norm_squared() <= r * r;
-        };
-        if 3.0 * len <= self.pad {
-            for &j in self.grid.cell_items(a) {
-                visit(j as usize);
-            }
-        } else {
-            for j in 0..self.obstacles.len() {
-                visit(j);
-            }
         }
         near_b
     }
