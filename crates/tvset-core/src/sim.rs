@@ -459,57 +459,73 @@ struct StepContext<'a> {
     integrate: bool,
 }
 
-/// Writable recording slots of one follower at one recorded time.
-struct RecordSlots<'a> {
-    state: &'a mut [f64],
-    control: &'a mut [f64],
-    mode: &'a mut u8,
-    obstacle: &'a mut i32,
-    error: &'a mut f64,
+/// Where a block of followers' share of one recorded row of the recording buffers goes.
+enum Rows<'a> {
+    /// Appended follower by follower, in index order (the one block of a sequential step, which
+    /// records every follower once, in order): the buffers grow by one row without a zeroing
+    /// pass.
+    Push { states: &'a mut Vec<f64>, controls: &'a mut Vec<f64>, modes: &'a mut Vec<u8>, obstacles: &'a mut Vec<i32> },
+    /// Written into the block's slots of a row already in the buffers (parallel stepping).
+    Slots { states: &'a mut [f64], controls: &'a mut [f64], modes: &'a mut [u8], obstacles: &'a mut [i32] },
 }
 
-impl RecordSlots<'_> {
+/// The recording slots of follower `i` of a block at one recorded time.
+struct RecordSlots<'b, 'a> {
+    rows: &'b mut Rows<'a>,
+    i: usize,
+    error: &'b mut f64,
+}
+
+impl RecordSlots<'_, '_> {
+    #[inline(always)]
     fn write(self, mode: ModeKind, obstacle: Option<usize>, x: &Vector4<f64>, u: &Vector2<f64>, nominal: &Kinematics) {
-        self.state.copy_from_slice(x.as_slice());
-        self.control.copy_from_slice(u.as_slice());
-        *self.mode = mode as u8;
-        *self.obstacle = obstacle.map_or(-1, |j| j as i32);
+        let obstacle = obstacle.map_or(-1, |j| j as i32);
+        match self.rows {
+            Rows::Push { states, controls, modes, obstacles } => {
+                states.extend_from_slice(x.as_slice());
+                controls.extend_from_slice(u.as_slice());
+                modes.push(mode as u8);
+                obstacles.push(obstacle);
+            }
+            Rows::Slots { states, controls, modes, obstacles } => {
+                let i = self.i;
+                states[4 * i..4 * i + 4].copy_from_slice(x.as_slice());
+                controls[2 * i..2 * i + 2].copy_from_slice(u.as_slice());
+                modes[i] = mode as u8;
+                obstacles[i] = obstacle;
+            }
+        }
         *self.error = (x - Vector4::new(nominal.pos.x, nominal.pos.y, nominal.vel.x, nominal.vel.y)).norm();
     }
 }
 
 /// The recording slots of a contiguous block of followers at one recorded time.
 struct RecBlock<'a> {
-    states: &'a mut [f64],
-    controls: &'a mut [f64],
-    modes: &'a mut [u8],
-    obstacles: &'a mut [i32],
+    rows: Rows<'a>,
     /// Each follower's formation error (reduced in index order by the caller).
     errors: &'a mut [f64],
 }
 
 impl<'a> RecBlock<'a> {
+    /// Splits after `k` followers (parallel stepping, whose blocks write [`Rows::Slots`]).
     #[cfg(feature = "parallel")]
     fn split_at(self, k: usize) -> (Self, Self) {
-        let (s0, s1) = self.states.split_at_mut(4 * k);
-        let (c0, c1) = self.controls.split_at_mut(2 * k);
-        let (m0, m1) = self.modes.split_at_mut(k);
-        let (o0, o1) = self.obstacles.split_at_mut(k);
+        let Rows::Slots { states, controls, modes, obstacles } = self.rows else {
+            unreachable!("only a parallel step splits its block, and it records into slots")
+        };
+        let (s0, s1) = states.split_at_mut(4 * k);
+        let (c0, c1) = controls.split_at_mut(2 * k);
+        let (m0, m1) = modes.split_at_mut(k);
+        let (o0, o1) = obstacles.split_at_mut(k);
         let (e0, e1) = self.errors.split_at_mut(k);
         (
-            RecBlock { states: s0, controls: c0, modes: m0, obstacles: o0, errors: e0 },
-            RecBlock { states: s1, controls: c1, modes: m1, obstacles: o1, errors: e1 },
+            RecBlock { rows: Rows::Slots { states: s0, controls: c0, modes: m0, obstacles: o0 }, errors: e0 },
+            RecBlock { rows: Rows::Slots { states: s1, controls: c1, modes: m1, obstacles: o1 }, errors: e1 },
         )
     }
 
-    fn slots(&mut self, i: usize) -> RecordSlots<'_> {
-        RecordSlots {
-            state: &mut self.states[4 * i..4 * i + 4],
-            control: &mut self.controls[2 * i..2 * i + 2],
-            mode: &mut self.modes[i],
-            obstacle: &mut self.obstacles[i],
-            error: &mut self.errors[i],
-        }
+    fn slots(&mut self, i: usize) -> RecordSlots<'_, 'a> {
+        RecordSlots { rows: &mut self.rows, i, error: &mut self.errors[i] }
     }
 }
 
@@ -591,7 +607,7 @@ impl Lane {
 
     /// The final record: the switching rules (when `busy`) and the control at the current
     /// time, no step.
-    fn record_final(&self, c: &mut Cold, cx: &StepContext<'_>, busy: bool, rec: Option<RecordSlots<'_>>) {
+    fn record_final(&self, c: &mut Cold, cx: &StepContext<'_>, busy: bool, rec: Option<RecordSlots<'_, '_>>) {
         if busy {
             self.supervise(c, cx);
         }
@@ -617,7 +633,7 @@ impl Lane {
         c: &mut Cold,
         cx: &StepContext<'_>,
         busy: bool,
-        rec: Option<RecordSlots<'_>>,
+        rec: Option<RecordSlots<'_, '_>>,
         min_row: &mut [f64],
     ) -> bool {
         if busy {
@@ -951,13 +967,12 @@ struct RecordingSize {
 }
 
 impl RecordingSize {
-    /// An empty buffer with this capacity, or (with `fill`) this many copies of the value;
-    /// allocated fallibly.
+    /// An empty buffer with this capacity (the run appends its rows), allocated fallibly.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] naming `t_end / dt` when the size overflows or the
     /// allocation fails.
-    fn buffer<T: Clone>(&self, fill: Option<T>) -> Result<Vec<T>> {
+    fn buffer<T>(&self) -> Result<Vec<T>> {
         let too_big = || {
             Error::invalid(
                 "t_end / dt",
@@ -972,9 +987,6 @@ impl RecordingSize {
         let len = self.n_records.checked_mul(self.per_record).ok_or_else(too_big)?;
         let mut v = Vec::new();
         v.try_reserve_exact(len).map_err(|_| too_big())?;
-        if let Some(x) = fill {
-            v.resize(len, x);
-        }
         Ok(v)
     }
 }
@@ -1120,13 +1132,13 @@ impl Simulation {
             m,
             dt: options.dt,
             policy: params.cfg.policy,
-            t: rec(1).buffer(None)?,
-            states: rec(q * 4).buffer(Some(0.0))?,
-            leader: rec(6).buffer(None)?,
-            controls: rec(q * 2).buffer(Some(0.0))?,
-            modes: rec(q + 1).buffer(Some(0))?,
-            mode_obstacles: rec(q + 1).buffer(Some(-1))?,
-            formation_error: rec(1).buffer(None)?,
+            t: rec(1).buffer()?,
+            states: rec(q * 4).buffer()?,
+            leader: rec(6).buffer()?,
+            controls: rec(q * 2).buffer()?,
+            modes: rec(q + 1).buffer()?,
+            mode_obstacles: rec(q + 1).buffer()?,
+            formation_error: rec(1).buffer()?,
             events: Vec::with_capacity(8 * (q + 1) + 256),
             metrics: Metrics {
                 min_level,
@@ -1305,9 +1317,10 @@ impl Simulation {
             self.result.t.push(t);
             let k = ls.stages[0];
             self.result.leader.extend_from_slice(&[k.pos.x, k.pos.y, k.vel.x, k.vel.y, k.acc.x, k.acc.y]);
-            self.result.modes[ri * (q + 1)] = ls.mode as u8;
-            self.result.mode_obstacles[ri * (q + 1)] = ls.obstacle;
+            self.result.modes.push(ls.mode as u8);
+            self.result.mode_obstacles.push(ls.obstacle);
         }
+        let parallel = self.steps_in_parallel();
         let cx = StepContext {
             params: &self.params,
             field: &self.field,
@@ -1320,12 +1333,29 @@ impl Simulation {
         };
         {
             let res = &mut self.result;
-            let rec = rec_index.map(|ri| RecBlock {
-                states: &mut res.states[ri * q * 4..(ri + 1) * q * 4],
-                controls: &mut res.controls[ri * q * 2..(ri + 1) * q * 2],
-                modes: &mut res.modes[ri * (q + 1) + 1..(ri + 1) * (q + 1)],
-                obstacles: &mut res.mode_obstacles[ri * (q + 1) + 1..(ri + 1) * (q + 1)],
-                errors: &mut self.errors[..],
+            let rec = rec_index.map(|ri| {
+                let rows = if parallel {
+                    // The threads write their followers' slots of a row added here.
+                    let (s, c, m) = (ri * q * 4, ri * q * 2, ri * (q + 1) + 1);
+                    res.states.resize(s + q * 4, 0.0);
+                    res.controls.resize(c + q * 2, 0.0);
+                    res.modes.resize(m + q, 0);
+                    res.mode_obstacles.resize(m + q, -1);
+                    Rows::Slots {
+                        states: &mut res.states[s..],
+                        controls: &mut res.controls[c..],
+                        modes: &mut res.modes[m..],
+                        obstacles: &mut res.mode_obstacles[m..],
+                    }
+                } else {
+                    Rows::Push {
+                        states: &mut res.states,
+                        controls: &mut res.controls,
+                        modes: &mut res.modes,
+                        obstacles: &mut res.mode_obstacles,
+                    }
+                };
+                RecBlock { rows, errors: &mut self.errors[..] }
             });
             let block = Block {
                 packs: &mut self.packs,
@@ -1333,7 +1363,7 @@ impl Simulation {
                 min_level: &mut res.metrics.min_level[cols..],
                 rec,
             };
-            run_followers(self.parallel, block, &cx, cols, &mut self.scratch);
+            run_followers(parallel, block, &cx, cols, &mut self.scratch);
             if record {
                 // The formation error: a maximum reduced in index order, whatever the threads did.
                 res.formation_error.push(self.errors.iter().fold(0.0f64, |acc, &e| acc.max(e)));
@@ -1365,6 +1395,21 @@ impl Simulation {
             self.n += 1;
         }
         Ok(())
+    }
+
+    /// Whether this step runs the followers in parallel ([`run_followers`]): with
+    /// [`SimOptions::parallel`], at least [`PARALLEL_MIN_FOLLOWERS`] followers, on a rayon
+    /// worker thread.
+    fn steps_in_parallel(&self) -> bool {
+        #[cfg(feature = "parallel")]
+        {
+            self.parallel && self.result.q >= PARALLEL_MIN_FOLLOWERS && rayon::current_thread_index().is_some()
+        }
+        #[cfg(not(feature = "parallel"))]
+        {
+            let _ = self.parallel;
+            false
+        }
     }
 
     /// Runs to `t_end` and returns the result.
@@ -1444,8 +1489,9 @@ pub const PARALLEL_MIN_FOLLOWERS: usize = 256;
 #[cfg(feature = "parallel")]
 const PARALLEL_GRAIN: usize = 256;
 
-/// Steps every follower of `block`, sequentially or (with `parallel`, at least
-/// [`PARALLEL_MIN_FOLLOWERS`] followers, and on a rayon worker thread) with rayon, halving the
+/// Steps every follower of `block`, sequentially or (with `parallel`:
+/// [`Simulation::steps_in_parallel`], at least [`PARALLEL_MIN_FOLLOWERS`] followers on a rayon
+/// worker thread, and the block's recording in [`Rows::Slots`]) with rayon, halving the
 /// block recursively with `rayon::join` (stack-allocated jobs on the worker's own deque, no
 /// heap allocation). Each follower's step reads only shared data and writes only its own state
 /// and slots, so the result is the same bit for bit either way.
@@ -1456,7 +1502,7 @@ const PARALLEL_GRAIN: usize = 256;
 /// [`Simulation::step_to_end`] move their loop onto a pool thread.
 fn run_followers(parallel: bool, block: Block<'_>, cx: &StepContext<'_>, m: usize, out: &mut NominalStep) {
     #[cfg(feature = "parallel")]
-    if parallel && block.cold.len() >= PARALLEL_MIN_FOLLOWERS && rayon::current_thread_index().is_some() {
+    if parallel {
         run_parallel(block, cx, m);
         return;
     }
