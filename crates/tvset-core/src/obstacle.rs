@@ -356,6 +356,15 @@ impl ObstacleField {
         any
     }
 
+    /// Whether [`ObstacleField::for_each_near_step`] for the step `a → b` (with
+    /// `len = |b − a|`) would visit no obstacle and return `false`, from one cell lookup: the
+    /// step is short (`3·len <= pad`) and `a`'s cell holds no obstacle. `false` means only
+    /// that the full query is needed.
+    #[inline]
+    pub fn step_is_clear(&self, a: &Vector2<f64>, b: &Vector2<f64>) -> bool {
+        3.0 * (b - a).norm() <= self.pad && self.grid.cell_items(a).is_empty()
+    }
+
     /// Both broad-phase queries of one step `a → b` of length `len = |b − a|`, from one cell:
     /// calls `f(j, obstacle)` for exactly the obstacles that `for_each_near(a, len, …)` visits
     /// and returns whether `for_each_near(b, len, …)` would visit any ([`any_near`]). Both are

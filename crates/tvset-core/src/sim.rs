@@ -647,6 +647,19 @@ impl Lane {
         } else {
             c.n_events = 0;
         }
+        self.integrate(c, cx, rec, min_row)
+    }
+
+    /// The RK4 step toward the reference the supervisor has set, recording, metrics (the rest
+    /// of [`Lane::step`]).
+    #[inline]
+    fn integrate(
+        &mut self,
+        c: &mut Cold,
+        cx: &StepContext<'_>,
+        rec: Option<RecordSlots<'_, '_>>,
+        min_row: &mut [f64],
+    ) -> bool {
         let dt = cx.params.dt;
         let h2 = 0.5 * dt;
         let ls = cx.ls;
@@ -670,6 +683,39 @@ impl Lane {
             r.write(c.sup.mode(), c.sup.obstacle(), &x1, &u1, &self.nominal(ls, 0));
         }
         self.complete(c, cx, &x1, &[u1, u2, u3, u4], x_new, z_next, min_row)
+    }
+
+    /// The rest of [`Lane::step`] for a follower the supervisor left on its nominal target
+    /// ([`Reference::Nominal`]) whose lane of the pack's [`nominal_step`] is exact (`out.ok`):
+    /// that step is the one [`Lane::integrate`] would compute, the same operations in the same
+    /// order, so it is taken as it is, with the recording and the closing of
+    /// [`Lane::complete`] (no cycle state; no divergence, the lane being exact).
+    #[inline]
+    fn integrate_nominal(
+        &mut self,
+        c: &mut Cold,
+        cx: &StepContext<'_>,
+        out: &NominalStep,
+        l: usize,
+        rec: Option<RecordSlots<'_, '_>>,
+        min_row: &mut [f64],
+    ) -> bool {
+        let x1 = self.x;
+        let u1 = Vector2::new(out.u1[0][l], out.u1[1][l]);
+        let u4 = Vector2::new(out.u4[0][l], out.u4[1][l]);
+        if let Some(r) = rec {
+            r.write(c.sup.mode(), c.sup.obstacle(), &x1, &u1, &self.nominal(cx.ls, 0));
+        }
+        let x_new = Vector4::new(out.x[0][l], out.x[1][l], out.x[2][l], out.x[3][l]);
+        self.peak_sq = out.peak_sq[l];
+        self.energy = out.energy[l];
+        self.acc = u4;
+        let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), u1);
+        let b = Kinematics::new(Vector2::new(x_new[0], x_new[1]), Vector2::new(x_new[2], x_new[3]), u4);
+        let busy = if cx.field.is_empty() { false } else { level_along(cx, &a, &b, min_row) };
+        c.prev = Some(a);
+        self.x = x_new;
+        busy || c.diverged.is_some() || !c.sup.is_quiescent()
     }
 
     /// Closes an integrated step from `x1` to `x_new` with stage controls `us`: the cycle
@@ -1035,31 +1081,61 @@ fn step_pack(
     let busy = pack.busy;
     let all = ((1u64 << live) - 1) as LaneBits;
     let idle = busy & all != all;
+    // Idle lanes whose step meets no obstacle's reach (`ObstacleField::step_is_clear`: the
+    // broad phase would visit nothing, so there is no level to fold and the lane stays idle).
+    let mut clear: LaneBits = 0;
+    // The vector step runs for every pack: it serves the idle lanes and the busy ones that the
+    // supervisor leaves on their nominal target (near an obstacle, not avoiding it).
+    nominal_step(pack, live, ls, cx.controller, dt, out);
     if idle {
-        nominal_step(pack, live, ls, cx.controller, dt, out);
-        if rec.is_none() && cx.field.is_empty() && out.ok & !busy & all == all {
-            // Every lane idle and exact, nothing to record and no obstacle to measure: the
-            // results go in with one pass over the pack.
-            pack.x = out.x;
-            pack.acc = out.u4;
-            pack.peak_sq = out.peak_sq;
-            pack.energy = out.energy;
-            pack.busy = 0;
-            pack.slow = 0;
-            return;
+        if cx.field.is_empty() {
+            clear = all;
+        } else {
+            let todo = out.ok & !busy & all;
+            for l in 0..live {
+                if todo >> l & 1 != 0 {
+                    let a = Vector2::new(pack.x[0][l], pack.x[1][l]);
+                    let b = Vector2::new(out.x[0][l], out.x[1][l]);
+                    clear |= LaneBits::from(cx.field.step_is_clear(&a, &b)) << l;
+                }
+            }
         }
+    }
+    // Lanes idle, exact and clear with nothing to record: their step is complete in `out`.
+    let fast = if rec.is_none() { out.ok & clear & !busy & all } else { 0 };
+    if fast == all {
+        // Every lane: the results go in with one pass over the pack.
+        pack.x = out.x;
+        pack.acc = out.u4;
+        pack.peak_sq = out.peak_sq;
+        pack.energy = out.energy;
+        pack.busy = 0;
+        pack.slow = 0;
+        return;
     }
     let (mut next_busy, mut slow): (LaneBits, LaneBits) = (0, 0);
     for (l, c) in cold.iter_mut().enumerate() {
+        if fast >> l & 1 != 0 {
+            continue;
+        }
         let i = base + l;
         let row = &mut min_level[i * m..(i + 1) * m];
         let slots = rec.as_mut().map(|r| r.slots(i));
         let was_busy = busy >> l & 1 != 0;
-        // Without a nominal step, every lane is busy (and `out` is not read).
-        let b = if was_busy || !(idle && out.ok >> l & 1 != 0) {
+        let exact = out.ok >> l & 1 != 0;
+        let b = if was_busy || !exact {
             slow |= 1 << l;
             let mut f = pack.lane(l);
-            let b = f.step(c, cx, was_busy, slots, row);
+            let b = if was_busy && exact {
+                f.supervise(c, cx);
+                if matches!(c.sup.reference(cx.field), Reference::Nominal) {
+                    f.integrate_nominal(c, cx, out, l, slots, row)
+                } else {
+                    f.integrate(c, cx, slots, row)
+                }
+            } else {
+                f.step(c, cx, was_busy, slots, row)
+            };
             pack.set_lane(l, &f);
             b
         } else {
@@ -1078,7 +1154,7 @@ fn step_pack(
             pack.acc[1][l] = u4.y;
             pack.peak_sq[l] = out.peak_sq[l];
             pack.energy[l] = out.energy[l];
-            if cx.field.is_empty() {
+            if clear >> l & 1 != 0 {
                 false
             } else {
                 let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), u1);
@@ -1093,6 +1169,20 @@ fn step_pack(
         };
         next_busy |= LaneBits::from(b) << l;
     }
+    // The fast lanes' results, in one masked pass without branches (they stay idle and were
+    // not slow).
+    let take = |dst: &mut [f64; W], src: &[f64; W]| {
+        for (l, (d, s)) in dst.iter_mut().zip(src).enumerate() {
+            *d = if fast >> l & 1 != 0 { *s } else { *d };
+        }
+    };
+    for k in 0..4 {
+        take(&mut pack.x[k], &out.x[k]);
+    }
+    take(&mut pack.acc[0], &out.u4[0]);
+    take(&mut pack.acc[1], &out.u4[1]);
+    take(&mut pack.peak_sq, &out.peak_sq);
+    take(&mut pack.energy, &out.energy);
     pack.busy = next_busy;
     pack.slow = slow;
 }
