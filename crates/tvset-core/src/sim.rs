@@ -1084,9 +1084,14 @@ fn step_pack(
     // Idle lanes whose step meets no obstacle's reach (`ObstacleField::step_is_clear`: the
     // broad phase would visit nothing, so there is no level to fold and the lane stays idle).
     let mut clear: LaneBits = 0;
-    // The vector step runs for every pack: it serves the idle lanes and the busy ones that the
-    // supervisor leaves on their nominal target (near an obstacle, not avoiding it).
-    nominal_step(pack, live, ls, cx.controller, dt, out);
+    // The vector step serves the idle lanes and the busy ones that the supervisor leaves on
+    // their nominal target (near an obstacle, not avoiding it): it runs unless every lane is
+    // busy avoiding (then no lane is `exact`).
+    if idle || cold.iter().any(|c| c.sup.mode() == ModeKind::Nominal) {
+        nominal_step(pack, live, ls, cx.controller, dt, out);
+    } else {
+        out.ok = 0;
+    }
     if idle {
         if cx.field.is_empty() {
             clear = all;
@@ -1171,18 +1176,20 @@ fn step_pack(
     }
     // The fast lanes' results, in one masked pass without branches (they stay idle and were
     // not slow).
-    let take = |dst: &mut [f64; W], src: &[f64; W]| {
-        for (l, (d, s)) in dst.iter_mut().zip(src).enumerate() {
-            *d = if fast >> l & 1 != 0 { *s } else { *d };
+    if fast != 0 {
+        let take = |dst: &mut [f64; W], src: &[f64; W]| {
+            for (l, (d, s)) in dst.iter_mut().zip(src).enumerate() {
+                *d = if fast >> l & 1 != 0 { *s } else { *d };
+            }
+        };
+        for k in 0..4 {
+            take(&mut pack.x[k], &out.x[k]);
         }
-    };
-    for k in 0..4 {
-        take(&mut pack.x[k], &out.x[k]);
+        take(&mut pack.acc[0], &out.u4[0]);
+        take(&mut pack.acc[1], &out.u4[1]);
+        take(&mut pack.peak_sq, &out.peak_sq);
+        take(&mut pack.energy, &out.energy);
     }
-    take(&mut pack.acc[0], &out.u4[0]);
-    take(&mut pack.acc[1], &out.u4[1]);
-    take(&mut pack.peak_sq, &out.peak_sq);
-    take(&mut pack.energy, &out.energy);
     pack.busy = next_busy;
     pack.slow = slow;
 }
