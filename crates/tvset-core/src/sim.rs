@@ -710,12 +710,7 @@ impl Lane {
         self.peak_sq = out.peak_sq[l];
         self.energy = out.energy[l];
         self.acc = u4;
-        let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), u1);
-        let b = Kinematics::new(Vector2::new(x_new[0], x_new[1]), Vector2::new(x_new[2], x_new[3]), u4);
-        let busy = if cx.field.is_empty() { false } else { level_along(cx, &a, &b, min_row) };
-        c.prev = Some(a);
-        self.x = x_new;
-        busy || c.diverged.is_some() || !c.sup.is_quiescent()
+        self.close(c, cx, &x1, &u1, x_new, &u4, min_row)
     }
 
     /// Closes an integrated step from `x1` to `x_new` with stage controls `us`: the cycle
@@ -757,8 +752,26 @@ impl Lane {
                 return true;
             }
         }
-        let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), u1);
-        let b = Kinematics::new(Vector2::new(x_new[0], x_new[1]), Vector2::new(x_new[2], x_new[3]), u4);
+        self.close(c, cx, x1, &u1, x_new, &u4, min_row)
+    }
+
+    /// The end of every integrated step from `x1` (control `u1`) to `x_new` (`u4`): the
+    /// minimum levels over the step, the kinematics kept for the next step's detection, the
+    /// new state. Returns whether the follower is busy at the next step.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn close(
+        &mut self,
+        c: &mut Cold,
+        cx: &StepContext<'_>,
+        x1: &Vector4<f64>,
+        u1: &Vector2<f64>,
+        x_new: Vector4<f64>,
+        u4: &Vector2<f64>,
+        min_row: &mut [f64],
+    ) -> bool {
+        let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), *u1);
+        let b = Kinematics::new(Vector2::new(x_new[0], x_new[1]), Vector2::new(x_new[2], x_new[3]), *u4);
         let busy = if cx.field.is_empty() { false } else { level_along(cx, &a, &b, min_row) };
         c.prev = Some(a);
         self.x = x_new;
