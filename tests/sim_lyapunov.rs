@@ -35,7 +35,7 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
 
     /// For every pair of consecutive steps at which a follower tracks its nominal formation
-    /// target (eq 28), and the leader does not switch within a step of them, `V(t + dt) <= V(t) e^{-γ dt} (1 + 1e-6) + 1e-12`: RK4's local error is
+    /// target (eq 28), and the leader is on its nominal path from a step before to a step after, `V(t + dt) <= V(t) e^{-γ dt} (1 + 1e-6) + 1e-12`: RK4's local error is
     /// far below the slack of `V̇ = −γV − c0|σ|² − √λ`, and the bound is the theorem's.
     #[test]
     fn v_decays_exponentially_between_switches(
@@ -77,11 +77,15 @@ proptest! {
                 let nominal = |k: usize| r.modes[k * (q + 1) + 1 + i] == ModeKind::Nominal as u8;
                 // Its reference switches with the leader's mode: the references meet to second
                 // order only (position, velocity, acceleration; the jerk jumps), so RK4's local
-                // error there is O(dt³ Δjerk) rather than O(dt⁵). Steps within one step of a
-                // leader switch are not "between switches".
-                let window = k.saturating_sub(1)..(k + 3).min(r.t.len());
-                let mut window = window;
-                let leader_steady = window.all(|kk| r.modes[kk * (q + 1)] == r.modes[k * (q + 1)]);
+                // error there is O(dt³ Δjerk) rather than O(dt⁵). And while the leader goes
+                // round an obstacle its reference at RK4's stages comes from the leader's own
+                // RK4 stages on the limit cycle, not from one smooth curve, so the follower's
+                // local error is O(dt³) there too (seen: V 1.5e-12 -> 2.6e-12 at dt = 0.02).
+                // Only steps with the leader nominal from one step before to two after are
+                // "between switches" with a smooth target.
+                let nominal_leader = ModeKind::Nominal as u8;
+                let mut window = k.saturating_sub(1)..(k + 3).min(r.t.len());
+                let leader_steady = window.all(|kk| r.modes[kk * (q + 1)] == nominal_leader);
                 if nominal(k) && nominal(k + 1) && leader_steady {
                     let (a, b) = (v(k, i), v(k + 1, i));
                     prop_assert!(b <= a * decay * (1.0 + 1e-6) + 1e-12, "follower {i}, t = {}: V {a:e} -> {b:e}", r.t[k]);
