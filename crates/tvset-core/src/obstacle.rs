@@ -362,7 +362,15 @@ impl ObstacleField {
     /// that the full query is needed.
     #[inline]
     pub fn step_is_clear(&self, a: &Vector2<f64>, b: &Vector2<f64>) -> bool {
-        3.0 * (b - a).norm() <= self.pad && self.grid.cell_items(a).is_empty()
+        self.cell_suffices((b - a).norm()) && self.grid.cell_items(a).is_empty()
+    }
+
+    /// Whether a step of length `len` takes its candidates from its start's cell (`3·len <=
+    /// pad`: every obstacle near its end is then within `2·len < pad` of its start), the rule
+    /// of [`ObstacleField::for_each_near_step`] and [`ObstacleField::step_is_clear`].
+    #[inline]
+    fn cell_suffices(&self, len: f64) -> bool {
+        3.0 * len <= self.pad
     }
 
     /// Both broad-phase queries of one step `a → b` of length `len = |b − a|`, from one cell:
@@ -384,7 +392,7 @@ impl ObstacleField {
         let mut near_b = false;
         // One loop over the candidates, `i`-th of `a`'s cell or of every obstacle: one copy of
         // its body, inlined (two loops calling one closure, or an iterator chain, cost more).
-        let use_cell = 3.0 * len <= self.pad;
+        let use_cell = self.cell_suffices(len);
         let cell = if use_cell { self.grid.cell_items(a) } else { &[] };
         let n = if use_cell { cell.len() } else { self.obstacles.len() };
         #[allow(clippy::needless_range_loop)]
