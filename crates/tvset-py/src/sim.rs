@@ -599,6 +599,18 @@ fn invalid(name: &str, value: impl std::fmt::Display, expected: &str) -> PyErr {
     PyTvsetError(Error::invalid(name, value, expected)).into()
 }
 
+/// An optional name argument (`None` or absent: `None`): the `str`, or a `TypeError` naming
+/// `name` and saying `what` it must be.
+fn opt_name(obj: Option<&Bound<'_, PyAny>>, name: &str, what: &str) -> PyResult<Option<String>> {
+    match obj {
+        Some(p) if !p.is_none() => {
+            let text = p.cast::<PyString>().map_err(|_| not_a(p, name, what))?;
+            Ok(Some(text.to_cow()?.into_owned()))
+        }
+        _ => Ok(None),
+    }
+}
+
 /// The run options shared by [`simulate_arrays`] and [`simulate_many_arrays`], as given
 /// (`None`: the scenario's own value).
 struct RunArgs {
@@ -621,13 +633,8 @@ impl RunArgs {
     ) -> PyResult<Self> {
         let t_end = opt_real(t_end, "t_end")?;
         let dt = opt_real(dt, "dt")?;
-        let policy = match policy {
-            Some(p) if !p.is_none() => {
-                let text = p.cast::<PyString>().map_err(|_| not_a(p, "policy", "a str (\"guarded\" or \"paper\")"))?;
-                Some(core(Policy::parse(&text.to_cow()?))?)
-            }
-            _ => None,
-        };
+        let policy = opt_name(policy, "policy", "a str (\"guarded\" or \"paper\")")?;
+        let policy = policy.map(|p| core(Policy::parse(&p))).transpose()?;
         const STRIDE: &str = "a stride >= 0 (0 records nothing)";
         let record_every = match record_every {
             Some(r) if !r.is_none() => {
@@ -652,15 +659,8 @@ impl RunArgs {
                 }
             }
         };
-        let pair_levels = match pair_levels {
-            Some(p) if !p.is_none() => {
-                let text = p
-                    .cast::<PyString>()
-                    .map_err(|_| not_a(p, "pair_levels", "a str (\"auto\", \"all\" or \"per_vehicle\")"))?;
-                core(PairLevels::parse(&text.to_cow()?))?
-            }
-            _ => PairLevels::Auto,
-        };
+        let pair_levels = opt_name(pair_levels, "pair_levels", "a str (\"auto\", \"all\" or \"per_vehicle\")")?;
+        let pair_levels = pair_levels.map_or(Ok(PairLevels::Auto), |p| core(PairLevels::parse(&p)))?;
         Ok(RunArgs { t_end, dt, policy, record_every, parallel, pair_levels })
     }
 
