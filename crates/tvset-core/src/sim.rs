@@ -1165,6 +1165,9 @@ fn step_pack(
                 let nominal = Kinematics { pos: st.pos + Vector2::new(pack.off[0][l], pack.off[1][l]), ..st };
                 r.write(ModeKind::Nominal, None, &x1, &u1, &nominal);
             }
+            // Copied lane by lane here, not by the masked pass below: with a small pack (the
+            // paper preset's two followers) that pass over every array cost 2 M instructions
+            // per run more, 4–5 % of its time.
             for k in 0..4 {
                 pack.x[k][l] = out.x[k][l];
             }
