@@ -16,7 +16,7 @@ import sys
 
 import numpy as np
 import pytest
-from hypothesis import assume, given
+from hypothesis import assume, example, given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -154,15 +154,23 @@ def test_rectangle_corners_give_the_circumscribed_ellipse(w, h, angle, center):
     st.tuples(reals(-1e3, 1e3), reals(-1e3, 1e3)),
     st.lists(reals(0, 2 * math.pi), max_size=10),
 )
+@example(k=4, radius=1.5, rot=0.0, center=(0.0, 0.0), extra=[2.0])  # a=1.5000102 at the default tolerance
 def test_points_on_a_circle_give_that_circle(k, radius, rot, center, extra):
     # A regular k-gon (whose enclosing ellipse is its circumcircle) plus more points on it.
     t = np.concatenate([rot + 2 * np.pi * np.arange(k) / k, np.asarray(extra, dtype=float)])
     pts = np.asarray(center) + radius * np.stack([np.cos(t), np.sin(t)], axis=1)
     e = tvset.Ellipse.enclosing(pts)
     assert_contains(e, pts)
-    assert e.a == pytest.approx(radius, rel=1e-7)
-    assert e.b == pytest.approx(radius, rel=1e-7)
+    # The fit stops within a relative area gap AREA_TOL of the optimum; near a circle the area is
+    # flat in the shape to second order, so the axes are known to about sqrt(AREA_TOL) only.
+    assert e.a == pytest.approx(radius, rel=3 * math.sqrt(AREA_TOL))
+    assert e.b == pytest.approx(radius, rel=3 * math.sqrt(AREA_TOL))
     assert e.area == pytest.approx(math.pi * radius**2, rel=2 * AREA_TOL)
+    # A tight tolerance gives the axes to the same sqrt bound (3e-7 relative at 1e-14, the smallest allowed).
+    tight = tvset.Ellipse.enclosing(pts, tolerance=1e-14)
+    assert_contains(tight, pts)
+    assert tight.a == pytest.approx(radius, rel=3 * math.sqrt(1e-14))
+    assert tight.b == pytest.approx(radius, rel=3 * math.sqrt(1e-14))
     np.testing.assert_allclose(e.center, center, rtol=0, atol=1e-7 * (radius + abs(np.asarray(center)).max()))
 
 
