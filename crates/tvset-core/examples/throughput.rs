@@ -3,7 +3,9 @@
 //!
 //! Builds [`Scenario::grid`]`(Q, M)` (defaults 100,000 followers, no obstacles), records
 //! nothing, takes 150 steps (1.5 s of the run), then times `STEPS` (default 20) single steps
-//! and prints the fastest, as follower-steps per second. `PARALLEL` is `0` (default) or `1`;
+//! and prints the fastest, as follower-steps per second, and the mean over the `STEPS` (with
+//! obstacles the steps differ: a step in which followers detect an obstacle plans their
+//! transitions, so the fastest step is one without detections and the mean is the figure). `PARALLEL` is `0` (default) or `1`;
 //! parallel steps run on rayon's pool (`RAYON_NUM_THREADS` threads, default one per core).
 //!
 //! Compare builds side by side in one session (these machines are noisy): for instance the
@@ -41,21 +43,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     // Parallel stepping happens on rayon's threads only (`Simulation::step_to_end` moves
     // there): time the steps from inside the pool.
-    let timed = |sim: &mut Simulation| -> Result<Duration, tvset_core::Error> {
+    let timed = |sim: &mut Simulation| -> Result<(Duration, Duration), tvset_core::Error> {
         let mut best = Duration::MAX;
+        let all = Instant::now();
         for _ in 0..steps {
             let start = Instant::now();
             sim.step()?;
             best = best.min(start.elapsed());
         }
-        Ok(best)
+        Ok((best, all.elapsed() / steps.max(1) as u32))
     };
-    let best = if parallel { rayon::scope(|_| timed(&mut sim))? } else { timed(&mut sim)? };
+    let (best, mean) = if parallel { rayon::scope(|_| timed(&mut sim))? } else { timed(&mut sim)? };
     let rate = q as f64 / best.as_secs_f64();
     println!(
-        "q = {q}, m = {m}, parallel = {parallel}: fastest of {steps} steps {:.3} ms = {:.2} M follower-steps/s",
+        "q = {q}, m = {m}, parallel = {parallel}: fastest of {steps} steps {:.3} ms = {:.2} M follower-steps/s; mean {:.3} ms",
         best.as_secs_f64() * 1e3,
-        rate / 1e6
+        rate / 1e6,
+        mean.as_secs_f64() * 1e3
     );
     Ok(())
 }

@@ -897,7 +897,10 @@ impl Supervisor {
                     return Some(InPlan { clear: 0.0, quintic: q, z_end, steps: n, reversed });
                 }
                 let mut clear = plan_min_level(field, dt, n, |i| q.eval(t + i as f64 * dt));
-                if clear >= -PLAN_TOLERANCE {
+                // The cycle solution after the quintic matters only if it comes near another
+                // obstacle (see `settles_alone`); its approach to obstacle `j` itself never
+                // lowers a clear plan's verdict.
+                if clear >= -PLAN_TOLERANCE && !settles_alone(field, j, cycle, &z_end, dt) {
                     let mut z = z_end;
                     let mut last = 0;
                     clear = clear.min(plan_min_level(field, dt, settle_steps, |i| {
@@ -1221,6 +1224,33 @@ pub fn preferred_side<V: VirtualFuture + ?Sized>(
     let ccw = detour_cost(params, obstacle.cycle_of(false), p, virt);
     let cw = detour_cost(params, obstacle.cycle_of(true), p, virt);
     !(ccw.is_finite() && cw.is_finite()) || ccw <= cw * (1.0 + 1e-9)
+}
+
+/// Whether the cycle solution from `z` (obstacle `j`'s field `cycle`, RK4 steps of `dt`)
+/// stays where [`plan_min_level`] would visit no obstacle but `j`, however long it runs, so
+/// that a plan's check of its approach to the cycle (eq 16) can be skipped.
+///
+/// Along every solution `l̇ = −2 l (l + 1)` ([`crate::limit_cycle`]): `l` moves monotonically
+/// from `l(z)` towards 0, so the solution stays in the level set `l ≤ l⁺ = max(l(z), 0)`, inside
+/// the disc of radius `R = r (1 + l⁺)^{1/2}` about the centre (`r` the larger semi-axis), and
+/// moves at most `L = dt (‖H‖ + |l(z)| + 1) R` per step. Every sample and query of the check then
+/// lies within `R + L` of the centre, so each obstacle it visits comes within `R + 2L` of the
+/// centre: if [`ObstacleField::for_each_near`] finds none but `j` there, the check would see
+/// `j` alone. For `j` itself the check only confirms what the identity says: its level never
+/// goes below `min(l(z), 0)`, and `l(z)` is already the quintic part's last sample. The bounds
+/// carry 10⁻⁶ relative and a doubled step length of slack for RK4's departure from the exact
+/// solution, which is `O(dt⁴)` per step and contracting.
+pub fn settles_alone(field: &ObstacleField, j: usize, cycle: &LimitCycle, z: &Vector2<f64>, dt: f64) -> bool {
+    let e = cycle.ellipse();
+    let l = e.level(z);
+    if !l.is_finite() {
+        return false;
+    }
+    let radius = e.bounding_radius() * (1.0 + l.max(0.0)).sqrt() * (1.0 + 1e-6);
+    let step = 2.0 * dt * (cycle.h_matrix().norm() + l.abs() + 1.0) * radius;
+    let mut alone = true;
+    field.for_each_near(&e.center(), radius + 2.0 * step, |k, _| alone &= k == j);
+    alone
 }
 
 /// RK4 integration of the cycle ODE from `z0` over `n` steps of `dt` (the same scheme and
