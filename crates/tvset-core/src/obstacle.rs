@@ -358,16 +358,23 @@ impl ObstacleField {
 
     /// Whether [`ObstacleField::for_each_near_step`] for the step `a → b` (with
     /// `len = |b − a|`) would visit no obstacle and return `false`, from one cell lookup: the
-    /// step is short (`3·len <= pad`) and `a`'s cell holds no obstacle. `false` means only
+    /// step is short (`9·len² <= pad²`) and `a`'s cell holds no obstacle. `false` means only
     /// that the full query is needed.
+    ///
+    /// The length is compared squared (no square root on the idle followers' path), so at the
+    /// last bit it may call a step short that [`ObstacleField::for_each_near_step`] does not;
+    /// the answer holds regardless: an obstacle within `reach + len` of `a` or `b` comes within
+    /// `reach + 2·len <= reach + (2/3)·pad` of `a`, well inside the `reach + pad` with which it
+    /// is registered in every cell it touches, so `a`'s cell would hold it.
     #[inline]
     pub fn step_is_clear(&self, a: &Vector2<f64>, b: &Vector2<f64>) -> bool {
-        self.cell_suffices((b - a).norm()) && self.grid.cell_items(a).is_empty()
+        9.0 * (b - a).norm_squared() <= self.pad * self.pad && self.grid.cell_items(a).is_empty()
     }
 
     /// Whether a step of length `len` takes its candidates from its start's cell (`3·len <=
     /// pad`: every obstacle near its end is then within `2·len < pad` of its start), the rule
-    /// of [`ObstacleField::for_each_near_step`] and [`ObstacleField::step_is_clear`].
+    /// of [`ObstacleField::for_each_near_step`] (and, squared, of
+    /// [`ObstacleField::step_is_clear`]).
     #[inline]
     fn cell_suffices(&self, len: f64) -> bool {
         3.0 * len <= self.pad

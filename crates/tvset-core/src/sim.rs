@@ -1132,10 +1132,12 @@ fn step_pack(
         return;
     }
     let (mut next_busy, mut slow): (LaneBits, LaneBits) = (0, 0);
-    for (l, c) in cold.iter_mut().enumerate() {
-        if fast >> l & 1 != 0 {
-            continue;
-        }
+    // The other live lanes, in order (a loop over set bits: most lanes are fast).
+    let mut rest = all & !fast;
+    while rest != 0 {
+        let l = rest.trailing_zeros() as usize;
+        rest &= rest - 1;
+        let c = &mut cold[l];
         let i = base + l;
         let row = &mut min_level[i * m..(i + 1) * m];
         let slots = rec.as_mut().map(|r| r.slots(i));
@@ -1193,9 +1195,14 @@ fn step_pack(
     // The fast lanes' results, in one masked pass without branches (they stay idle and were
     // not slow).
     if fast != 0 {
+        // Bit masks per lane, so that the selects are bitwise and vectorize.
+        let mut keep = [0u64; W];
+        for (l, k) in keep.iter_mut().enumerate() {
+            *k = 0u64.wrapping_sub(u64::from(fast >> l & 1));
+        }
         let take = |dst: &mut [f64; W], src: &[f64; W]| {
-            for (l, (d, s)) in dst.iter_mut().zip(src).enumerate() {
-                *d = if fast >> l & 1 != 0 { *s } else { *d };
+            for ((d, s), k) in dst.iter_mut().zip(src).zip(&keep) {
+                *d = f64::from_bits((s.to_bits() & k) | (d.to_bits() & !k));
             }
         };
         for k in 0..4 {
