@@ -1200,21 +1200,25 @@ fn step_pack(
         for (l, k) in keep.iter_mut().enumerate() {
             *k = 0u64.wrapping_sub(u64::from(fast >> l & 1));
         }
-        let take = |dst: &mut [f64; W], src: &[f64; W]| {
-            for ((d, s), k) in dst.iter_mut().zip(src).zip(&keep) {
-                *d = f64::from_bits((s.to_bits() & k) | (d.to_bits() & !k));
-            }
-        };
         for k in 0..4 {
-            take(&mut pack.x[k], &out.x[k]);
+            take_lanes(&mut pack.x[k], &out.x[k], &keep);
         }
-        take(&mut pack.acc[0], &out.u4[0]);
-        take(&mut pack.acc[1], &out.u4[1]);
-        take(&mut pack.peak_sq, &out.peak_sq);
-        take(&mut pack.energy, &out.energy);
+        take_lanes(&mut pack.acc[0], &out.u4[0], &keep);
+        take_lanes(&mut pack.acc[1], &out.u4[1], &keep);
+        take_lanes(&mut pack.peak_sq, &out.peak_sq, &keep);
+        take_lanes(&mut pack.energy, &out.energy, &keep);
     }
     pack.busy = next_busy;
     pack.slow = slow;
+}
+
+/// `dst[l] = src[l]` where `keep[l]` is all ones, unchanged where it is zero: bitwise, so
+/// that the loop vectorizes (a closure here was not inlined, measured).
+#[inline(always)]
+fn take_lanes(dst: &mut [f64; W], src: &[f64; W], keep: &[u64; W]) {
+    for ((d, s), k) in dst.iter_mut().zip(src).zip(keep) {
+        *d = f64::from_bits((s.to_bits() & k) | (d.to_bits() & !k));
+    }
 }
 
 /// The final record of every follower of one pack (no step).
