@@ -153,6 +153,8 @@ pub struct ObstacleField {
     /// Radius around each centre inside which the safety region lies.
     reach: Vec<f64>,
     pad: f64,
+    /// The largest semi-axis of any obstacle (0 for an empty field).
+    r_max: f64,
     grid: Grid,
 }
 
@@ -259,7 +261,7 @@ impl Grid {
 impl ObstacleField {
     /// An empty field.
     pub fn empty() -> Self {
-        ObstacleField { obstacles: Vec::new(), reach: Vec::new(), pad: f64::INFINITY, grid: Grid::empty() }
+        ObstacleField { obstacles: Vec::new(), reach: Vec::new(), pad: f64::INFINITY, r_max: 0.0, grid: Grid::empty() }
     }
 
     /// Builds the field for safety level `k` (the supervisor's detection level).
@@ -278,7 +280,8 @@ impl ObstacleField {
         let pad = reach.iter().copied().fold(f64::INFINITY, f64::min) * 0.5;
         let padded: Vec<f64> = reach.iter().map(|r| r + pad).collect();
         let grid = Grid::build(&centers, &padded);
-        Ok(ObstacleField { obstacles, reach, pad, grid })
+        let r_max = obstacles.iter().map(|o| o.ellipse().bounding_radius()).fold(0.0, f64::max);
+        Ok(ObstacleField { obstacles, reach, pad, r_max, grid })
     }
 
     /// Rejects overlapping avoidance ellipses (pairs whose bounding discs meet are tested
@@ -428,6 +431,87 @@ impl ObstacleField {
     pub fn reach(&self, j: usize) -> f64 {
         self.reach[j]
     }
+
+    /// The lowest level `min_j l_j(p)` (eq 14) of every obstacle at `p`, and the first obstacle
+    /// (lowest index) that `p` lies inside or on (`l_j(p) <= 0`), with its level: the same
+    /// values, bit for bit, as evaluating [`Ellipse::level`] for every obstacle in index order,
+    /// in time that grows with the obstacles near `p`, not with all of them.
+    ///
+    /// The grid's cells are searched in rings around `p`'s cell. Every obstacle is registered
+    /// in the cell of its centre, and an obstacle whose centre is `d` from `p` has
+    /// `l_j(p) >= (d / r)² − 1` (`r` the largest semi-axis of any obstacle: `|u| >= d/r` in the
+    /// unit frame of eq 14). After ring `n`, every centre not yet seen is at least `n` cells
+    /// away; the search stops one ring later than that bound allows (slack for rounding in the
+    /// cell indices) once it exceeds both the lowest level found and 0 (so that no obstacle
+    /// with `l <= 0` is missed). Small fields, and points that are not finite or are
+    /// astronomically far from the grid, are scanned in full. An empty field gives
+    /// `(+∞, None)`.
+    pub fn lowest_level(&self, p: &Vector2<f64>) -> LowestLevel {
+        let mut out = LowestLevel { level: f64::INFINITY, first_inside: None };
+        let g = &self.grid;
+        let fx = ((p.x - g.origin.x) / g.cell).floor();
+        let fy = ((p.y - g.origin.y) / g.cell).floor();
+        if self.obstacles.len() <= 16 || !(fx.abs() < 1e15 && fy.abs() < 1e15) {
+            for j in 0..self.obstacles.len() {
+                self.fold_lowest(j, p, &mut out);
+            }
+            return out;
+        }
+        let (ix, iy, nx, ny) = (fx as i64, fy as i64, g.nx as i64, g.ny as i64);
+        // Rings below `first` hold no cell of the grid; past `last` none either.
+        let gap = |i: i64, n: i64| if i < 0 { -i } else { (i - (n - 1)).max(0) };
+        let first = gap(ix, nx).max(gap(iy, ny));
+        let last = ix.max(nx - 1 - ix).max(iy).max(ny - 1 - iy);
+        let cell = |cx: i64, cy: i64, out: &mut LowestLevel| {
+            if (0..nx).contains(&cx) && (0..ny).contains(&cy) {
+                let k = (cy * nx + cx) as usize;
+                for &j in &g.items[g.starts[k] as usize..g.starts[k + 1] as usize] {
+                    self.fold_lowest(j as usize, p, out);
+                }
+            }
+        };
+        for n in first..=last {
+            if n == 0 {
+                cell(ix, iy, &mut out);
+            } else {
+                for cx in (ix - n).max(0)..=(ix + n).min(nx - 1) {
+                    cell(cx, iy - n, &mut out);
+                    cell(cx, iy + n, &mut out);
+                }
+                for cy in (iy - n + 1).max(0)..=(iy + n - 1).min(ny - 1) {
+                    cell(ix - n, cy, &mut out);
+                    cell(ix + n, cy, &mut out);
+                }
+            }
+            let d = (n - 1).max(0) as f64 * g.cell;
+            let bound = (d / self.r_max) * (d / self.r_max) - 1.0;
+            if bound > out.level.max(0.0) {
+                break;
+            }
+        }
+        out
+    }
+
+    /// Folds obstacle `j`'s level at `p` into `out` ([`ObstacleField::lowest_level`]).
+    #[inline]
+    fn fold_lowest(&self, j: usize, p: &Vector2<f64>, out: &mut LowestLevel) {
+        let l = self.obstacles[j].ellipse().level(p);
+        if l < out.level {
+            out.level = l;
+        }
+        if l <= 0.0 && out.first_inside.is_none_or(|(k, _)| j < k) {
+            out.first_inside = Some((j, l));
+        }
+    }
+}
+
+/// What [`ObstacleField::lowest_level`] finds at a point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LowestLevel {
+    /// `min_j l_j(p)` over every obstacle (`+∞` when there are none).
+    pub level: f64,
+    /// The lowest-indexed obstacle with `l_j(p) <= 0` and its level, if any.
+    pub first_inside: Option<(usize, f64)>,
 }
 
 #[cfg(test)]

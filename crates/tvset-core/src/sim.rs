@@ -1393,15 +1393,24 @@ impl Simulation {
         let cols = if options.pair_levels.per_pair(q, m) { m } else { m.min(1) };
         let mut min_level = vec![f64::INFINITY; (q + 1) * cols];
         // The start levels, checked as `check_start` does (the same first vehicle and obstacle
-        // in the same order) in the same pass.
+        // in the same order) in the same pass: every pair when the table has a column per
+        // obstacle, else the lowest level only, from the broad phase.
         for (v, p) in Self::start_positions(model)?.enumerate() {
             let row = &mut min_level[v * cols..(v + 1) * cols];
-            for (j, o) in field.obstacles().iter().enumerate() {
-                let l = o.ellipse().level(&p);
-                if l <= 0.0 {
+            if cols == m {
+                for (j, o) in field.obstacles().iter().enumerate() {
+                    let l = o.ellipse().level(&p);
+                    if l <= 0.0 {
+                        return Err(Self::starts_inside(v, j, l));
+                    }
+                    fold_level(row, j, l);
+                }
+            } else {
+                let lowest = field.lowest_level(&p);
+                if let Some((j, l)) = lowest.first_inside {
                     return Err(Self::starts_inside(v, j, l));
                 }
-                fold_level(row, j, l);
+                fold_level(row, 0, lowest.level);
             }
         }
         let ring_len = params.horizon_steps + 2;
@@ -1531,11 +1540,8 @@ impl Simulation {
     /// [`Error::StartsInsideObstacle`] naming the vehicle, the obstacle and the level.
     pub fn check_start(model: &Model) -> Result<()> {
         for (v, p) in Self::start_positions(model)?.enumerate() {
-            for (j, o) in model.obstacles.obstacles().iter().enumerate() {
-                let l = o.ellipse().level(&p);
-                if l <= 0.0 {
-                    return Err(Self::starts_inside(v, j, l));
-                }
+            if let Some((j, l)) = model.obstacles.lowest_level(&p).first_inside {
+                return Err(Self::starts_inside(v, j, l));
             }
         }
         Ok(())
