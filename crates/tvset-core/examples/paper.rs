@@ -3,6 +3,12 @@
 //! Prints the event log and the metrics of the `paper` preset over t ∈ [0, 80] at dt = 0.01
 //! (recording every step), and the fastest of `REPEATS` (default 1) whole `simulate` calls —
 //! the same call `tvset.simulate` makes, for a side-by-side comparison with Python.
+//!
+//! The calls are timed two ways, one loop each: with the previous result freed first (as a Python
+//! loop `for _ in ...: tvset.simulate(s)` frees it), and with it still alive while the next run
+//! allocates. Only the first compares with Python: once a freed result leaves the top of the heap
+//! free, glibc returns it to the kernel (its trim threshold) and the next run page-faults its
+//! ~1.4 MB of recording again (about 300 minor faults instead of 130, ~0.8 ms here).
 use tvset_core::scenario::Scenario;
 use tvset_core::sim::{simulate, SimOptions};
 use tvset_core::supervisor::Policy;
@@ -15,18 +21,27 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let repeats: usize = std::env::args().nth(2).map(|s| s.parse()).transpose()?.unwrap_or(1).max(1);
     let scenario = Scenario::paper();
     let opts = SimOptions { t_end: 80.0, dt: 0.01, record_every: 1, policy: Some(policy), ..Default::default() };
-    let mut elapsed = std::time::Duration::MAX;
+    let (mut freed, mut alive) = (std::time::Duration::MAX, std::time::Duration::MAX);
     let mut r = simulate(&scenario, &opts)?;
+    // Two loops, not one alternating: each pattern leaves the heap in its own state.
+    for _ in 0..repeats {
+        drop(r);
+        let start = std::time::Instant::now();
+        r = simulate(&scenario, &opts)?;
+        freed = freed.min(start.elapsed());
+    }
     for _ in 0..repeats {
         let start = std::time::Instant::now();
         r = simulate(&scenario, &opts)?;
-        elapsed = elapsed.min(start.elapsed());
+        alive = alive.min(start.elapsed());
     }
     println!(
-        "paper preset, policy = {}, t in [0, 80], dt = 0.01 (fastest of {}: {:.3} ms)",
+        "paper preset, policy = {}, t in [0, 80], dt = 0.01 (fastest of {}: {:.3} ms with the previous \
+         result freed first, as a Python loop does; {:.3} ms with it alive)",
         policy.as_str(),
         repeats,
-        elapsed.as_secs_f64() * 1e3
+        freed.as_secs_f64() * 1e3,
+        alive.as_secs_f64() * 1e3
     );
     println!("\nevents:");
     for e in &r.events {
