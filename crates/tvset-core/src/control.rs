@@ -24,6 +24,96 @@ pub(crate) type Lanes = wide::f64x4;
 /// The number of lanes of [`Lanes`].
 pub(crate) const LANES: usize = 4;
 
+/// A vector of `f64` lanes for [`FormationController::control_lanes`]: [`Lanes`], and
+/// `wide::f64x2` (one SSE2 register) for the simulator's packs of at most two followers, where
+/// the second register of a [`Lanes`] would hold only padding.
+pub(crate) trait LaneVector:
+    Copy
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+    + std::ops::BitAnd<Output = Self>
+{
+    /// The number of lanes.
+    const N: usize;
+    fn splat(v: f64) -> Self;
+    /// Lanes `0..N` of `a`.
+    fn load(a: &[f64]) -> Self;
+    /// Into `a[0..N]`.
+    fn store(self, a: &mut [f64]);
+    fn sqrt(self) -> Self;
+    fn abs(self) -> Self;
+    /// All-ones lane masks where `self >= v`.
+    fn ge(self, v: f64) -> Self;
+    /// All-ones lane masks where `self < v`.
+    fn lt(self, v: f64) -> Self;
+    /// All-ones lane masks where `self <= v`.
+    fn le(self, v: f64) -> Self;
+    /// `if_true` where the mask `self` is set, `if_false` elsewhere.
+    fn select(self, if_true: Self, if_false: Self) -> Self;
+    /// Bit `l` set where lane `l` of the mask `self` is.
+    fn bitmask(self) -> u32;
+    /// `maxpd`: `f64::max` where both lanes are finite and not −0.
+    fn fast_max(self, other: Self) -> Self;
+}
+
+macro_rules! lane_vector {
+    ($t:ty, $n:expr) => {
+        impl LaneVector for $t {
+            const N: usize = $n;
+            #[inline(always)]
+            fn splat(v: f64) -> Self {
+                <$t>::splat(v)
+            }
+            #[inline(always)]
+            fn load(a: &[f64]) -> Self {
+                let mut v = [0.0; $n];
+                v.copy_from_slice(&a[..$n]);
+                <$t>::new(v)
+            }
+            #[inline(always)]
+            fn store(self, a: &mut [f64]) {
+                a[..$n].copy_from_slice(&self.to_array());
+            }
+            #[inline(always)]
+            fn sqrt(self) -> Self {
+                <$t>::sqrt(self)
+            }
+            #[inline(always)]
+            fn abs(self) -> Self {
+                <$t>::abs(self)
+            }
+            #[inline(always)]
+            fn ge(self, v: f64) -> Self {
+                self.simd_ge(<$t>::splat(v))
+            }
+            #[inline(always)]
+            fn lt(self, v: f64) -> Self {
+                self.simd_lt(<$t>::splat(v))
+            }
+            #[inline(always)]
+            fn le(self, v: f64) -> Self {
+                self.simd_le(<$t>::splat(v))
+            }
+            #[inline(always)]
+            fn select(self, if_true: Self, if_false: Self) -> Self {
+                <$t>::select(self, if_true, if_false)
+            }
+            #[inline(always)]
+            fn bitmask(self) -> u32 {
+                self.to_bitmask()
+            }
+            #[inline(always)]
+            fn fast_max(self, other: Self) -> Self {
+                <$t>::fast_max(self, other)
+            }
+        }
+    };
+}
+lane_vector!(wide::f64x4, 4);
+lane_vector!(wide::f64x2, 2);
+
 use crate::error::{finite, positive, Error, Result};
 
 /// The gain `(μ + √λ)/|σ|²`, `λ = μ² + |σ|⁴`, of eq 11, with `s = |σ|² ≥ 0`.
@@ -248,8 +338,8 @@ impl FormationController {
         feedforward - (self.c0 + universal_gain(mu, s)) * sigma
     }
 
-    /// The control of [`FormationController::control`] for [`LANES`] followers at once (one per
-    /// lane), with no branch, for the simulator's vectorized loop: states `[x, y, ẋ, ẏ]`,
+    /// The control of [`FormationController::control`] for [`LaneVector::N`] followers at once
+    /// (one per lane), with no branch, for the simulator's vectorized loop: states `[x, y, ẋ, ẏ]`,
     /// targets `p`, rates `ṗ`, feed-forwards `u_e`, one vector per component. Every arithmetic
     /// operation is the one [`FormationController::control`] performs, so each lane's result is
     /// the same bit for bit wherever the returned mask is set; it is clear in a lane (and the
@@ -258,15 +348,9 @@ impl FormationController {
     /// `√λ` is a `hypot`, or tiny `σ` has its own branch). The two quotients
     /// of eq 11's gain are selected operand by operand, so one division serves every lane.
     #[inline(always)]
-    pub(crate) fn control_lanes(
-        &self,
-        x: [Lanes; 4],
-        p: [Lanes; 4],
-        pd: [Lanes; 4],
-        ue: [Lanes; 2],
-    ) -> ([Lanes; 2], Lanes) {
+    pub(crate) fn control_lanes<L: LaneVector>(&self, x: [L; 4], p: [L; 4], pd: [L; 4], ue: [L; 2]) -> ([L; 2], L) {
         // As `sigma_mu`: e = η − p (eq 30), V (eq 31), V′ = [g, σ].
-        let two = Lanes::splat(2.0);
+        let two = L::splat(2.0);
         let e = [x[0] - p[0], x[1] - p[1], x[2] - p[2], x[3] - p[3]];
         let v = e[0] * e[0] + e[1] * e[1] + e[2] * e[2] + e[3] * e[3] + e[0] * e[2] + e[1] * e[3];
         let gx = two * e[0] + e[2];
@@ -277,17 +361,17 @@ impl FormationController {
             + gy * (x[3] - pd[1])
             + sx * (ue[0] - pd[2])
             + sy * (ue[1] - pd[3])
-            + Lanes::splat(self.gamma) * v;
+            + L::splat(self.gamma) * v;
         let s = sx * sx + sy * sy;
         // As `universal_gain` with `sqrt_lambda` on its plain branch.
         let root = (mu * mu + s * s).sqrt();
-        let nonneg = mu.simd_ge(0.0);
+        let nonneg = mu.ge(0.0);
         let gain = nonneg.select(mu + root, s) / nonneg.select(s, root - mu);
-        let u = [ue[0] - (Lanes::splat(self.c0) + gain) * sx, ue[1] - (Lanes::splat(self.c0) + gain) * sy];
+        let u = [ue[0] - (L::splat(self.c0) + gain) * sx, ue[1] - (L::splat(self.c0) + gain) * sy];
         // Where `control` surely takes that path: `σ ≠ 0` and not tiny (`s ≥ 1e-200`), `s`
         // and `|μ|` below 1e150, and `s` above 1e-150 (then `√λ` is the plain root). A lane
         // outside this (narrower) range is merely flagged, never wrong.
-        let exact = s.simd_ge(1e-140) & s.simd_lt(1e150) & mu.abs().simd_lt(1e150);
+        let exact = s.ge(1e-140) & s.lt(1e150) & mu.abs().lt(1e150);
         (u, exact)
     }
 

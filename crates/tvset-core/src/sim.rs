@@ -42,7 +42,7 @@
 
 use nalgebra::{Vector2, Vector4};
 
-use crate::control::{FormationController, Lanes, LANES};
+use crate::control::{FormationController, LaneVector, Lanes, LANES};
 use crate::error::{positive, Error, Result, VehicleId};
 use crate::kinematics::Kinematics;
 use crate::lanes::Isa;
@@ -818,25 +818,11 @@ struct NominalStep {
     ok: LaneBits,
 }
 
-/// Lanes per vector ([`Lanes`]).
-const V: usize = LANES;
-
+/// [`nominal_step`] on the portable path ([`Isa::Baseline`]) in vectors `L` of
+/// [`LaneVector::N`] lanes: the first `n` lanes (rounded up to a multiple of `N`), `N` at a
+/// time ([`FormationController::control_lanes`]).
 #[inline(always)]
-fn load(a: &[f64; W], g: usize) -> Lanes {
-    let mut v = [0.0; V];
-    v.copy_from_slice(&a[V * g..V * g + V]);
-    Lanes::new(v)
-}
-
-#[inline(always)]
-fn store(a: &mut [f64; W], g: usize, v: Lanes) {
-    a[V * g..V * g + V].copy_from_slice(&v.to_array());
-}
-
-/// [`nominal_step`] on the portable path ([`Isa::Baseline`]): the first `n` lanes (rounded up to
-/// a multiple of [`LANES`]), [`LANES`] at a time ([`FormationController::control_lanes`]).
-#[inline(never)]
-fn nominal_step_portable(
+fn nominal_step_vectors<L: LaneVector>(
     pack: &Pack,
     n: usize,
     ls: &LeaderStep,
@@ -844,21 +830,23 @@ fn nominal_step_portable(
     dt: f64,
     out: &mut NominalStep,
 ) {
-    let splat = Lanes::splat;
+    let v = L::N;
+    let splat = L::splat;
     let (h2, dtv, c6) = (splat(0.5 * dt), splat(dt), splat(dt / 6.0));
     let two = splat(2.0);
     let st = ls.stages.map(|s| [s.pos.x, s.pos.y, s.vel.x, s.vel.y, s.acc.x, s.acc.y].map(splat));
-    let stage = |k: usize, x: [Lanes; 4], ox: Lanes, oy: Lanes| {
+    let stage = |k: usize, x: [L; 4], ox: L, oy: L| {
         let s = &st[k];
         ctrl.control_lanes(x, [s[0] + ox, s[1] + oy, s[2], s[3]], [s[2], s[3], s[4], s[5]], [s[4], s[5]])
     };
-    let step =
-        |x: &[Lanes; 4], h: Lanes, k: &[Lanes; 4]| [x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3]];
+    let step = |x: &[L; 4], h: L, k: &[L; 4]| [x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3]];
     let lim = DIVERGENCE_LIMIT;
     let mut ok: LaneBits = 0;
-    for g in 0..n.div_ceil(V).min(W / V) {
-        let (ox, oy) = (load(&pack.off[0], g), load(&pack.off[1], g));
-        let x1 = [load(&pack.x[0], g), load(&pack.x[1], g), load(&pack.x[2], g), load(&pack.x[3], g)];
+    for g in 0..n.div_ceil(v).min(W / v) {
+        let o = v * g;
+        let load = |a: &[f64; W]| L::load(&a[o..]);
+        let (ox, oy) = (load(&pack.off[0]), load(&pack.off[1]));
+        let x1 = [load(&pack.x[0]), load(&pack.x[1]), load(&pack.x[2]), load(&pack.x[3])];
         let (u1, ok1) = stage(0, x1, ox, oy);
         let k1 = [x1[2], x1[3], u1[0], u1[1]];
         let x2 = step(&x1, h2, &k1);
@@ -873,22 +861,40 @@ fn nominal_step_portable(
         let mut good = ok1 & ok2 & ok3 & ok4;
         for i in 0..4 {
             let xn = x1[i] + c6 * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
-            store(&mut out.x[i], g, xn);
+            xn.store(&mut out.x[i][o..]);
             // (A non-finite control makes the velocity it is integrated into non-finite.)
-            good &= xn.abs().simd_le(lim);
+            good = good & xn.abs().le(lim);
         }
-        let sq = |u: [Lanes; 2]| u[0] * u[0] + u[1] * u[1];
+        let sq = |u: [L; 2]| u[0] * u[0] + u[1] * u[1];
         let n1 = sq(u1);
         // In a good lane both are finite and not −0, where `maxpd` is `f64::max`.
-        store(&mut out.peak_sq, g, load(&pack.peak_sq, g).fast_max(n1));
-        store(&mut out.energy, g, load(&pack.energy, g) + c6 * (n1 + two * sq(u2) + two * sq(u3) + sq(u4)));
-        store(&mut out.u1[0], g, u1[0]);
-        store(&mut out.u1[1], g, u1[1]);
-        store(&mut out.u4[0], g, u4[0]);
-        store(&mut out.u4[1], g, u4[1]);
-        ok |= (good.to_bitmask() as LaneBits) << (V * g);
+        load(&pack.peak_sq).fast_max(n1).store(&mut out.peak_sq[o..]);
+        (load(&pack.energy) + c6 * (n1 + two * sq(u2) + two * sq(u3) + sq(u4))).store(&mut out.energy[o..]);
+        u1[0].store(&mut out.u1[0][o..]);
+        u1[1].store(&mut out.u1[1][o..]);
+        u4[0].store(&mut out.u4[0][o..]);
+        u4[1].store(&mut out.u4[1][o..]);
+        ok |= (good.bitmask() as LaneBits) << o;
     }
     out.ok = ok;
+}
+
+/// [`nominal_step_vectors`] in [`Lanes`] (two SSE2 registers on a baseline x86-64: two
+/// interleaved chains), or for at most two lanes in one `f64x2` (a [`Lanes`] would step a
+/// second register of padding).
+#[inline(never)]
+fn nominal_step_portable(
+    pack: &Pack,
+    n: usize,
+    ls: &LeaderStep,
+    ctrl: &FormationController,
+    dt: f64,
+    out: &mut NominalStep,
+) {
+    if n <= 2 {
+        return nominal_step_vectors::<wide::f64x2>(pack, n, ls, ctrl, dt, out);
+    }
+    nominal_step_vectors::<Lanes>(pack, n, ls, ctrl, dt, out)
 }
 
 /// One RK4 step of the first `n` lanes of `pack` (rounded up to a multiple of the vector width)
@@ -898,7 +904,7 @@ fn nominal_step_portable(
 /// results are the same bit for bit, on whichever instruction set [`crate::lanes::isa`] picks.
 #[inline(never)]
 fn nominal_step(pack: &Pack, n: usize, ls: &LeaderStep, ctrl: &FormationController, dt: f64, out: &mut NominalStep) {
-    if n <= LANES {
+    if n > 2 && n <= LANES {
         // One portable vector already holds every lane in two interleaved chains; a wider
         // register would only add a longer dependency chain or wider lanes of padding (and on
         // AVX-512, a lower clock for the scalar work around it: the paper preset ran 10–20 %
@@ -919,7 +925,8 @@ fn nominal_step(pack: &Pack, n: usize, ls: &LeaderStep, ctrl: &FormationControll
     }
 }
 
-/// [`nominal_step`] in eight AVX-512 lanes.
+/// [`nominal_step`] in eight AVX-512 lanes; at most two lanes in one `f64x2` (VEX-encoded
+/// here: no register copies for SSE2's two-operand forms).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn nominal_step_avx512(
@@ -930,10 +937,13 @@ fn nominal_step_avx512(
     dt: f64,
     out: &mut NominalStep,
 ) {
+    if n <= 2 {
+        return nominal_step_vectors::<wide::f64x2>(pack, n, ls, ctrl, dt, out);
+    }
     nominal_step_loop::<8>(pack, n, ls, ctrl, dt, out)
 }
 
-/// [`nominal_step`] in four AVX2 lanes.
+/// [`nominal_step`] in four AVX2 lanes; at most two lanes as in [`nominal_step_avx512`].
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn nominal_step_avx2(
@@ -944,6 +954,9 @@ fn nominal_step_avx2(
     dt: f64,
     out: &mut NominalStep,
 ) {
+    if n <= 2 {
+        return nominal_step_vectors::<wide::f64x2>(pack, n, ls, ctrl, dt, out);
+    }
     nominal_step_loop::<4>(pack, n, ls, ctrl, dt, out)
 }
 
