@@ -1871,13 +1871,45 @@ fn run_parallel(block: Block<'_>, cx: &StepContext<'_>, m: usize) {
 /// [`step_pack`]'s scratch.
 fn run_sequential(block: Block<'_>, cx: &StepContext<'_>, m: usize, out: &mut NominalStep) {
     let Block { packs, cold, min_level, mut rec } = block;
-    for (p, (pack, cold)) in packs.iter_mut().zip(cold.chunks_mut(W)).enumerate() {
+    for (p, cold) in cold.chunks_mut(W).enumerate() {
+        if let Some(ahead) = packs.get(p + PREFETCH_AHEAD) {
+            prefetch(ahead);
+        }
+        let pack = &mut packs[p];
         if cx.integrate {
             step_pack(pack, cold, cx, &mut rec, p * W, min_level, m, out);
         } else {
             record_pack(pack, cold, cx, &mut rec, p * W);
         }
     }
+}
+
+/// How many packs ahead of the one being stepped [`run_sequential`] prefetches: at
+/// q = 100,000 (16 MB of packs, beyond the caches) one step of the idle followers ran at
+/// 31–33 M follower-steps/s without prefetching and 35.6–36 M with it, 2 or 4 packs ahead
+/// alike (34 M at 1), alternating binaries on the AVX-512 path.
+const PREFETCH_AHEAD: usize = 2;
+
+/// Asks the processor to bring `pack` into the first-level cache ahead of its step (a hint:
+/// nothing else happens, on any processor).
+#[inline(always)]
+fn prefetch(pack: &Pack) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use core::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let base = (pack as *const Pack).cast::<i8>();
+        for off in (0..std::mem::size_of::<Pack>()).step_by(64) {
+            // SAFETY: `_mm_prefetch` needs SSE, which every x86-64 processor has; a prefetch
+            // reads and writes nothing architecturally and never faults, and `base + off` lies
+            // inside `pack`.
+            #[allow(unsafe_code)]
+            unsafe {
+                _mm_prefetch::<_MM_HINT_T0>(base.wrapping_add(off))
+            };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = pack;
 }
 
 /// Builds and runs a simulation of a scenario.
