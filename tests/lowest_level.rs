@@ -1,6 +1,7 @@
-//! `ObstacleField::lowest_level` (the broad-phase ring search) against the full scan it
-//! replaces: the lowest level of eq 14 over every obstacle and the first obstacle (by index)
-//! containing the point, bit for bit, for fields large enough to use the grid.
+//! The broad phase's searches against the full scans they replace, for fields large enough to
+//! use the grid: `ObstacleField::lowest_level` (the lowest level of eq 14 over every obstacle
+//! and the first obstacle, by index, containing the point, bit for bit) and
+//! `ObstacleField::any_other_near` (the disc test of `for_each_near` at any distance).
 
 use nalgebra::Vector2;
 use proptest::prelude::*;
@@ -90,12 +91,38 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(config(300))]
+
+    /// Distances from within one cell's padding to the whole field, points inside and far out.
+    #[test]
+    fn any_other_near_is_the_full_scan(
+        field in field(),
+        queries in prop::collection::vec(
+            (any::<prop::sample::Index>(), any::<prop::sample::Index>(), -2.0..2.0f64, -2.0..2.0f64, 0.0..1.0f64),
+            1..20,
+        ),
+    ) {
+        for (i, j, x, y, e) in queries {
+            let (i, j) = (i.index(field.len()), j.index(field.len()));
+            let reach = field.reach(i);
+            let p = field.obstacles()[i].ellipse().center() + 3.0 * reach * Vector2::new(x, y);
+            // From a tenth of the padding to about the field's size (an exponential spread).
+            let extra = 0.1 * field.pad() * (1e4f64).powf(e);
+            let mut want = false;
+            field.for_each_near(&p, extra, |k, _| want |= k != j);
+            prop_assert_eq!(field.any_other_near(&p, extra, j), want, "p = {:?}, extra = {}, j = {}", p, extra, j);
+        }
+    }
+}
+
 #[test]
 fn empty_and_small_fields() {
     let p = Vector2::new(1.0, 2.0);
     let empty = ObstacleField::empty().lowest_level(&p);
     assert_eq!(empty.level, f64::INFINITY);
     assert_eq!(empty.first_inside, None);
+    assert!(!ObstacleField::empty().any_other_near(&p, 1e9, 0));
     // Two obstacles, the point inside the second only: its index and level.
     let e0 = Ellipse::new(Vector2::new(10.0, 0.0), 1.0, 1.0, 0.0).unwrap();
     let e1 = Ellipse::new(Vector2::new(1.0, 2.5), 1.0, 2.0, 0.0).unwrap();

@@ -155,6 +155,8 @@ pub struct ObstacleField {
     pad: f64,
     /// The largest semi-axis of any obstacle (0 for an empty field).
     r_max: f64,
+    /// The largest reach (0 for an empty field).
+    reach_max: f64,
     grid: Grid,
 }
 
@@ -261,7 +263,14 @@ impl Grid {
 impl ObstacleField {
     /// An empty field.
     pub fn empty() -> Self {
-        ObstacleField { obstacles: Vec::new(), reach: Vec::new(), pad: f64::INFINITY, r_max: 0.0, grid: Grid::empty() }
+        ObstacleField {
+            obstacles: Vec::new(),
+            reach: Vec::new(),
+            pad: f64::INFINITY,
+            r_max: 0.0,
+            reach_max: 0.0,
+            grid: Grid::empty(),
+        }
     }
 
     /// Builds the field for safety level `k` (the supervisor's detection level).
@@ -281,7 +290,8 @@ impl ObstacleField {
         let padded: Vec<f64> = reach.iter().map(|r| r + pad).collect();
         let grid = Grid::build(&centers, &padded);
         let r_max = obstacles.iter().map(|o| o.ellipse().bounding_radius()).fold(0.0, f64::max);
-        Ok(ObstacleField { obstacles, reach, pad, r_max, grid })
+        let reach_max = reach.iter().copied().fold(0.0, f64::max);
+        Ok(ObstacleField { obstacles, reach, pad, r_max, reach_max, grid })
     }
 
     /// Rejects overlapping avoidance ellipses (pairs whose bounding discs meet are tested
@@ -490,6 +500,45 @@ impl ObstacleField {
             }
         }
         out
+    }
+
+    /// Whether an obstacle other than `j` comes within `extra` of `p`: whether
+    /// [`ObstacleField::for_each_near`]`(p, extra, …)` would visit one (the same disc test),
+    /// from the grid even when `extra` exceeds the padding. Such an obstacle's centre lies in
+    /// the box `p ± (r + extra)` (`r` the largest reach; the box is widened by 10⁻⁹ relative for
+    /// rounding), and each obstacle is looked at once, in the cell of its centre; a box of as
+    /// many cells as there are obstacles is scanned in full instead.
+    pub fn any_other_near(&self, p: &Vector2<f64>, extra: f64, j: usize) -> bool {
+        let near = |k: usize| {
+            let r = self.reach[k] + extra;
+            k != j && (p - self.obstacles[k].ellipse().center()).norm_squared() <= r * r
+        };
+        if extra <= self.pad {
+            return self.grid.cell_items(p).iter().any(|&k| near(k as usize));
+        }
+        let g = &self.grid;
+        let span = (self.reach_max + extra) * (1.0 + 1e-9);
+        let index = |v: f64, o: f64, n: usize| (((v - o) / g.cell).floor().max(0.0) as usize).min(n.max(1) - 1);
+        let (x0, x1) = (index(p.x - span, g.origin.x, g.nx), index(p.x + span, g.origin.x, g.nx));
+        let (y0, y1) = (index(p.y - span, g.origin.y, g.ny), index(p.y + span, g.origin.y, g.ny));
+        if !(span.is_finite() && p.x.is_finite() && p.y.is_finite())
+            || (x1 - x0 + 1).saturating_mul(y1 - y0 + 1) >= self.obstacles.len()
+        {
+            return (0..self.obstacles.len()).any(near);
+        }
+        for cy in y0..=y1 {
+            for cx in x0..=x1 {
+                let k = cy * g.nx + cx;
+                for &o in &g.items[g.starts[k] as usize..g.starts[k + 1] as usize] {
+                    let c = self.obstacles[o as usize].ellipse().center();
+                    let home = index(c.y, g.origin.y, g.ny) * g.nx + index(c.x, g.origin.x, g.nx);
+                    if home == k && near(o as usize) {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
     }
 
     /// Folds obstacle `j`'s level at `p` into `out` ([`ObstacleField::lowest_level`]).

@@ -1248,9 +1248,7 @@ pub fn settles_alone(field: &ObstacleField, j: usize, cycle: &LimitCycle, z: &Ve
     }
     let radius = e.bounding_radius() * (1.0 + l.max(0.0)).sqrt() * (1.0 + 1e-6);
     let step = 2.0 * dt * (cycle.h_matrix().norm() + l.abs() + 1.0) * radius;
-    let mut alone = true;
-    field.for_each_near(&e.center(), radius + 2.0 * step, |k, _| alone &= k == j);
-    alone
+    !field.any_other_near(&e.center(), radius + 2.0 * step, j)
 }
 
 /// RK4 integration of the cycle ODE from `z0` over `n` steps of `dt` (the same scheme and
