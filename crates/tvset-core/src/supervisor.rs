@@ -871,7 +871,10 @@ impl Supervisor {
     /// Plans the transition onto obstacle `j`'s cycle: the quintic from the vehicle's state to
     /// the cycle solution through its position, `T_in` long or (guarded, when that one would
     /// enter an ellipse) `T_in/2, T_in/4, …` down to two steps; the plan's clearance covers the
-    /// quintic and the cycle solution's approach to the ellipse after it.
+    /// quintic and the cycle solution's approach to the ellipse after it (skipped when that
+    /// solution meets no other obstacle, [`settles_alone`]: the clearance of a plan judged
+    /// clear is then the quintic's alone, and only whether a plan is clear, and the order of
+    /// the clearances of plans that are not, decide anything).
     fn plan_in(
         &self,
         params: &SupervisorParams,
