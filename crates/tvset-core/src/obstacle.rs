@@ -158,6 +158,25 @@ pub struct ObstacleField {
     grid: Grid,
 }
 
+/// The broad phase's grid cell of one point, as [`ObstacleField::short_step_cell`] looked it
+/// up, kept for a later query at that point ([`ObstacleField::for_each_near_step_in`]) so that
+/// it is not looked up twice. An empty one ([`NearCell::default`]) stands also for a cell not
+/// looked up: the query then looks it up (an empty cell again, when it was one).
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct NearCell {
+    /// The cell's obstacles are `items[start..end]` of the grid.
+    start: u32,
+    end: u32,
+}
+
+impl NearCell {
+    /// Whether the cell holds no obstacle (or was not looked up).
+    #[inline]
+    pub(crate) fn is_empty(&self) -> bool {
+        self.start == self.end
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 struct Grid {
     origin: Vector2<f64>,
@@ -245,16 +264,28 @@ impl Grid {
 
     #[inline]
     fn cell_items(&self, p: &Vector2<f64>) -> &[u32] {
+        self.items_of(self.cell(p))
+    }
+
+    /// The cell of `p` (empty outside the grid).
+    #[inline]
+    fn cell(&self, p: &Vector2<f64>) -> NearCell {
         // (An empty grid has `nx_f = 0`: every point is outside.)
         let fx = (p.x - self.origin.x) / self.cell;
         let fy = (p.y - self.origin.y) / self.cell;
         if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx_f && fy < self.ny_f) {
-            return &[];
+            return NearCell::default();
         }
         // `0 <= fx < nx` (and so for `fy`): the signed conversion truncates to the same cell
         // as an unsigned one, with fewer instructions.
         let k = fy as i64 as usize * self.nx + fx as i64 as usize;
-        &self.items[self.starts[k] as usize..self.starts[k + 1] as usize]
+        NearCell { start: self.starts[k], end: self.starts[k + 1] }
+    }
+
+    /// The obstacles registered in `cell`.
+    #[inline]
+    fn items_of(&self, cell: NearCell) -> &[u32] {
+        &self.items[cell.start as usize..cell.end as usize]
     }
 }
 
@@ -371,7 +402,15 @@ impl ObstacleField {
     /// is registered in every cell it touches, so `a`'s cell would hold it.
     #[inline]
     pub fn step_is_clear(&self, a: &Vector2<f64>, b: &Vector2<f64>) -> bool {
-        9.0 * (b - a).norm_squared() <= self.pad * self.pad && self.grid.cell_items(a).is_empty()
+        self.short_step_cell(a, b).is_some_and(|c| c.is_empty())
+    }
+
+    /// [`ObstacleField::step_is_clear`] in two halves: `a`'s cell when the step is short
+    /// (`9·|b − a|² <= pad²`), `None` when it is not; the step is clear when that cell is
+    /// empty. The cell serves the step's [`ObstacleField::for_each_near_step_in`].
+    #[inline]
+    pub(crate) fn short_step_cell(&self, a: &Vector2<f64>, b: &Vector2<f64>) -> Option<NearCell> {
+        (9.0 * (b - a).norm_squared() <= self.pad * self.pad).then(|| self.grid.cell(a))
     }
 
     /// Whether a step of length `len` takes its candidates from its start's cell (`3·len <=
@@ -397,13 +436,34 @@ impl ObstacleField {
         a: &Vector2<f64>,
         b: &Vector2<f64>,
         len: f64,
+        f: impl FnMut(usize, &Obstacle),
+    ) -> bool {
+        self.for_each_near_step_in(NearCell::default(), a, b, len, f)
+    }
+
+    /// [`ObstacleField::for_each_near_step`] with `a`'s cell from
+    /// [`ObstacleField::short_step_cell`] (or empty, [`NearCell`]): the same answer, without
+    /// looking a non-empty cell up again.
+    #[inline]
+    pub(crate) fn for_each_near_step_in(
+        &self,
+        cell: NearCell,
+        a: &Vector2<f64>,
+        b: &Vector2<f64>,
+        len: f64,
         mut f: impl FnMut(usize, &Obstacle),
     ) -> bool {
         let mut near_b = false;
         // One loop over the candidates, `i`-th of `a`'s cell or of every obstacle: one copy of
         // its body, inlined (two loops calling one closure, or an iterator chain, cost more).
         let use_cell = self.cell_suffices(len);
-        let cell = if use_cell { self.grid.cell_items(a) } else { &[] };
+        let cell = if !use_cell {
+            &[]
+        } else if cell.is_empty() {
+            self.grid.cell_items(a)
+        } else {
+            self.grid.items_of(cell)
+        };
         let n = if use_cell { cell.len() } else { self.obstacles.len() };
         #[allow(clippy::needless_range_loop)]
         for i in 0..n {

@@ -46,7 +46,7 @@ use crate::control::{FormationController, LaneVector, Lanes, LANES};
 use crate::error::{positive, Error, Result, VehicleId};
 use crate::kinematics::Kinematics;
 use crate::lanes::Isa;
-use crate::obstacle::ObstacleField;
+use crate::obstacle::{NearCell, ObstacleField};
 use crate::path::{LeaderPath, Path};
 use crate::supervisor::{
     blend, hermite_min_level, AvoidanceConfig, Event, EventKind, ModeKind, Policy, Reference, Role, Supervisor,
@@ -772,7 +772,7 @@ impl Lane {
     ) -> bool {
         let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), *u1);
         let b = Kinematics::new(Vector2::new(x_new[0], x_new[1]), Vector2::new(x_new[2], x_new[3]), *u4);
-        let busy = if cx.field.is_empty() { false } else { level_along(cx, &a, &b, min_row) };
+        let busy = if cx.field.is_empty() { false } else { level_along(cx, NearCell::default(), &a, &b, min_row) };
         c.prev = Some(a);
         self.x = x_new;
         busy || c.diverged.is_some() || !c.sup.is_quiescent()
@@ -781,12 +781,13 @@ impl Lane {
 
 /// The minimum level of every nearby obstacle over the step `a → b` (folded into `min_row`),
 /// and whether the broad phase finds an obstacle near `b` within the step's length: the query
-/// [`Supervisor::supervise`]'s detection makes at the next step.
+/// [`Supervisor::supervise`]'s detection makes at the next step. `cell` is the broad phase's
+/// cell of `a.pos` when the caller has looked it up, else empty ([`NearCell`]).
 #[inline]
-fn level_along(cx: &StepContext<'_>, a: &Kinematics, b: &Kinematics, min_row: &mut [f64]) -> bool {
+fn level_along(cx: &StepContext<'_>, cell: NearCell, a: &Kinematics, b: &Kinematics, min_row: &mut [f64]) -> bool {
     let dt = cx.params.dt;
     let len = (b.pos - a.pos).norm();
-    cx.field.for_each_near_step(&a.pos, &b.pos, len, |j, obs| {
+    cx.field.for_each_near_step_in(cell, &a.pos, &b.pos, len, |j, obs| {
         fold_level(min_row, j, hermite_min_level(obs.ellipse(), a, b, dt));
     })
 }
@@ -1110,6 +1111,8 @@ fn step_pack(
     // Idle lanes whose step meets no obstacle's reach (`ObstacleField::step_is_clear`: the
     // broad phase would visit nothing, so there is no level to fold and the lane stays idle).
     let mut clear: LaneBits = 0;
+    // The cells that test looked up, for the other idle lanes' [`level_along`].
+    let mut cells = [NearCell::default(); W];
     // The vector step serves the idle lanes and the busy ones that the supervisor leaves on
     // their nominal target (near an obstacle, not avoiding it): it runs unless every lane is
     // busy avoiding (then no lane is `exact`).
@@ -1123,11 +1126,15 @@ fn step_pack(
             clear = all;
         } else {
             let todo = out.ok & !busy & all;
+            #[allow(clippy::needless_range_loop)]
             for l in 0..live {
                 if todo >> l & 1 != 0 {
                     let a = Vector2::new(pack.x[0][l], pack.x[1][l]);
                     let b = Vector2::new(out.x[0][l], out.x[1][l]);
-                    clear |= LaneBits::from(cx.field.step_is_clear(&a, &b)) << l;
+                    if let Some(cell) = cx.field.short_step_cell(&a, &b) {
+                        clear |= LaneBits::from(cell.is_empty()) << l;
+                        cells[l] = cell;
+                    }
                 }
             }
         }
@@ -1196,7 +1203,7 @@ fn step_pack(
                 let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), u1);
                 let xn = Vector2::new(out.x[0][l], out.x[1][l]);
                 let b = Kinematics::new(xn, Vector2::new(out.x[2][l], out.x[3][l]), u4);
-                let near = level_along(cx, &a, &b, row);
+                let near = level_along(cx, cells[l], &a, &b, row);
                 if near {
                     c.prev = Some(a);
                 }
