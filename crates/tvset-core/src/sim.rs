@@ -335,10 +335,12 @@ impl Leader {
             return Err(diverged(t, VehicleId::Leader, "reference", &now));
         }
         let Leader { path, sup, ring, next, end } = self;
-        let len = ring.len() as u64;
+        // `m % len` and, one slot back (wrapping), `(m − 1) % len`: one division, not two.
+        let len = ring.len();
+        let idx = (m % len as u64) as usize;
         // The kinematics at the start of the last step (the ring still holds it).
-        let prev = (m > 0).then(|| ring[((m - 1) % len) as usize].stages[0]);
-        let step = &mut ring[(m % len) as usize];
+        let prev = (m > 0).then(|| ring[if idx == 0 { len - 1 } else { idx - 1 }].stages[0]);
+        let step = &mut ring[idx];
         step.n_events = 0;
         {
             let fut = PathFuture { path, t, dt };
@@ -1648,7 +1650,8 @@ impl Simulation {
         let cols = self.result.metrics.min_level_columns;
         let record = self.should_record(n);
         let li = self.ring_index(n);
-        let next_li = self.ring_index(n + 1);
+        // `(n + 1) % len` from `n % len`, without a second division.
+        let next_li = if li + 1 == self.leader.ring.len() { 0 } else { li + 1 };
         let ls = &self.leader.ring[li];
         // Leader bookkeeping: events, metrics, recording.
         for &(kind, j) in &ls.events[..ls.n_events as usize] {
