@@ -262,6 +262,7 @@ impl Grid {
         Grid { origin: lo, cell, nx, ny, nx_f: nx as f64, ny_f: ny as f64, starts, items }
     }
 
+    /// The obstacles registered in `p`'s cell (none outside the grid).
     #[inline]
     fn cell_items(&self, p: &Vector2<f64>) -> &[u32] {
         self.items_of(self.cell(p))
