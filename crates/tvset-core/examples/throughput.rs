@@ -5,8 +5,9 @@
 //! nothing, takes 150 steps (1.5 s of the run), then times `STEPS` (default 20) single steps
 //! and prints the fastest, as follower-steps per second, and the mean over the `STEPS` (with
 //! obstacles the steps differ: a step in which followers detect an obstacle plans their
-//! transitions, so the fastest step is one without detections and the mean is the figure). `PARALLEL` is `0` (default) or `1`;
-//! parallel steps run on rayon's pool (`RAYON_NUM_THREADS` threads, default one per core).
+//! transitions, so the fastest step is one without detections and the mean is the figure).
+//! `PARALLEL` is `0` (default) or `1`; parallel steps run on rayon's pool
+//! (`RAYON_NUM_THREADS` threads, default one per core).
 //!
 //! Compare builds side by side in one session (these machines are noisy): for instance the
 //! default build against `RUSTFLAGS="-C target-cpu=native"`.

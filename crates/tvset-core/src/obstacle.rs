@@ -231,10 +231,10 @@ impl Grid {
         let ny = ((span.y / cell).ceil() as usize).max(1);
         let mut counts = vec![0u32; nx * ny + 1];
         let range = |c: &Vector2<f64>, r: f64| {
-            let x0 = (((c.x - r - lo.x) / cell).floor().max(0.0) as usize).min(nx - 1);
-            let x1 = (((c.x + r - lo.x) / cell).floor().max(0.0) as usize).min(nx - 1);
-            let y0 = (((c.y - r - lo.y) / cell).floor().max(0.0) as usize).min(ny - 1);
-            let y1 = (((c.y + r - lo.y) / cell).floor().max(0.0) as usize).min(ny - 1);
+            let x0 = axis_cell(c.x - r, lo.x, cell, nx);
+            let x1 = axis_cell(c.x + r, lo.x, cell, nx);
+            let y0 = axis_cell(c.y - r, lo.y, cell, ny);
+            let y1 = axis_cell(c.y + r, lo.y, cell, ny);
             (x0, x1, y0, y1)
         };
         for (c, &r) in centers.iter().zip(reach) {
@@ -290,6 +290,22 @@ impl Grid {
     fn items_of(&self, cell: NearCell) -> &[u32] {
         &self.items[cell.start as usize..cell.end as usize]
     }
+
+    /// The obstacles registered in cell `k` (row-major, `k < nx·ny`).
+    #[inline]
+    fn items_at(&self, k: usize) -> &[u32] {
+        self.items_of(NearCell { start: self.starts[k], end: self.starts[k + 1] })
+    }
+}
+
+/// The cell index along one axis of the coordinate `v` (grid origin `origin`, cell size
+/// `cell`, `n` cells), clamped to `0..n` (`0` when `n = 0`): the rule by which
+/// [`Grid::build`] registers each obstacle, so a query that finds an obstacle's centre cell
+/// with it finds a cell the obstacle is registered in (monotone in `v`: the centre's cell lies
+/// between those of its extent's ends).
+#[inline]
+fn axis_cell(v: f64, origin: f64, cell: f64, n: usize) -> usize {
+    (((v - origin) / cell).floor().max(0.0) as usize).min(n.max(1) - 1)
 }
 
 impl ObstacleField {
@@ -535,8 +551,7 @@ impl ObstacleField {
         let last = ix.max(nx - 1 - ix).max(iy).max(ny - 1 - iy);
         let cell = |cx: i64, cy: i64, out: &mut LowestLevel| {
             if (0..nx).contains(&cx) && (0..ny).contains(&cy) {
-                let k = (cy * nx + cx) as usize;
-                for &j in &g.items[g.starts[k] as usize..g.starts[k + 1] as usize] {
+                for &j in g.items_at((cy * nx + cx) as usize) {
                     self.fold_lowest(j as usize, p, out);
                 }
             }
@@ -579,20 +594,21 @@ impl ObstacleField {
         }
         let g = &self.grid;
         let span = (self.reach_max + extra) * (1.0 + 1e-9);
-        let index = |v: f64, o: f64, n: usize| (((v - o) / g.cell).floor().max(0.0) as usize).min(n.max(1) - 1);
-        let (x0, x1) = (index(p.x - span, g.origin.x, g.nx), index(p.x + span, g.origin.x, g.nx));
-        let (y0, y1) = (index(p.y - span, g.origin.y, g.ny), index(p.y + span, g.origin.y, g.ny));
-        if !(span.is_finite() && p.x.is_finite() && p.y.is_finite())
-            || (x1 - x0 + 1).saturating_mul(y1 - y0 + 1) >= self.obstacles.len()
-        {
+        if !(span.is_finite() && p.x.is_finite() && p.y.is_finite()) {
+            return (0..self.obstacles.len()).any(near);
+        }
+        let ix = |v: f64| axis_cell(v, g.origin.x, g.cell, g.nx);
+        let iy = |v: f64| axis_cell(v, g.origin.y, g.cell, g.ny);
+        let (x0, x1, y0, y1) = (ix(p.x - span), ix(p.x + span), iy(p.y - span), iy(p.y + span));
+        if (x1 - x0 + 1).saturating_mul(y1 - y0 + 1) >= self.obstacles.len() {
             return (0..self.obstacles.len()).any(near);
         }
         for cy in y0..=y1 {
             for cx in x0..=x1 {
                 let k = cy * g.nx + cx;
-                for &o in &g.items[g.starts[k] as usize..g.starts[k + 1] as usize] {
+                for &o in g.items_at(k) {
                     let c = self.obstacles[o as usize].ellipse().center();
-                    let home = index(c.y, g.origin.y, g.ny) * g.nx + index(c.x, g.origin.x, g.nx);
+                    let home = iy(c.y) * g.nx + ix(c.x);
                     if home == k && near(o as usize) {
                         return true;
                     }
