@@ -821,6 +821,46 @@ struct NominalStep {
     ok: LaneBits,
 }
 
+impl NominalStep {
+    /// Lane `l` of a follower stepped one at a time: its state, acceleration estimate and
+    /// metrics after the step (the lane of [`Pack`] that [`NominalStep::copy_live_into`]
+    /// writes; its offset does not change).
+    #[inline]
+    fn set_lane(&mut self, l: usize, f: &Lane) {
+        for k in 0..4 {
+            self.x[k][l] = f.x[k];
+        }
+        self.u4[0][l] = f.acc.x;
+        self.u4[1][l] = f.acc.y;
+        self.peak_sq[l] = f.peak_sq;
+        self.energy[l] = f.energy;
+    }
+
+    /// The first `live` lanes' state, acceleration estimate (`u4`) and metrics into `pack`:
+    /// whole arrays for a full pack, lane by lane for a short one (the paper preset's pack of
+    /// two: a copy of every array cost about 2 M instructions per run more, one slice per
+    /// array 0.9 M).
+    #[inline]
+    fn copy_live_into(&self, pack: &mut Pack, live: usize) {
+        if live == W {
+            pack.x = self.x;
+            pack.acc = self.u4;
+            pack.peak_sq = self.peak_sq;
+            pack.energy = self.energy;
+        } else {
+            for l in 0..live.min(W) {
+                for k in 0..4 {
+                    pack.x[k][l] = self.x[k][l];
+                }
+                pack.acc[0][l] = self.u4[0][l];
+                pack.acc[1][l] = self.u4[1][l];
+                pack.peak_sq[l] = self.peak_sq[l];
+                pack.energy[l] = self.energy[l];
+            }
+        }
+    }
+}
+
 /// [`nominal_step`] on the portable path ([`Isa::Baseline`]) in vectors `L` of
 /// [`LaneVector::N`] lanes: the first `n` lanes (rounded up to a multiple of `N`), `N` at a
 /// time ([`FormationController::control_lanes`]).
@@ -1145,10 +1185,7 @@ fn step_pack(
     let fast = if rec.is_none() { out.ok & clear & !busy & all } else { 0 };
     if fast == all {
         // Every lane: the results go in with one pass over the pack.
-        pack.x = out.x;
-        pack.acc = out.u4;
-        pack.peak_sq = out.peak_sq;
-        pack.energy = out.energy;
+        out.copy_live_into(pack, W);
         pack.busy = 0;
         pack.slow = 0;
         return;
@@ -1178,7 +1215,7 @@ fn step_pack(
             } else {
                 f.step(c, cx, was_busy, slots, row)
             };
-            pack.set_lane(l, &f);
+            out.set_lane(l, &f);
             b
         } else {
             let x1 = Vector4::new(pack.x[0][l], pack.x[1][l], pack.x[2][l], pack.x[3][l]);
@@ -1189,16 +1226,7 @@ fn step_pack(
                 let nominal = Kinematics { pos: st.pos + Vector2::new(pack.off[0][l], pack.off[1][l]), ..st };
                 r.write(ModeKind::Nominal, None, &x1, &u1, &nominal);
             }
-            // Copied lane by lane here, not by the masked pass below: with a small pack (the
-            // paper preset's two followers) that pass over every array cost 2 M instructions
-            // per run more, 4–5 % of its time.
-            for k in 0..4 {
-                pack.x[k][l] = out.x[k][l];
-            }
-            pack.acc[0][l] = u4.x;
-            pack.acc[1][l] = u4.y;
-            pack.peak_sq[l] = out.peak_sq[l];
-            pack.energy[l] = out.energy[l];
+            // (Its step is complete in `out`, which goes into the pack below.)
             if clear >> l & 1 != 0 {
                 false
             } else {
@@ -1214,33 +1242,13 @@ fn step_pack(
         };
         next_busy |= LaneBits::from(b) << l;
     }
-    // The fast lanes' results, in one masked pass without branches (they stay idle and were
-    // not slow).
-    if fast != 0 {
-        // Bit masks per lane, so that the selects are bitwise and vectorize.
-        let mut keep = [0u64; W];
-        for (l, k) in keep.iter_mut().enumerate() {
-            *k = 0u64.wrapping_sub(u64::from(fast >> l & 1));
-        }
-        for k in 0..4 {
-            take_lanes(&mut pack.x[k], &out.x[k], &keep);
-        }
-        take_lanes(&mut pack.acc[0], &out.u4[0], &keep);
-        take_lanes(&mut pack.acc[1], &out.u4[1], &keep);
-        take_lanes(&mut pack.peak_sq, &out.peak_sq, &keep);
-        take_lanes(&mut pack.energy, &out.energy, &keep);
-    }
+    // Every live lane's step is now complete in `out` (the fast and exact idle lanes from
+    // `nominal_step`, the others written there above): one copy into the pack. (Before, the
+    // fast lanes went in by a masked pass and the others lane by lane: 3.5 % of a step of
+    // q = 10,000 followers among 1,000 obstacles in that pass alone.)
+    out.copy_live_into(pack, live);
     pack.busy = next_busy;
     pack.slow = slow;
-}
-
-/// `dst[l] = src[l]` where `keep[l]` is all ones, unchanged where it is zero: bitwise, so
-/// that the loop vectorizes (a closure here was not inlined, measured).
-#[inline(always)]
-fn take_lanes(dst: &mut [f64; W], src: &[f64; W], keep: &[u64; W]) {
-    for ((d, s), k) in dst.iter_mut().zip(src).zip(keep) {
-        *d = f64::from_bits((s.to_bits() & k) | (d.to_bits() & !k));
-    }
 }
 
 /// The final record of every follower of one pack (no step).
