@@ -43,6 +43,27 @@ fn check(seed: u64, auto: bool) -> Result<(), String> {
             }
         }
     }
+    // The minimum levels are min(k, the minimum over every step, each judged on its cubic
+    // interpolant): at most min(k, the minimum over the recorded positions), and close to it
+    // (the interpolant dips between samples by O(dt²), under 1e-2 at these speeds and steps).
+    let k = model.avoidance.safety_level;
+    let n = r.t.len();
+    for v in 0..=q {
+        let pos = |s: usize| match v {
+            0 => nalgebra::Vector2::new(r.leader[6 * s], r.leader[6 * s + 1]),
+            _ => nalgebra::Vector2::new(r.states[(s * q + v - 1) * 4], r.states[(s * q + v - 1) * 4 + 1]),
+        };
+        for j in 0..m {
+            let e = model.obstacles.get(j).ellipse();
+            let recorded = (0..n).map(|s| e.level(&pos(s))).fold(k, f64::min);
+            let l = r.metrics.min_level[v * m + j];
+            if !(l <= recorded + 1e-9 && recorded - l < 1e-2) {
+                return Err(format!(
+                    "vehicle row {v}, obstacle {j}: min_level {l} against min(k, recorded minimum) {recorded} (k = {k})"
+                ));
+            }
+        }
+    }
     // Bounded switching: at most three detections of one obstacle per vehicle and encounter (the
     // detection, and at most two returns: an emergency re-detection, or a return onto the cycle
     // being left when nothing else can be planned), and four switches per detection.

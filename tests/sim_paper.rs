@@ -66,8 +66,15 @@ fn paper_policy_reproduces_the_failures_of_the_literal_rules() {
     assert!(lv(2, 1) < 0.0, "follower 1 min l at obstacle 1: {}", lv(2, 1));
     // Chattering: far more switches than one encounter's four.
     assert!(r.metrics.switches[1] > 20 && r.metrics.switches[2] > 20, "{:?}", r.metrics.switches);
-    // 4. No liveness rule in the paper: here the leader ends up orbiting, and the library flags it.
-    assert!(r.metrics.blocked[0]);
+    // 4. No liveness rule in the paper: here the leader ends up orbiting obstacle 2 (still on
+    //    its cycle at t = 80, after `max_revolutions` turns at t ≈ 83), and the library flags it
+    //    then, with an event.
+    let leader_mode = r.modes[r.modes.len() - (r.q + 1)];
+    assert_eq!(leader_mode, tvset::supervisor::ModeKind::OnCycle as u8);
+    assert!(!r.metrics.blocked[0] && count(&r, VehicleId::Leader, EventKind::Blocked, 2) == 0);
+    let opts = SimOptions { t_end: 90.0, dt: 0.01, record_every: 0, policy: Some(Policy::Paper), ..Default::default() };
+    let longer = simulate(&Scenario::paper(), &opts).unwrap();
+    assert!(longer.metrics.blocked[0] && count(&longer, VehicleId::Leader, EventKind::Blocked, 2) == 1);
     // The guarded policy on the same preset keeps every level non-negative.
     let g = run(Policy::Guarded);
     assert!(g.metrics.min_level.iter().all(|&l| l >= -1e-6));
@@ -110,4 +117,36 @@ fn divergence_stops_with_an_error_naming_time_vehicle_and_value() {
     let msg = err.to_string();
     // A finite but exploding value is printed in scientific notation, not as 108 digits.
     assert!(msg.contains("follower 0") && msg.contains("e107") && msg.len() < 100, "{msg}");
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 24, ..Default::default() })]
+
+    /// Every vehicle's `switches` is the number of its mode switches in the event log and its
+    /// `blocked` flag whether the log has its `blocked` event, whatever the end time and
+    /// recording stride under both policies. Each event but `blocked` is one switch, except a
+    /// `reached_cycle` at the same time as its `detected` (the paper's followers switch onto
+    /// the cycle directly: one switch, both events). (The leader is planned 6 s ahead; its
+    /// metrics once counted switches past `t_end`: at `t_end = 16` it had one and no event.)
+    #[test]
+    fn switches_and_blocked_agree_with_the_event_log(
+        t_end in 0.0f64..80.0,
+        record_every in proptest::sample::select(vec![0usize, 1, 7]),
+        paper in proptest::bool::ANY,
+    ) {
+        let policy = if paper { Policy::Paper } else { Policy::Guarded };
+        let opts = SimOptions { t_end, dt: 0.01, record_every, policy: Some(policy), ..Default::default() };
+        let r = simulate(&Scenario::paper(), &opts).expect("the paper preset runs");
+        for (row, v) in [VehicleId::Leader, VehicleId::Follower(0), VehicleId::Follower(1)].into_iter().enumerate() {
+            let mine = || r.events.iter().filter(|e| e.vehicle == v);
+            let log: Vec<_> = mine().collect();
+            let direct = log.windows(2).filter(|w| {
+                w[0].kind == EventKind::Detected && w[1].kind == EventKind::ReachedCycle && w[0].t == w[1].t
+            });
+            let switches = log.iter().filter(|e| e.kind != EventKind::Blocked).count() - direct.count();
+            let blocked = mine().any(|e| e.kind == EventKind::Blocked);
+            proptest::prop_assert_eq!(r.metrics.switches[row] as usize, switches, "{} switches", v);
+            proptest::prop_assert_eq!(r.metrics.blocked[row], blocked, "{} blocked", v);
+        }
+    }
 }

@@ -7,7 +7,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Sequence, Union
+from typing import Any, Callable, Dict, Iterable, Iterator, List, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
@@ -94,6 +94,14 @@ def _vehicle_name(v: Union[str, int]) -> str:
     return "leader" if v == "leader" else f"follower {v}"
 
 
+def _level_text(x: float) -> str:
+    """A level for the summary: four decimals, or three significant digits in scientific
+    notation when that would show a nonzero value as ``0.0000`` or ``-0.0000`` (an entry of
+    ``-1.2e-05`` must not read as zero)."""
+    x = float(x)
+    return f"{x:.3e}" if x != 0.0 and abs(x) < 5e-5 else f"{x:.4f}"
+
+
 class SimResult:
     """The recorded run of a scenario (returned by :func:`simulate`).
 
@@ -115,16 +123,22 @@ class SimResult:
     mode_obstacles : numpy.ndarray of int32, shape (n, q + 1)
         The obstacle of each vehicle's current encounter, -1 in nominal mode.
     formation_error : numpy.ndarray, shape (n,)
-        ``maxᵢ |ηᵢ − pᵢ|`` against the nominal targets of eq 28.
+        ``maxᵢ |ηᵢ − pᵢ|``, ``pᵢ`` the formation target of eq 28 around the leader's
+        reference (its avoidance manoeuvres included; not around its nominal path).
     events : list of dict
         The event log in time order; keys ``t`` (float), ``vehicle`` (``"leader"`` or the
         follower's index), ``kind`` (one of :data:`EVENT_KINDS`) and ``obstacle`` (int).
     min_level : numpy.ndarray, shape (q + 1, m) or (q + 1, 1)
-        The minimum of the level function ``l`` (eq 14) over every integration step, row 0
-        the leader, then each follower; negative means the vehicle entered the ellipse. One
-        column per obstacle while ``(q + 1)·m ≤ 2²⁰``; beyond that (memory stays O(q)) one
-        column, the minimum over every obstacle: the row minima of the full table, bit for
-        bit, so ``min_level.min()`` is the same safety figure either way.
+        ``min(k, l_min)``: the minimum ``l_min`` of the level function ``l`` (eq 14) over every
+        integration step (each judged on the cubic interpolant of ``l`` over the step), capped
+        at the scenario's safety level ``k`` (``Scenario.safety_level``, default 1); row 0 the
+        leader, then each follower; negative means the vehicle entered the ellipse. Below
+        ``k`` the value is exact; exactly ``k`` means the vehicle never came below the safety
+        level of that obstacle (the run tracks levels only near obstacles; how far above ``k``
+        a vehicle stayed can be computed from the recorded positions with
+        :meth:`Ellipse.level`). One column per obstacle while ``(q + 1)·m ≤ 2²⁰``; beyond that
+        (memory stays O(q)) one column, the minimum over every obstacle: the row minima of the
+        full table, bit for bit, so ``min_level.min()`` is the same safety figure either way.
     peak_control : numpy.ndarray, shape (q,)
         Peak ``|u|`` per follower over every step.
     control_energy : numpy.ndarray, shape (q,)
@@ -273,13 +287,15 @@ class SimResult:
         if isinstance(vehicle, str) and vehicle == "leader":
             column = 0
         elif isinstance(vehicle, (int, np.integer)) and not isinstance(vehicle, (bool, np.bool_)):
+            # (A negative index is an error, not Python's count from the end: -1 would
+            # otherwise name the leader's column.)
+            if not 0 <= int(vehicle) < self.q:
+                raise IndexError(f"vehicle must be 'leader' or a follower index in [0, {self.q}), got {vehicle!r}")
             column = int(vehicle) + 1
         else:
             raise TypeError(
                 f"vehicle must be 'leader' or a follower index (int), got {type(vehicle).__name__} {vehicle!r:.60}"
             )
-        if not 0 <= column <= self.q:
-            raise IndexError(f"vehicle must be 'leader' or a follower index in [0, {self.q}), got {vehicle!r}")
         return [MODE_NAMES[c] for c in self.modes[:, column]]
 
     def summary(self, max_events: int = 40) -> str:
@@ -330,7 +346,9 @@ class SimResult:
         else:
             lines.append("  (none)")
         lines.append("")
-        lines.append("minimum level l (eq 14; < 0 means inside the avoidance ellipse):")
+        k = self.scenario.safety_level if self.scenario is not None else None
+        capped = f"; {k:g} = the safety level, never below it" if k is not None else ", capped at the safety level"
+        lines.append(f"minimum level l (eq 14; < 0 means inside the avoidance ellipse{capped}):")
         vehicles = ["leader"] + [f"follower {i}" for i in range(self.q)]
         if self.m:
             per_obstacle = self.min_level.shape[1] == self.m
@@ -338,11 +356,11 @@ class SimResult:
             cols = "".join(f"{name:>13}" for name in names)
             lines.append(f"  {'vehicle':<12}{cols}{'switches':>10}{'blocked':>9}")
             for v, row in enumerate(self.min_level):
-                vals = "".join(f"{x:13.4f}" for x in row)
+                vals = "".join(f"{_level_text(x):>13}" for x in row)
                 lines.append(f"  {vehicles[v]:<12}{vals}{int(self.switches[v]):>10}{str(bool(self.blocked[v])):>9}")
             worst = float(self.min_level.min())
             verdict = "no vehicle entered an avoidance ellipse" if worst >= -1e-6 else "AN ELLIPSE WAS ENTERED"
-            lines.append(f"  overall minimum {worst:.4f}: {verdict}")
+            lines.append(f"  overall minimum {_level_text(worst)}: {verdict}")
         else:
             lines.append("  (no obstacles)")
         lines.append("")
@@ -447,9 +465,16 @@ def simulate(
     scenario : Scenario
         What to simulate.
     t_end : float, optional
-        End time (``>= 0``); default the scenario's ``simulation.t_end``.
+        End time (``>= 0``); default the scenario's ``simulation.t_end``. The run takes
+        ``n = round(t_end / dt)`` steps and ends at ``n·dt`` (``result.t[-1]``, within
+        ``dt/2`` of ``t_end`` when ``t_end`` is not a multiple of ``dt``).
     dt : float, optional
-        Step (``> 0``); default the scenario's ``simulation.dt``.
+        Step (``> 0``); default the scenario's ``simulation.dt``. The guarded policy's
+        guarantees are tested for steps of 0.005 to 0.02 (the random-scenario suite) and hold
+        on the paper preset up to 0.06; coarser steps are too coarse for the detection band
+        (on the paper preset from 0.07 the leader still orbits at t = 80 and a follower is
+        blocked, and from about 0.15 the minimum level drops below ``-1e-6``): check
+        ``min_level``, ``blocked`` and the event log.
     policy : {"guarded", "paper"}, optional
         The supervisor's rules; default the scenario's ``avoidance.policy``. ``"paper"`` applies
         the paper's rules literally (vehicles can enter the ellipses); ``"guarded"`` keeps every
@@ -711,7 +736,7 @@ def _progress_arg(progress: Any) -> Optional[Callable[[int, int], Any]]:
 
 
 def simulate_many(
-    scenarios: Sequence[Scenario],
+    scenarios: Iterable[Scenario],
     t_end: Optional[float] = None,
     dt: Optional[float] = None,
     policy: Optional[str] = None,
@@ -732,7 +757,7 @@ def simulate_many(
 
     Parameters
     ----------
-    scenarios : sequence of Scenario
+    scenarios : sequence (or any iterable, read once) of Scenario
         What to simulate.
     t_end, dt, policy, record_every : optional
         As for :func:`simulate`; ``None`` takes each scenario's own value.
@@ -789,6 +814,12 @@ def simulate_many(
     """
     if not isinstance(return_errors, bool):
         raise TypeError(f"return_errors must be a bool, got {type(return_errors).__name__} {return_errors!r:.60}")
+    if not isinstance(scenarios, (list, tuple)):
+        # Any other iterable (a generator, a map) is read once, here: the runs and the results
+        # below both need the items.
+        if isinstance(scenarios, (str, bytes, Scenario)) or not isinstance(scenarios, Iterable):
+            raise TypeError(f"scenarios must be a sequence of tvset.Scenario, got {type(scenarios).__name__}")
+        scenarios = list(scenarios)
     if not isinstance(stack, bool):
         raise TypeError(f"stack must be a bool, got {type(stack).__name__} {stack!r:.60}")
     callback = _progress_arg(progress)

@@ -111,6 +111,19 @@ def test_a_failing_run_raises_in_the_stacked_form():
         tvset.simulate_many(variants(2), t_end=1.0, dt=-1.0, stack=True)
 
 
+def test_any_iterable_of_scenarios_gives_one_result_each():
+    # A generator is read once (it once came back as an empty list: the binding consumed it).
+    s = tvset.Scenario.paper()
+    listed = tvset.simulate_many([s, s, s], t_end=0.5)
+    for form in ((x for x in [s, s, s]), map(lambda x: x, [s, s, s]), (s, s, s)):
+        got = tvset.simulate_many(form, t_end=0.5)
+        assert len(got) == 3 and all(a == b for a, b in zip(got, listed))
+    stacked = tvset.simulate_many((x for x in [s, s]), t_end=0.5, stack=True)
+    assert stacked.states.shape[0] == 2
+    with pytest.raises(TypeError, match="scenarios must be a sequence of tvset.Scenario, got Scenario"):
+        tvset.simulate_many(s, t_end=0.5)
+
+
 def test_batch_indexing():
     batch = tvset.simulate_many(variants(3), t_end=1.0, stack=True)
     with pytest.raises(IndexError, match="out of range"):

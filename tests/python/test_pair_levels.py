@@ -31,17 +31,23 @@ def grid(q: int, m: int) -> tvset.Scenario:
 
 def test_one_column_past_the_bound_and_it_is_the_row_minimum(tmp_path):
     s = grid(Q, M)
-    r = tvset.simulate(s, t_end=0.05, record_every=0)
-    assert r.min_level.shape == (Q + 1, 1)
-    # The levels at t = 0 from the start positions, in numpy: the run is 0.05 s long and every
-    # obstacle is far, so each row's minimum is its start level over the nearest obstacle.
+    # The levels at t = 0 from the start positions, in numpy.
     d = s.to_dict()
     starts = np.array([[0.0, 0.0]] + [f["initial_state"][:2] for f in d["followers"]])
     levels = np.empty((Q + 1, M))
     for j, o in enumerate(d["obstacles"]):
         e = tvset.Ellipse(o["center"], o["a"], o["b"], o["phi"])
         levels[:, j] = e.level(starts)
-    np.testing.assert_allclose(r.min_level[:, 0], levels.min(axis=1), rtol=1e-12)
+    # A run of no step keeps min(k, start level over the nearest obstacle) per row; with the
+    # safety level k at the median of those, both kinds of row occur.
+    nearest = levels.min(axis=1)
+    d["avoidance"]["safety_level"] = k = float(np.median(nearest))
+    s = tvset.Scenario.from_dict(d)
+    r = tvset.simulate(s, t_end=0.0, record_every=0)
+    assert r.min_level.shape == (Q + 1, 1)
+    expected = np.minimum(nearest, k)
+    assert (expected < k).sum() > 100 and (expected == k).sum() > 100
+    np.testing.assert_allclose(r.min_level[:, 0], expected, rtol=1e-12)
     # Save and load keep it exactly; the summary names the single column.
     path = tmp_path / "big.npz"
     r.save(path)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import pickle
+import re
 
 import numpy as np
 import pytest
@@ -125,10 +126,39 @@ def test_errors_name_the_field(change, fragments):
     assert isinstance(info.value, ValueError)
     for f in fragments:
         assert f in msg, (f, msg)
-    # The same error through JSON text and TOML text.
+    # No line and column: the JSON text from_dict parses is its own, never seen by the user.
+    assert "line " not in msg and "column" not in msg, msg
+    # The same error through JSON text, there with the position in that text.
     with pytest.raises(tvset.ScenarioError) as again:
         tvset.Scenario.from_json(json.dumps(d))
-    assert str(again.value) == msg
+    assert re.sub(r" at line \d+ column \d+", "", str(again.value)) == msg
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf"), np.float64("nan")])
+@pytest.mark.parametrize(
+    "path, where",
+    [
+        (("followers", 0, "initial_state", 3), "followers[0].initial_state[3]"),
+        (("obstacles", 2, "a"), "obstacles[2].a"),
+        (("controller", "gamma"), "controller.gamma"),
+    ],
+)
+def test_non_finite_numbers_in_a_dict_are_named_by_path_and_value(value, path, where):
+    # JSON cannot hold them: from_dict names them itself, with the message TOML's validation
+    # gives (once: "expected value at line 1 column 208").
+    d = mutate(path, value)
+    with pytest.raises(tvset.ScenarioError) as info:
+        tvset.Scenario.from_dict(d)
+    assert str(info.value) == f"scenario error at `{where}`: non-finite value {_rust_float(value)}"
+    # A numpy array holding one is named the same way.
+    if path[0] == "followers":
+        d["followers"][0]["initial_state"] = np.array(d["followers"][0]["initial_state"])
+        with pytest.raises(tvset.ScenarioError, match=re.escape(f"`{where}`: non-finite value")):
+            tvset.Scenario.from_dict(d)
+
+
+def _rust_float(v: float) -> str:
+    return "NaN" if v != v else ("inf" if v > 0 else "-inf")
 
 
 def test_toml_errors_name_the_field():

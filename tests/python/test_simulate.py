@@ -199,18 +199,26 @@ def test_states_integrate_the_double_integrator(guarded):
     assert np.abs(dpos - trap).max() <= 2.0 * r.dt**2 / 12.0 * du
 
 
-def test_min_level_against_recorded_positions(guarded, paper):
-    # min_level is over every integration step (and the interpolant between steps), so it is at
-    # most the minimum over the recorded positions, and close to it for record_every = 1.
-    r = guarded
-    k = paper.safety_level
+@pytest.mark.parametrize("safety_level", [0.1, 1.0, 3.0])
+def test_min_level_against_recorded_positions(safety_level):
+    # min_level is min(k, minimum over every integration step and the interpolant between
+    # steps): for every pair, at most min(k, minimum over the recorded positions) and close to
+    # it with record_every = 1, and exactly k for the pairs that never came below k.
+    d = tvset.Scenario.paper().to_dict()
+    d["avoidance"]["safety_level"] = safety_level
+    s = tvset.Scenario.from_dict(d)
+    r = tvset.simulate(s, t_end=60.0)
+    k = s.safety_level
+    assert k == safety_level and r.min_level.max() <= k
     paths = [r.leader[:, :2]] + [r.states[:, i, :2] for i in range(r.q)]
+    below = 0
     for v, xy in enumerate(paths):
-        for j, e in enumerate(paper.ellipses):
-            recorded = ref.level(e.center, e.a, e.b, e.phi, xy).min()
-            if recorded < k:  # pairs that came near each other
-                assert r.min_level[v, j] <= recorded + 1e-9, (v, j)
-                assert recorded - r.min_level[v, j] < 1e-3, (v, j)
+        for j, e in enumerate(s.ellipses):
+            recorded = min(ref.level(e.center, e.a, e.b, e.phi, xy).min(), k)
+            assert r.min_level[v, j] <= recorded + 1e-9, (v, j)
+            assert recorded - r.min_level[v, j] < 1e-3, (v, j)
+            below += recorded < k
+    assert 0 < below < r.min_level.size  # both kinds of pair occur
 
 
 @pytest.mark.parametrize("stride", [1, 3, 7, 1000, 5000])
@@ -316,8 +324,11 @@ def test_mode_names(guarded):
     names = guarded.mode_names("leader")
     assert len(names) == len(guarded.t) and set(names) <= set(tvset.MODE_NAMES)
     assert guarded.mode_names(1)[0] == "nominal"
-    with pytest.raises(IndexError):
-        guarded.mode_names(5)
+    assert guarded.mode_names(0) == [tvset.MODE_NAMES[c] for c in guarded.modes[:, 1]]
+    # Follower indices are 0..q-1; a negative one is an error (-1 once named the leader).
+    for bad in (5, 2, -1, -2):
+        with pytest.raises(IndexError, match=f"got {bad}"):
+            guarded.mode_names(bad)
 
 
 def test_save_load_round_trip_is_exact(guarded, literal, tmp_path):

@@ -47,7 +47,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for e in &r.events {
         println!("  t = {:7.2}  {:<11}  {:<14} obstacle {}", e.t, e.vehicle.to_string(), e.kind.as_str(), e.obstacle);
     }
-    println!("\nminimum level l per vehicle (rows) and obstacle (columns):");
+    println!(
+        "\nminimum level l per vehicle (rows) and obstacle (columns), capped at the safety level k = {} \
+         (k: never below it):",
+        scenario.avoidance.safety_level
+    );
     for v in 0..=r.q {
         let name = if v == 0 { "leader".to_string() } else { format!("follower {}", v - 1) };
         let row: Vec<String> = (0..r.m).map(|j| format!("{:>10.4}", r.metrics.min_level[v * r.m + j])).collect();

@@ -390,6 +390,26 @@ impl Scenario {
         Ok(s)
     }
 
+    /// Parses JSON that a program wrote from in-memory data (the Python binding's
+    /// `Scenario.from_dict`): as [`Scenario::from_json`], but an error names the field's path
+    /// without a line and column of a text the user never saw. (Non-finite numbers cannot be
+    /// written as JSON: the writer reports them itself, by path, as [`Error::Scenario`] with
+    /// the message `non-finite value NaN` that [`Scenario::validate`] gives for TOML.)
+    ///
+    /// # Errors
+    /// As [`Scenario::from_json`], without positions.
+    pub fn from_json_data(text: &str) -> Result<Self> {
+        let value: serde_json::Value = serde_json::from_str(text)
+            .map_err(|e| Error::Scenario { path: "<root>".into(), message: e.to_string() })?;
+        let s: Scenario = serde_path_to_error::deserialize(value).map_err(|e| {
+            let path = e.path().to_string();
+            let path = if path == "." || path.is_empty() { "<root>".to_string() } else { path };
+            Error::Scenario { path, message: e.inner().to_string() }
+        })?;
+        s.validate()?;
+        Ok(s)
+    }
+
     /// Parses TOML.
     ///
     /// # Errors

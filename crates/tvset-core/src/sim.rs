@@ -77,9 +77,14 @@ pub struct Model {
 /// Run options.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimOptions {
-    /// End time (the simulation runs on `[0, t_end]`). Default 80.
+    /// End time. Default 80. The run takes `n = round(t_end / dt)` steps and ends at `n·dt`
+    /// (within `dt/2` of `t_end` when it is not a multiple of `dt`).
     pub t_end: f64,
-    /// Step. Default 0.01.
+    /// Step. Default 0.01. The guarded policy's guarantees are tested for steps of 0.005 to
+    /// 0.02 (`tests/random_scenarios.rs`) and hold on the paper preset up to 0.06; coarser
+    /// steps are too coarse for the detection band (on the paper preset from 0.07 the leader
+    /// still orbits at t = 80 and a follower is blocked; from about 0.15 the minimum level
+    /// drops below −1e-6).
     pub dt: f64,
     /// Record every `record_every`-th step (and the last); 0 records nothing (memory stays
     /// `O(q)`). Default 1.
@@ -170,11 +175,19 @@ impl Default for SimOptions {
 /// Run metrics.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Metrics {
-    /// Minimum level `l` over every integration step, row-major `(q + 1) × c`: row 0 the
-    /// leader, then each follower; `c = m` columns, one per obstacle, or `c = 1`, the minimum
-    /// over every obstacle ([`Metrics::min_level_columns`], [`SimOptions::pair_levels`]). Each
-    /// step is judged on its cubic interpolant; pairs that never came within the broad phase's
-    /// reach of each other keep their initial level.
+    /// `min(k, l_min)`, `l_min` the minimum level `l` over every integration step and `k` the
+    /// safety level ([`AvoidanceConfig::safety_level`], where detection acts), row-major
+    /// `(q + 1) × c`: row 0 the leader, then each follower; `c = m` columns, one per obstacle,
+    /// or `c = 1`, the minimum over every obstacle ([`Metrics::min_level_columns`],
+    /// [`SimOptions::pair_levels`]).
+    ///
+    /// Below `k` the value is exact: each step that starts within the broad phase's reach of
+    /// an obstacle (the bounding disc of its safety region `l ≤ k`, widened by the step's
+    /// length) is judged on the cubic interpolant of `l` over the step
+    /// ([`hermite_min_level`]); every other step starts farther than its own length from that
+    /// disc, at levels above `k`, so it does not lower `min(k, ·)`. A value of exactly `k`
+    /// means "never below the safety level": how far above it a vehicle stayed is not tracked
+    /// (the recorded trajectory gives it).
     pub min_level: Vec<f64>,
     /// The columns of [`Metrics::min_level`]: `m` (per obstacle) or `1` (per vehicle only;
     /// `0` without obstacles).
@@ -187,7 +200,8 @@ pub struct Metrics {
     pub switches: Vec<u32>,
     /// Whether each vehicle was reported blocked (`q + 1`, leader first).
     pub blocked: Vec<bool>,
-    /// The formation error `maxᵢ |ηᵢ − pᵢ|` at `t_end` (nominal targets, eq 28).
+    /// The formation error `maxᵢ |ηᵢ − pᵢ|` at `t_end`, `pᵢ` the formation target of eq 28
+    /// around the leader's reference (its avoidance manoeuvres included).
     pub final_formation_error: f64,
 }
 
@@ -228,7 +242,8 @@ pub struct SimResult {
     pub modes: Vec<u8>,
     /// The obstacle of each vehicle's current encounter, −1 in nominal mode, `(n, q + 1)`.
     pub mode_obstacles: Vec<i32>,
-    /// Formation error `maxᵢ |ηᵢ − pᵢ|` at the recorded times `(n,)`.
+    /// Formation error `maxᵢ |ηᵢ − pᵢ|` at the recorded times `(n,)`, as
+    /// [`Metrics::final_formation_error`].
     pub formation_error: Vec<f64>,
     /// The event log, in time order.
     pub events: Vec<Event>,
@@ -244,6 +259,10 @@ struct LeaderStep {
     obstacle: i32,
     events: [(EventKind, usize); 3],
     n_events: u8,
+    /// The leader's mode switches up to this step, and whether it has been reported blocked:
+    /// its metrics as of this step (the supervisor itself is planned ahead, past the end).
+    switches: u32,
+    blocked: bool,
 }
 
 impl Default for LeaderStep {
@@ -254,6 +273,8 @@ impl Default for LeaderStep {
             obstacle: -1,
             events: [(EventKind::Detected, 0); 3],
             n_events: 0,
+            switches: 0,
+            blocked: false,
         }
     }
 }
@@ -368,6 +389,8 @@ impl Leader {
         step.stages = stages;
         step.mode = sup.mode();
         step.obstacle = sup.obstacle().map_or(-1, |j| j as i32);
+        step.switches = sup.switches();
+        step.blocked = sup.blocked();
         *next += 1;
         Ok(())
     }
@@ -1421,7 +1444,9 @@ impl Simulation {
         }
         let m = field.len();
         let cols = if options.pair_levels.per_pair(q, m) { m } else { m.min(1) };
-        let mut min_level = vec![f64::INFINITY; (q + 1) * cols];
+        // Every entry starts at the safety level `k` ([`Metrics::min_level`] is `min(k, ·)`:
+        // the steps the broad phase skips are all above `k`, so below it the minimum is exact).
+        let mut min_level = vec![params.cfg.safety_level; (q + 1) * cols];
         // The start levels, checked as `check_start` does (the same first vehicle and obstacle
         // in the same order) in the same pass: every pair when the table has a column per
         // obstacle, else the lowest level only, from the broad phase.
@@ -1820,6 +1845,13 @@ impl Simulation {
             self.advance(false)?;
         }
         let ls = self.leader.ring[self.ring_index(self.n)].stages[0];
+        // The leader's last step whose events are in the log (the final record's, or the last
+        // one integrated), for its switches and blocked flag.
+        let logged = if self.record_every != 0 { Some(self.n) } else { self.n.checked_sub(1) };
+        let (leader_switches, leader_blocked) = logged.map_or((0, false), |k| {
+            let st = &self.leader.ring[self.ring_index(k)];
+            (st.switches, st.blocked)
+        });
         let mut err = 0.0f64;
         let q = self.result.q;
         let lanes: Vec<Lane> = (0..q).map(|i| self.packs[i / W].lane(i % W)).collect();
@@ -1836,10 +1868,12 @@ impl Simulation {
         res.metrics.final_formation_error = err;
         res.metrics.peak_control = lanes.iter().map(|f| f.peak_sq.sqrt()).collect();
         res.metrics.control_energy = lanes.iter().map(|f| f.energy).collect();
+        // The leader's as of the last step, not of its supervisor (planned `horizon` steps past
+        // it): they agree with the event log.
         res.metrics.switches =
-            std::iter::once(self.leader.sup.switches()).chain(self.cold.iter().map(|f| f.sup.switches())).collect();
+            std::iter::once(leader_switches).chain(self.cold.iter().map(|f| f.sup.switches())).collect();
         res.metrics.blocked =
-            std::iter::once(self.leader.sup.blocked()).chain(self.cold.iter().map(|f| f.sup.blocked())).collect();
+            std::iter::once(leader_blocked).chain(self.cold.iter().map(|f| f.sup.blocked())).collect();
         Ok(res)
     }
 }

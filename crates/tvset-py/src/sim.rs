@@ -337,6 +337,11 @@ impl Scenario {
         if !data.is_instance_of::<PyDict>() {
             return Err(not_a(data, "data", "a dict"));
         }
+        // JSON has no NaN or infinity: name the first one by its path, as TOML's validation does.
+        if let Some((path, value)) = first_non_finite(data, String::new())? {
+            let path = if path.is_empty() { "<root>".to_string() } else { path };
+            return Err(PyTvsetError(Error::Scenario { path, message: format!("non-finite value {value}") }).into());
+        }
         let json = py.import(intern!(py, "json"))?;
         // numpy arrays and scalars become lists and numbers; anything else is refused by name.
         let default = PyCFunction::new_closure(py, None, None, |args, _kwargs| -> PyResult<Py<PyAny>> {
@@ -362,7 +367,7 @@ impl Scenario {
                 }
             })?
             .extract()?;
-        Ok(Scenario { inner: core(py.detach(|| CoreScenario::from_json(&text)))? })
+        Ok(Scenario { inner: core(py.detach(|| CoreScenario::from_json_data(&text)))? })
     }
 
     /// The scenario as pretty-printed JSON (every field, defaults included).
@@ -1004,6 +1009,38 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MODE_NAMES", PyTuple::new(m.py(), MODES.map(|k| k.as_str()))?)?;
     m.add("EVENT_KINDS", PyTuple::new(m.py(), EVENTS.map(|k| k.as_str()))?)?;
     Ok(())
+}
+
+/// The path (`followers[0].initial_state[3]`, as the scenario errors spell it) and value of the
+/// first non-finite float in `obj`'s dicts, lists and tuples (numpy arrays and scalars through
+/// their `tolist`), in the order `json.dumps` writes them.
+fn first_non_finite(obj: &Bound<'_, PyAny>, path: String) -> PyResult<Option<(String, f64)>> {
+    if let Ok(f) = obj.cast::<pyo3::types::PyFloat>() {
+        let v = f.value();
+        return Ok((!v.is_finite()).then_some((path, v)));
+    }
+    if let Ok(d) = obj.cast::<PyDict>() {
+        for (k, v) in d.iter() {
+            let key = k.str()?.to_string();
+            let p = if path.is_empty() { key } else { format!("{path}.{key}") };
+            if let Some(found) = first_non_finite(&v, p)? {
+                return Ok(Some(found));
+            }
+        }
+        return Ok(None);
+    }
+    if obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>() {
+        for (i, v) in obj.try_iter()?.enumerate() {
+            if let Some(found) = first_non_finite(&v?, format!("{path}[{i}]"))? {
+                return Ok(Some(found));
+            }
+        }
+        return Ok(None);
+    }
+    if !obj.is_instance_of::<PyString>() && obj.hasattr(intern!(obj.py(), "tolist"))? {
+        return first_non_finite(&obj.call_method0(intern!(obj.py(), "tolist"))?, path);
+    }
+    Ok(None)
 }
 
 #[cfg(test)]
