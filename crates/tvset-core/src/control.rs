@@ -26,15 +26,18 @@ pub(crate) const LANES: usize = 4;
 
 /// A vector of `f64` lanes for [`FormationController::control_lanes`]: [`Lanes`], and
 /// `wide::f64x2` (one SSE2 register) for the simulator's packs of at most two followers, where
-/// the second register of a [`Lanes`] would hold only padding.
+/// the second register of a [`Lanes`] would hold only padding; on AVX-512 hardware also
+/// `crate::zmm`'s vectors.
 pub(crate) trait LaneVector:
     Copy
     + std::ops::Add<Output = Self>
     + std::ops::Sub<Output = Self>
     + std::ops::Mul<Output = Self>
     + std::ops::Div<Output = Self>
-    + std::ops::BitAnd<Output = Self>
 {
+    /// Lane masks: all-ones lanes of `Self` for the `wide` vectors, a bit per lane (an
+    /// AVX-512 mask register) for `crate::zmm`'s.
+    type Mask: Copy + std::ops::BitAnd<Output = Self::Mask>;
     /// The number of lanes.
     const N: usize;
     fn splat(v: f64) -> Self;
@@ -44,16 +47,16 @@ pub(crate) trait LaneVector:
     fn store(self, a: &mut [f64]);
     fn sqrt(self) -> Self;
     fn abs(self) -> Self;
-    /// All-ones lane masks where `self >= v`.
-    fn ge(self, v: f64) -> Self;
-    /// All-ones lane masks where `self < v`.
-    fn lt(self, v: f64) -> Self;
-    /// All-ones lane masks where `self <= v`.
-    fn le(self, v: f64) -> Self;
-    /// `if_true` where the mask `self` is set, `if_false` elsewhere.
-    fn select(self, if_true: Self, if_false: Self) -> Self;
-    /// Bit `l` set where lane `l` of the mask `self` is.
-    fn bitmask(self) -> u32;
+    /// The lanes where `self >= v`.
+    fn ge(self, v: f64) -> Self::Mask;
+    /// The lanes where `self < v`.
+    fn lt(self, v: f64) -> Self::Mask;
+    /// The lanes where `self <= v`.
+    fn le(self, v: f64) -> Self::Mask;
+    /// `if_true` where `mask` is set, `if_false` elsewhere.
+    fn select(mask: Self::Mask, if_true: Self, if_false: Self) -> Self;
+    /// Bit `l` set where lane `l` of `mask` is.
+    fn bitmask(mask: Self::Mask) -> u32;
     /// `maxpd`: `f64::max` where both lanes are finite and not −0.
     fn fast_max(self, other: Self) -> Self;
 }
@@ -61,6 +64,7 @@ pub(crate) trait LaneVector:
 macro_rules! lane_vector {
     ($t:ty, $n:expr) => {
         impl LaneVector for $t {
+            type Mask = $t;
             const N: usize = $n;
             #[inline(always)]
             fn splat(v: f64) -> Self {
@@ -97,12 +101,12 @@ macro_rules! lane_vector {
                 self.simd_le(<$t>::splat(v))
             }
             #[inline(always)]
-            fn select(self, if_true: Self, if_false: Self) -> Self {
-                <$t>::select(self, if_true, if_false)
+            fn select(mask: Self, if_true: Self, if_false: Self) -> Self {
+                <$t>::select(mask, if_true, if_false)
             }
             #[inline(always)]
-            fn bitmask(self) -> u32 {
-                self.to_bitmask()
+            fn bitmask(mask: Self) -> u32 {
+                mask.to_bitmask()
             }
             #[inline(always)]
             fn fast_max(self, other: Self) -> Self {
@@ -344,11 +348,51 @@ impl FormationController {
     /// operation is the one [`FormationController::control`] performs, so each lane's result is
     /// the same bit for bit wherever the returned mask is set; it is clear in a lane (and the
     /// caller must use [`FormationController::control`] instead) wherever that function may
-    /// leave its main path: `σ = 0`, `|σ|²` below 1e-140 or `|σ|²`, `|μ|` from 1e150 on (where
-    /// `√λ` is a `hypot`, or tiny `σ` has its own branch). The two quotients
-    /// of eq 11's gain are selected operand by operand, so one division serves every lane.
+    /// leave its main path: `σ = 0`, `|σ|²` below 1e-140, or `λ = μ² + |σ|⁴` from 1e299 on
+    /// (then `|σ|²` or `|μ|` may be 1e150 or more, where `√λ` is a `hypot`; tiny `σ` has its
+    /// own branch). The two quotients of eq 11's gain are selected operand by operand, so one
+    /// division serves every lane.
     #[inline(always)]
-    pub(crate) fn control_lanes<L: LaneVector>(&self, x: [L; 4], p: [L; 4], pd: [L; 4], ue: [L; 2]) -> ([L; 2], L) {
+    pub(crate) fn control_lanes<L: LaneVector>(
+        &self,
+        x: [L; 4],
+        p: [L; 4],
+        pd: [L; 4],
+        ue: [L; 2],
+    ) -> ([L; 2], L::Mask) {
+        self.control_lanes_with(x, p, pd, ue, false)
+    }
+
+    /// [`FormationController::control_lanes`] for a consistent reference, the simulator's
+    /// nominal targets: `ṗ = [p_vel, u_e]` (`ṗ`'s position part is `p`'s velocity part,
+    /// its velocity part the feed-forward). The terms `σ·(u_e − ṗ_vel)` of `μ` are then
+    /// `σ·(±0)` and are left out (4 of the ~50 operations of a stage), the same bit for bit
+    /// wherever the mask is set: there `σ` is finite, so each term is ±0, and adding ±0 to the
+    /// partial sum changes at most the sign of a zero, which the next addition, `+ γV` with
+    /// `γV ≥ +0` (never −0: `V`'s first term is a square), erases; `σ` non-finite clears the
+    /// mask either way. (With a non-finite `u_e` the full form clears the mask and this one
+    /// may not, but then `u` is not finite, which the simulator's divergence check flags.)
+    #[inline(always)]
+    pub(crate) fn control_lanes_consistent<L: LaneVector>(
+        &self,
+        x: [L; 4],
+        p: [L; 4],
+        ue: [L; 2],
+    ) -> ([L; 2], L::Mask) {
+        self.control_lanes_with(x, p, [p[2], p[3], ue[0], ue[1]], ue, true)
+    }
+
+    /// [`FormationController::control_lanes`], or with `consistent` its form for a consistent
+    /// reference ([`FormationController::control_lanes_consistent`]).
+    #[inline(always)]
+    fn control_lanes_with<L: LaneVector>(
+        &self,
+        x: [L; 4],
+        p: [L; 4],
+        pd: [L; 4],
+        ue: [L; 2],
+        consistent: bool,
+    ) -> ([L; 2], L::Mask) {
         // As `sigma_mu`: e = η − p (eq 30), V (eq 31), V′ = [g, σ].
         let two = L::splat(2.0);
         let e = [x[0] - p[0], x[1] - p[1], x[2] - p[2], x[3] - p[3]];
@@ -357,21 +401,24 @@ impl FormationController {
         let gy = two * e[1] + e[3];
         let sx = e[0] + two * e[2];
         let sy = e[1] + two * e[3];
-        let mu = gx * (x[2] - pd[0])
-            + gy * (x[3] - pd[1])
-            + sx * (ue[0] - pd[2])
-            + sy * (ue[1] - pd[3])
-            + L::splat(self.gamma) * v;
+        // The sum of `sigma_mu`, left to right.
+        let mut mu = gx * (x[2] - pd[0]) + gy * (x[3] - pd[1]);
+        if !consistent {
+            mu = mu + sx * (ue[0] - pd[2]) + sy * (ue[1] - pd[3]);
+        }
+        let mu = mu + L::splat(self.gamma) * v;
         let s = sx * sx + sy * sy;
         // As `universal_gain` with `sqrt_lambda` on its plain branch.
-        let root = (mu * mu + s * s).sqrt();
+        let lambda = mu * mu + s * s;
+        let root = lambda.sqrt();
         let nonneg = mu.ge(0.0);
-        let gain = nonneg.select(mu + root, s) / nonneg.select(s, root - mu);
+        let gain = L::select(nonneg, mu + root, s) / L::select(nonneg, s, root - mu);
         let u = [ue[0] - (L::splat(self.c0) + gain) * sx, ue[1] - (L::splat(self.c0) + gain) * sy];
         // Where `control` surely takes that path: `σ ≠ 0` and not tiny (`s ≥ 1e-200`), `s`
-        // and `|μ|` below 1e150, and `s` above 1e-150 (then `√λ` is the plain root). A lane
-        // outside this (narrower) range is merely flagged, never wrong.
-        let exact = s.ge(1e-140) & s.lt(1e150) & mu.abs().lt(1e150);
+        // and `|μ|` below 1e150 (as `μ² ≤ λ` and `s² ≤ λ`, rounding being monotone), and `s`
+        // above 1e-150 (then `√λ` is the plain root). A lane outside this (narrower) range is
+        // merely flagged, never wrong. (`λ` rather than `s` and `|μ|`: two operations fewer.)
+        let exact = s.ge(1e-140) & lambda.lt(1e299);
         (u, exact)
     }
 
@@ -390,14 +437,15 @@ impl FormationController {
         let mu =
             gx * (x[2] - pd[0]) + gy * (x[3] - pd[1]) + sx * (ue[0] - pd[2]) + sy * (ue[1] - pd[3]) + self.gamma * v;
         let s = sx * sx + sy * sy;
-        let root = (mu * mu + s * s).sqrt();
+        let lambda = mu * mu + s * s;
+        let root = lambda.sqrt();
         let nonneg = mu >= 0.0;
         let num = if nonneg { mu + root } else { s };
         let den = if nonneg { s } else { root - mu };
         let gain = num / den;
         let u = [ue[0] - (self.c0 + gain) * sx, ue[1] - (self.c0 + gain) * sy];
         // The range of `control_lanes`'s flag.
-        let exact = (1e-140..1e150).contains(&s) & (mu.abs() < 1e150);
+        let exact = (s >= 1e-140) & (lambda < 1e299);
         (u, exact)
     }
 

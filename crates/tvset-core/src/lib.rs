@@ -51,5 +51,7 @@ pub mod quintic;
 pub mod scenario;
 pub mod sim;
 pub mod supervisor;
+#[cfg(target_arch = "x86_64")]
+mod zmm;
 
 pub use error::{Error, Result, VehicleId};

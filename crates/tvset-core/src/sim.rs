@@ -17,7 +17,7 @@
 //!
 //! Most followers, most of the time, are *idle*: nominal, with no obstacle within the broad
 //! phase's reach, so the switching rules would do nothing ([`Supervisor::is_quiescent`],
-//! [`ObstacleField::any_near`]). Their step skips the supervisor and integrates them sixteen at
+//! [`ObstacleField::any_near`]). Their step skips the supervisor and integrates them 24 at
 //! a time from a compact structure of arrays, in a loop without branches over SIMD vectors
 //! (AVX-512F, AVX2 or the portable path, chosen at run time: [`crate::lanes`]); every other
 //! follower (and any lane whose control leaves eq 11's fast path, or that diverges) is stepped
@@ -373,11 +373,12 @@ impl Leader {
     }
 }
 
-/// Followers per [`Pack`].
-const W: usize = 16;
+/// Followers per [`Pack`]: three AVX-512 registers' worth, the three dependency chains of
+/// [`nominal_step_avx512`].
+const W: usize = 24;
 
 /// One bit per lane of a [`Pack`].
-type LaneBits = u16;
+type LaneBits = u32;
 
 /// What every step reads and writes of `W` followers, as a structure of arrays (lane `l` of
 /// pack `p` is follower `W·p + l`), so that the loop of [`nominal_step`] over a pack's lanes
@@ -821,11 +822,13 @@ struct NominalStep {
     ok: LaneBits,
 }
 
-/// [`nominal_step`] on the portable path ([`Isa::Baseline`]) in vectors `L` of
-/// [`LaneVector::N`] lanes: the first `n` lanes (rounded up to a multiple of `N`), `N` at a
-/// time ([`FormationController::control_lanes`]).
+/// [`nominal_step`] in vectors `L` of [`LaneVector::N`] lanes, `C` vectors (independent
+/// dependency chains) per pass: the first `n` lanes (rounded up to a multiple of `C·N`),
+/// `C·N` at a time ([`FormationController::control_lanes`]). Each RK4 stage runs chain after
+/// chain, so that in program order one chain's square root and division are followed by the
+/// other chains' work, which the processor overlaps with them.
 #[inline(always)]
-fn nominal_step_vectors<L: LaneVector>(
+fn nominal_step_vectors<L: LaneVector, const C: usize>(
     pack: &Pack,
     n: usize,
     ls: &LeaderStep,
@@ -833,51 +836,111 @@ fn nominal_step_vectors<L: LaneVector>(
     dt: f64,
     out: &mut NominalStep,
 ) {
-    let v = L::N;
-    let splat = L::splat;
-    let (h2, dtv, c6) = (splat(0.5 * dt), splat(dt), splat(dt / 6.0));
-    let two = splat(2.0);
-    let st = ls.stages.map(|s| [s.pos.x, s.pos.y, s.vel.x, s.vel.y, s.acc.x, s.acc.y].map(splat));
-    let stage = |k: usize, x: [L; 4], ox: L, oy: L| {
-        let s = &st[k];
-        ctrl.control_lanes(x, [s[0] + ox, s[1] + oy, s[2], s[3]], [s[2], s[3], s[4], s[5]], [s[4], s[5]])
-    };
-    let step = |x: &[L; 4], h: L, k: &[L; 4]| [x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3]];
-    let lim = DIVERGENCE_LIMIT;
-    let mut ok: LaneBits = 0;
-    for g in 0..n.div_ceil(v).min(W / v) {
-        let o = v * g;
-        let load = |a: &[f64; W]| L::load(&a[o..]);
-        let (ox, oy) = (load(&pack.off[0]), load(&pack.off[1]));
-        let x1 = [load(&pack.x[0]), load(&pack.x[1]), load(&pack.x[2]), load(&pack.x[3])];
-        let (u1, ok1) = stage(0, x1, ox, oy);
-        let k1 = [x1[2], x1[3], u1[0], u1[1]];
-        let x2 = step(&x1, h2, &k1);
-        let (u2, ok2) = stage(1, x2, ox, oy);
-        let k2 = [x2[2], x2[3], u2[0], u2[1]];
-        let x3 = step(&x1, h2, &k2);
-        let (u3, ok3) = stage(2, x3, ox, oy);
-        let k3 = [x3[2], x3[3], u3[0], u3[1]];
-        let x4 = step(&x1, dtv, &k3);
-        let (u4, ok4) = stage(3, x4, ox, oy);
-        let k4 = [x4[2], x4[3], u4[0], u4[1]];
-        let mut good = ok1 & ok2 & ok3 & ok4;
-        for i in 0..4 {
-            let xn = x1[i] + c6 * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
-            xn.store(&mut out.x[i][o..]);
-            // (A non-finite control makes the velocity it is integrated into non-finite.)
-            good = good & xn.abs().le(lim);
+    // Nested functions, not closures: on the AVX-512 path (`crate::zmm`) every function between
+    // the intrinsics and `nominal_step_avx512` must inline, and closures here did not.
+    #[inline(always)]
+    fn splat6<L: LaneVector>(s: [f64; 6]) -> [L; 6] {
+        [L::splat(s[0]), L::splat(s[1]), L::splat(s[2]), L::splat(s[3]), L::splat(s[4]), L::splat(s[5])]
+    }
+    /// One stage for every chain: its control, the RK4 slope `k = [ẋ, ẏ, u_x, u_y]`, and the
+    /// chain's flag folded into `ok`.
+    #[inline(always)]
+    #[allow(clippy::type_complexity)]
+    fn stage_all<L: LaneVector, const C: usize>(
+        ctrl: &FormationController,
+        s: &[L; 6],
+        x: &[[L; 4]; C],
+        off: &[[L; 2]; C],
+        ok: &mut [L::Mask; C],
+    ) -> ([[L; 2]; C], [[L; 4]; C]) {
+        let z = L::splat(0.0);
+        let (mut u, mut k) = ([[z; 2]; C], [[z; 4]; C]);
+        for c in 0..C {
+            let [ox, oy] = off[c];
+            let p = [s[0] + ox, s[1] + oy, s[2], s[3]];
+            let (uc, okc) = ctrl.control_lanes_consistent(x[c], p, [s[4], s[5]]);
+            (u[c], ok[c]) = (uc, ok[c] & okc);
+            k[c] = [x[c][2], x[c][3], uc[0], uc[1]];
         }
-        let sq = |u: [L; 2]| u[0] * u[0] + u[1] * u[1];
-        let n1 = sq(u1);
-        // In a good lane both are finite and not −0, where `maxpd` is `f64::max`.
-        load(&pack.peak_sq).fast_max(n1).store(&mut out.peak_sq[o..]);
-        (load(&pack.energy) + c6 * (n1 + two * sq(u2) + two * sq(u3) + sq(u4))).store(&mut out.energy[o..]);
-        u1[0].store(&mut out.u1[0][o..]);
-        u1[1].store(&mut out.u1[1][o..]);
-        u4[0].store(&mut out.u4[0][o..]);
-        u4[1].store(&mut out.u4[1][o..]);
-        ok |= (good.bitmask() as LaneBits) << o;
+        (u, k)
+    }
+    /// `x1 + h·k` for every chain.
+    #[inline(always)]
+    fn advance_all<L: LaneVector, const C: usize>(x1: &[[L; 4]; C], h: L, k: &[[L; 4]; C]) -> [[L; 4]; C] {
+        let mut x = *x1;
+        for c in 0..C {
+            for i in 0..4 {
+                x[c][i] = x1[c][i] + h * k[c][i];
+            }
+        }
+        x
+    }
+    #[inline(always)]
+    fn sq<L: LaneVector>(u: [L; 2]) -> L {
+        u[0] * u[0] + u[1] * u[1]
+    }
+    let v = L::N;
+    let (h2, dtv, c6) = (L::splat(0.5 * dt), L::splat(dt), L::splat(dt / 6.0));
+    let two = L::splat(2.0);
+    let [s0, s1, s2, s3] = ls.stages.map(|s| [s.pos.x, s.pos.y, s.vel.x, s.vel.y, s.acc.x, s.acc.y]);
+    let st = [splat6::<L>(s0), splat6(s1), splat6(s2), splat6(s3)];
+    let lim = DIVERGENCE_LIMIT;
+    let z = L::splat(0.0);
+    let all = z.le(0.0);
+    let mut ok: LaneBits = 0;
+    for g in 0..n.div_ceil(C * v).min(W / (C * v)) {
+        let o = C * v * g;
+        let (mut off, mut x1) = ([[z; 2]; C], [[z; 4]; C]);
+        for c in 0..C {
+            let oc = o + c * v;
+            off[c] = [L::load(&pack.off[0][oc..]), L::load(&pack.off[1][oc..])];
+            for (x, a) in x1[c].iter_mut().zip(&pack.x) {
+                *x = L::load(&a[oc..]);
+            }
+        }
+        let mut good = [all; C];
+        // The sums `k1 + 2·k2 + 2·k3 + k4` (RK4's slopes) and `|u1|² + 2·|u2|² + 2·|u3|² + |u4|²`
+        // are accumulated stage by stage (the same operations in the same order), so that few
+        // values stay live across the stages.
+        let (u1, k1) = stage_all(ctrl, &st[0], &x1, &off, &mut good);
+        let (mut acc, mut en) = (k1, [z; C]);
+        for c in 0..C {
+            let oc = o + c * v;
+            en[c] = sq(u1[c]);
+            // In a good lane both are finite and not −0, where `maxpd` is `f64::max`.
+            L::load(&pack.peak_sq[oc..]).fast_max(en[c]).store(&mut out.peak_sq[oc..]);
+            u1[c][0].store(&mut out.u1[0][oc..]);
+            u1[c][1].store(&mut out.u1[1][oc..]);
+        }
+        let (u2, k2) = stage_all(ctrl, &st[1], &advance_all(&x1, h2, &k1), &off, &mut good);
+        for c in 0..C {
+            for i in 0..4 {
+                acc[c][i] = acc[c][i] + two * k2[c][i];
+            }
+            en[c] = en[c] + two * sq(u2[c]);
+        }
+        let (u3, k3) = stage_all(ctrl, &st[2], &advance_all(&x1, h2, &k2), &off, &mut good);
+        for c in 0..C {
+            for i in 0..4 {
+                acc[c][i] = acc[c][i] + two * k3[c][i];
+            }
+            en[c] = en[c] + two * sq(u3[c]);
+        }
+        let (u4, k4) = stage_all(ctrl, &st[3], &advance_all(&x1, dtv, &k3), &off, &mut good);
+        for c in 0..C {
+            let oc = o + c * v;
+            let mut g = good[c];
+            for i in 0..4 {
+                let xn = x1[c][i] + c6 * (acc[c][i] + k4[c][i]);
+                xn.store(&mut out.x[i][oc..]);
+                // (A non-finite control makes the velocity it is integrated into non-finite.)
+                g = g & xn.abs().le(lim);
+            }
+            (L::load(&pack.energy[oc..]) + c6 * (en[c] + sq(u4[c]))).store(&mut out.energy[oc..]);
+            u4[c][0].store(&mut out.u4[0][oc..]);
+            u4[c][1].store(&mut out.u4[1][oc..]);
+            ok |= (L::bitmask(g) as LaneBits) << oc;
+        }
     }
     out.ok = ok;
 }
@@ -895,9 +958,9 @@ fn nominal_step_portable(
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2>(pack, n, ls, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1>(pack, n, ls, ctrl, dt, out);
     }
-    nominal_step_vectors::<Lanes>(pack, n, ls, ctrl, dt, out)
+    nominal_step_vectors::<Lanes, 1>(pack, n, ls, ctrl, dt, out)
 }
 
 /// One RK4 step of the first `n` lanes of `pack` (rounded up to a multiple of the vector width)
@@ -941,7 +1004,10 @@ fn nominal_step_avx512(
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2>(pack, n, ls, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1>(pack, n, ls, ctrl, dt, out);
+    }
+    if n > 16 {
+        return nominal_step_vectors::<crate::zmm::Zmm, 3>(pack, n, ls, ctrl, dt, out);
     }
     nominal_step_loop::<8>(pack, n, ls, ctrl, dt, out)
 }
@@ -958,7 +1024,7 @@ fn nominal_step_avx2(
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2>(pack, n, ls, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1>(pack, n, ls, ctrl, dt, out);
     }
     nominal_step_loop::<4>(pack, n, ls, ctrl, dt, out)
 }
