@@ -70,13 +70,17 @@ fn check_states(s: &Scenario, steps: usize, what: &str, mut states: impl FnMut(u
 }
 
 fn check(q: usize, sinusoid: bool, parallel: bool) {
-    let s = scenario(q, sinusoid);
-    let what = format!("q = {q}, sinusoid = {sinusoid}, parallel = {parallel}");
+    check_scenario(&scenario(q, sinusoid), &format!("q = {q}, sinusoid = {sinusoid}, parallel = {parallel}"), parallel);
+}
+
+/// [`check`] for any scenario without obstacles.
+fn check_scenario(s: &Scenario, what: &str, parallel: bool) {
+    let q = s.followers.len();
     let steps = 150;
     let opts = SimOptions { t_end: steps as f64 * 0.01, dt: 0.01, record_every: 1, parallel, ..Default::default() };
-    let r = simulate(&s, &opts).unwrap();
+    let r = simulate(s, &opts).unwrap();
     assert_eq!(r.t.len(), steps + 1);
-    check_states(&s, steps, &what, |n, i| std::array::from_fn(|k| r.states[(n * q + i) * 4 + k]));
+    check_states(s, steps, what, |n, i| std::array::from_fn(|k| r.states[(n * q + i) * 4 + k]));
     // Recording nothing takes another path through the step (no per-follower bookkeeping):
     // the same states, read after every step, and the same metrics.
     let quiet = SimOptions { record_every: 0, ..opts };
@@ -88,7 +92,7 @@ fn check(q: usize, sinusoid: bool, parallel: bool) {
         }
         sim.step().unwrap();
     }
-    check_states(&s, steps, &format!("{what}, recording nothing"), |n, i| at[n * q + i]);
+    check_states(s, steps, &format!("{what}, recording nothing"), |n, i| at[n * q + i]);
     let r0 = sim.finish().unwrap();
     let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     assert_eq!(bits(&r0.metrics.peak_control), bits(&r.metrics.peak_control), "{what}: peak |u|");
@@ -98,7 +102,7 @@ fn check(q: usize, sinusoid: bool, parallel: bool) {
 
 #[test]
 fn vector_step_is_scalar_eq_11_and_rk4_bit_for_bit() {
-    for q in [1, 2, 3, 4, 5, 7, 8, 9, 15, 16, 17, 33] {
+    for q in [1, 2, 3, 4, 5, 7, 8, 9, 15, 16, 17, 24, 25, 33, 49] {
         for sinusoid in [false, true] {
             check(q, sinusoid, false);
         }
@@ -108,4 +112,19 @@ fn vector_step_is_scalar_eq_11_and_rk4_bit_for_bit() {
 #[test]
 fn vector_step_is_bit_identical_in_parallel() {
     check(600, true, true);
+}
+
+/// A follower that starts exactly on its nominal target (`σ = 0`: its lane of the vector step
+/// is not exact and is stepped one at a time) among idle ones, in full and partial packs:
+/// the pack's other lanes take the vector step's results (on AVX-512 written into the pack in
+/// place), that lane starts from its own state.
+#[test]
+fn lane_on_target_among_vector_lanes() {
+    for (q, i) in [(24, 5), (33, 20), (49, 30)] {
+        let mut s = scenario(q, true);
+        let k = s.model().unwrap().path.sample(0.0);
+        let off = s.followers[i].offset;
+        s.followers[i].initial_state = [k.pos.x + off[0], k.pos.y + off[1], k.vel.x, k.vel.y];
+        check_scenario(&s, &format!("q = {q}, follower {i} on target"), false);
+    }
 }

@@ -45,6 +45,8 @@ pub(crate) trait LaneVector:
     fn load(a: &[f64]) -> Self;
     /// Into `a[0..N]`.
     fn store(self, a: &mut [f64]);
+    /// Into the lanes of `a[0..N]` where `mask` is set, the others unchanged.
+    fn store_where(self, mask: Self::Mask, a: &mut [f64]);
     fn sqrt(self) -> Self;
     fn abs(self) -> Self;
     /// The lanes where `self >= v`.
@@ -79,6 +81,10 @@ macro_rules! lane_vector {
             #[inline(always)]
             fn store(self, a: &mut [f64]) {
                 a[..$n].copy_from_slice(&self.to_array());
+            }
+            #[inline(always)]
+            fn store_where(self, mask: Self, a: &mut [f64]) {
+                <$t>::select(mask, self, Self::load(a)).store(a);
             }
             #[inline(always)]
             fn sqrt(self) -> Self {

@@ -826,10 +826,12 @@ struct NominalStep {
 /// dependency chains) per pass: the first `n` lanes (rounded up to a multiple of `C·N`),
 /// `C·N` at a time ([`FormationController::control_lanes`]). Each RK4 stage runs chain after
 /// chain, so that in program order one chain's square root and division are followed by the
-/// other chains' work, which the processor overlaps with them.
+/// other chains' work, which the processor overlaps with them. With `IN_PLACE` the exact
+/// lanes' results (state, acceleration estimate, peak, energy) go straight into `pack`, the
+/// other lanes left as they were ([`nominal_step_in_place`]); `out` has only `ok` and scratch.
 #[inline(always)]
-fn nominal_step_vectors<L: LaneVector, const C: usize>(
-    pack: &Pack,
+fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
+    pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
     ctrl: &FormationController,
@@ -909,8 +911,10 @@ fn nominal_step_vectors<L: LaneVector, const C: usize>(
             en[c] = sq(u1[c]);
             // In a good lane both are finite and not −0, where `maxpd` is `f64::max`.
             L::load(&pack.peak_sq[oc..]).fast_max(en[c]).store(&mut out.peak_sq[oc..]);
-            u1[c][0].store(&mut out.u1[0][oc..]);
-            u1[c][1].store(&mut out.u1[1][oc..]);
+            if !IN_PLACE {
+                u1[c][0].store(&mut out.u1[0][oc..]);
+                u1[c][1].store(&mut out.u1[1][oc..]);
+            }
         }
         let (u2, k2) = stage_all(ctrl, &st[1], &advance_all(&x1, h2, &k1), &off, &mut good);
         for c in 0..C {
@@ -930,15 +934,29 @@ fn nominal_step_vectors<L: LaneVector, const C: usize>(
         for c in 0..C {
             let oc = o + c * v;
             let mut g = good[c];
+            let mut xn = [z; 4];
             for i in 0..4 {
-                let xn = x1[c][i] + c6 * (acc[c][i] + k4[c][i]);
-                xn.store(&mut out.x[i][oc..]);
+                xn[i] = x1[c][i] + c6 * (acc[c][i] + k4[c][i]);
                 // (A non-finite control makes the velocity it is integrated into non-finite.)
-                g = g & xn.abs().le(lim);
+                g = g & xn[i].abs().le(lim);
             }
-            (L::load(&pack.energy[oc..]) + c6 * (en[c] + sq(u4[c]))).store(&mut out.energy[oc..]);
-            u4[c][0].store(&mut out.u4[0][oc..]);
-            u4[c][1].store(&mut out.u4[1][oc..]);
+            let energy = L::load(&pack.energy[oc..]) + c6 * (en[c] + sq(u4[c]));
+            if IN_PLACE {
+                for (x, a) in xn.iter().zip(&mut pack.x) {
+                    x.store_where(g, &mut a[oc..]);
+                }
+                L::load(&out.peak_sq[oc..]).store_where(g, &mut pack.peak_sq[oc..]);
+                energy.store_where(g, &mut pack.energy[oc..]);
+                u4[c][0].store_where(g, &mut pack.acc[0][oc..]);
+                u4[c][1].store_where(g, &mut pack.acc[1][oc..]);
+            } else {
+                for (x, a) in xn.iter().zip(&mut out.x) {
+                    x.store(&mut a[oc..]);
+                }
+                energy.store(&mut out.energy[oc..]);
+                u4[c][0].store(&mut out.u4[0][oc..]);
+                u4[c][1].store(&mut out.u4[1][oc..]);
+            }
             ok |= (L::bitmask(g) as LaneBits) << oc;
         }
     }
@@ -950,7 +968,7 @@ fn nominal_step_vectors<L: LaneVector, const C: usize>(
 /// second register of padding).
 #[inline(never)]
 fn nominal_step_portable(
-    pack: &Pack,
+    pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
     ctrl: &FormationController,
@@ -958,9 +976,9 @@ fn nominal_step_portable(
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2, 1>(pack, n, ls, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, ctrl, dt, out);
     }
-    nominal_step_vectors::<Lanes, 1>(pack, n, ls, ctrl, dt, out)
+    nominal_step_vectors::<Lanes, 1, false>(pack, n, ls, ctrl, dt, out)
 }
 
 /// One RK4 step of the first `n` lanes of `pack` (rounded up to a multiple of the vector width)
@@ -969,7 +987,14 @@ fn nominal_step_portable(
 /// operation that [`Lane::step`] performs for a nominal follower, in the same order, so the
 /// results are the same bit for bit, on whichever instruction set [`crate::lanes::isa`] picks.
 #[inline(never)]
-fn nominal_step(pack: &Pack, n: usize, ls: &LeaderStep, ctrl: &FormationController, dt: f64, out: &mut NominalStep) {
+fn nominal_step(
+    pack: &mut Pack,
+    n: usize,
+    ls: &LeaderStep,
+    ctrl: &FormationController,
+    dt: f64,
+    out: &mut NominalStep,
+) {
     if n > 2 && n <= LANES {
         // One portable vector already holds every lane in two interleaved chains; a wider
         // register would only add a longer dependency chain or wider lanes of padding (and on
@@ -996,7 +1021,7 @@ fn nominal_step(pack: &Pack, n: usize, ls: &LeaderStep, ctrl: &FormationControll
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn nominal_step_avx512(
-    pack: &Pack,
+    pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
     ctrl: &FormationController,
@@ -1004,19 +1029,61 @@ fn nominal_step_avx512(
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2, 1>(pack, n, ls, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, ctrl, dt, out);
     }
     if n > 16 {
-        return nominal_step_vectors::<crate::zmm::Zmm, 3>(pack, n, ls, ctrl, dt, out);
+        return nominal_step_vectors::<crate::zmm::Zmm, 3, false>(pack, n, ls, ctrl, dt, out);
     }
     nominal_step_loop::<8>(pack, n, ls, ctrl, dt, out)
+}
+
+/// [`nominal_step`] for a pack whose every lane is idle, with no obstacle and nothing to
+/// record, on AVX-512 with more than 16 live lanes: the exact lanes' results are written
+/// straight into `pack` (masked stores), the others left as they were, and `out.ok` says
+/// which. Returns whether it ran (elsewhere the caller takes [`nominal_step`] and copies the
+/// results from `out`: at q = 10,000 those copies took 8 % of the step's time on AVX-512).
+#[inline(never)]
+fn nominal_step_in_place(
+    pack: &mut Pack,
+    n: usize,
+    ls: &LeaderStep,
+    ctrl: &FormationController,
+    dt: f64,
+    out: &mut NominalStep,
+) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if n > 16 && crate::lanes::isa() == Isa::Avx512 {
+        // SAFETY: `isa()` returns `Avx512` only where the processor has AVX-512F, the one
+        // feature `nominal_step_avx512_in_place` is compiled for.
+        #[allow(unsafe_code)]
+        unsafe {
+            nominal_step_avx512_in_place(pack, ls, ctrl, dt, out)
+        };
+        return true;
+    }
+    let _ = (pack, n, ls, ctrl, dt, out);
+    false
+}
+
+/// [`nominal_step_in_place`]'s step: three AVX-512 registers per pass, as
+/// [`nominal_step_avx512`]'s.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn nominal_step_avx512_in_place(
+    pack: &mut Pack,
+    ls: &LeaderStep,
+    ctrl: &FormationController,
+    dt: f64,
+    out: &mut NominalStep,
+) {
+    nominal_step_vectors::<crate::zmm::Zmm, 3, true>(pack, W, ls, ctrl, dt, out)
 }
 
 /// [`nominal_step`] in four AVX2 lanes; at most two lanes as in [`nominal_step_avx512`].
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn nominal_step_avx2(
-    pack: &Pack,
+    pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
     ctrl: &FormationController,
@@ -1024,7 +1091,7 @@ fn nominal_step_avx2(
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2, 1>(pack, n, ls, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, ctrl, dt, out);
     }
     nominal_step_loop::<4>(pack, n, ls, ctrl, dt, out)
 }
@@ -1184,7 +1251,14 @@ fn step_pack(
     // The vector step serves the idle lanes and the busy ones that the supervisor leaves on
     // their nominal target (near an obstacle, not avoiding it): it runs unless every lane is
     // busy avoiding (then no lane is `exact`).
-    if idle || cold.iter().any(|c| c.sup.mode() == ModeKind::Nominal) {
+    // Every lane idle, no obstacle, nothing to record: where it can, the vector step writes
+    // the exact lanes' results into the pack itself.
+    let in_place = busy & all == 0
+        && rec.is_none()
+        && cx.field.is_empty()
+        && nominal_step_in_place(pack, live, ls, cx.controller, dt, out);
+    if in_place {
+    } else if idle || cold.iter().any(|c| c.sup.mode() == ModeKind::Nominal) {
         nominal_step(pack, live, ls, cx.controller, dt, out);
     } else {
         out.ok = 0;
@@ -1210,11 +1284,14 @@ fn step_pack(
     // Lanes idle, exact and clear with nothing to record: their step is complete in `out`.
     let fast = if rec.is_none() { out.ok & clear & !busy & all } else { 0 };
     if fast == all {
-        // Every lane: the results go in with one pass over the pack.
-        pack.x = out.x;
-        pack.acc = out.u4;
-        pack.peak_sq = out.peak_sq;
-        pack.energy = out.energy;
+        // Every lane: the results go in with one pass over the pack (they are there already
+        // after an in-place step).
+        if !in_place {
+            pack.x = out.x;
+            pack.acc = out.u4;
+            pack.peak_sq = out.peak_sq;
+            pack.energy = out.energy;
+        }
         pack.busy = 0;
         pack.slow = 0;
         return;
@@ -1281,8 +1358,9 @@ fn step_pack(
         next_busy |= LaneBits::from(b) << l;
     }
     // The fast lanes' results, in one masked pass without branches (they stay idle and were
-    // not slow).
-    if fast != 0 {
+    // not slow; after an in-place step they are in the pack, and the other lanes, stepped one
+    // at a time above, started from their state before the step).
+    if fast != 0 && !in_place {
         // Bit masks per lane, so that the selects are bitwise and vectorize.
         let mut keep = [0u64; W];
         for (l, k) in keep.iter_mut().enumerate() {

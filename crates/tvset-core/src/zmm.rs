@@ -16,8 +16,8 @@
 
 use core::arch::x86_64::{
     __m512d, __mmask8, _mm512_abs_pd, _mm512_add_pd, _mm512_cmp_pd_mask, _mm512_div_pd, _mm512_loadu_pd,
-    _mm512_mask_blend_pd, _mm512_max_pd, _mm512_mul_pd, _mm512_set1_pd, _mm512_sqrt_pd, _mm512_storeu_pd,
-    _mm512_sub_pd, _CMP_GE_OQ, _CMP_LE_OQ, _CMP_LT_OQ,
+    _mm512_mask_blend_pd, _mm512_mask_storeu_pd, _mm512_max_pd, _mm512_mul_pd, _mm512_set1_pd, _mm512_sqrt_pd,
+    _mm512_storeu_pd, _mm512_sub_pd, _CMP_GE_OQ, _CMP_LE_OQ, _CMP_LT_OQ,
 };
 
 use crate::control::LaneVector;
@@ -64,6 +64,11 @@ impl LaneVector for Zmm {
     fn store(self, a: &mut [f64]) {
         let a = &mut a[..8];
         unsafe { _mm512_storeu_pd(a.as_mut_ptr(), self.0) }
+    }
+    #[inline(always)]
+    fn store_where(self, mask: __mmask8, a: &mut [f64]) {
+        let a = &mut a[..8];
+        unsafe { _mm512_mask_storeu_pd(a.as_mut_ptr(), mask, self.0) }
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
