@@ -17,7 +17,7 @@
 //!
 //! Most followers, most of the time, are *idle*: nominal, with no obstacle within the broad
 //! phase's reach, so the switching rules would do nothing ([`Supervisor::is_quiescent`],
-//! [`ObstacleField::any_near`]). Their step skips the supervisor and integrates them sixteen at
+//! [`ObstacleField::any_near`]). Their step skips the supervisor and integrates them 24 at
 //! a time from a compact structure of arrays, in a loop without branches over SIMD vectors
 //! (AVX-512F, AVX2 or the portable path, chosen at run time: [`crate::lanes`]); every other
 //! follower (and any lane whose control leaves eq 11's fast path, or that diverges) is stepped
@@ -396,11 +396,12 @@ impl Leader {
     }
 }
 
-/// Followers per [`Pack`].
-const W: usize = 16;
+/// Followers per [`Pack`]: three AVX-512 registers' worth, the three dependency chains of
+/// [`nominal_step_avx512`].
+const W: usize = 24;
 
 /// One bit per lane of a [`Pack`].
-type LaneBits = u16;
+type LaneBits = u32;
 
 /// What every step reads and writes of `W` followers, as a structure of arrays (lane `l` of
 /// pack `p` is follower `W·p + l`), so that the loop of [`nominal_step`] over a pack's lanes
@@ -884,63 +885,143 @@ impl NominalStep {
     }
 }
 
-/// [`nominal_step`] on the portable path ([`Isa::Baseline`]) in vectors `L` of
-/// [`LaneVector::N`] lanes: the first `n` lanes (rounded up to a multiple of `N`), `N` at a
-/// time ([`FormationController::control_lanes`]).
+/// [`nominal_step`] in vectors `L` of [`LaneVector::N`] lanes, `C` vectors (independent
+/// dependency chains) per pass: the first `n` lanes (rounded up to a multiple of `C·N`),
+/// `C·N` at a time ([`FormationController::control_lanes`]). Each RK4 stage runs chain after
+/// chain, so that in program order one chain's square root and division are followed by the
+/// other chains' work, which the processor overlaps with them. With `IN_PLACE` the exact
+/// lanes' results (state, acceleration estimate, peak, energy) go straight into `pack`, the
+/// other lanes left as they were ([`nominal_step_in_place`]); `out` has only `ok` and scratch.
 #[inline(always)]
-fn nominal_step_vectors<L: LaneVector>(
-    pack: &Pack,
+fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
+    pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
 ) {
-    let v = L::N;
-    let splat = L::splat;
-    let (h2, dtv, c6) = (splat(0.5 * dt), splat(dt), splat(dt / 6.0));
-    let two = splat(2.0);
-    let st = ls.stages.map(|s| [s.pos.x, s.pos.y, s.vel.x, s.vel.y, s.acc.x, s.acc.y].map(splat));
-    let stage = |k: usize, x: [L; 4], ox: L, oy: L| {
-        let s = &st[k];
-        ctrl.control_lanes(x, [s[0] + ox, s[1] + oy, s[2], s[3]], [s[2], s[3], s[4], s[5]], [s[4], s[5]])
-    };
-    let step = |x: &[L; 4], h: L, k: &[L; 4]| [x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3]];
-    let lim = DIVERGENCE_LIMIT;
-    let mut ok: LaneBits = 0;
-    for g in 0..n.div_ceil(v).min(W / v) {
-        let o = v * g;
-        let load = |a: &[f64; W]| L::load(&a[o..]);
-        let (ox, oy) = (load(&pack.off[0]), load(&pack.off[1]));
-        let x1 = [load(&pack.x[0]), load(&pack.x[1]), load(&pack.x[2]), load(&pack.x[3])];
-        let (u1, ok1) = stage(0, x1, ox, oy);
-        let k1 = [x1[2], x1[3], u1[0], u1[1]];
-        let x2 = step(&x1, h2, &k1);
-        let (u2, ok2) = stage(1, x2, ox, oy);
-        let k2 = [x2[2], x2[3], u2[0], u2[1]];
-        let x3 = step(&x1, h2, &k2);
-        let (u3, ok3) = stage(2, x3, ox, oy);
-        let k3 = [x3[2], x3[3], u3[0], u3[1]];
-        let x4 = step(&x1, dtv, &k3);
-        let (u4, ok4) = stage(3, x4, ox, oy);
-        let k4 = [x4[2], x4[3], u4[0], u4[1]];
-        let mut good = ok1 & ok2 & ok3 & ok4;
-        for i in 0..4 {
-            let xn = x1[i] + c6 * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
-            xn.store(&mut out.x[i][o..]);
-            // (A non-finite control makes the velocity it is integrated into non-finite.)
-            good = good & xn.abs().le(lim);
+    // Nested functions, not closures: on the AVX-512 path (`crate::zmm`) every function between
+    // the intrinsics and `nominal_step_avx512` must inline, and closures here did not.
+    #[inline(always)]
+    fn splat6<L: LaneVector>(s: [f64; 6]) -> [L; 6] {
+        [L::splat(s[0]), L::splat(s[1]), L::splat(s[2]), L::splat(s[3]), L::splat(s[4]), L::splat(s[5])]
+    }
+    /// One stage for every chain: its control, the RK4 slope `k = [ẋ, ẏ, u_x, u_y]`, and the
+    /// chain's flag folded into `ok`.
+    #[inline(always)]
+    #[allow(clippy::type_complexity)]
+    fn stage_all<L: LaneVector, const C: usize>(
+        ctrl: &FormationController,
+        s: &[L; 6],
+        x: &[[L; 4]; C],
+        off: &[[L; 2]; C],
+        ok: &mut [L::Mask; C],
+    ) -> ([[L; 2]; C], [[L; 4]; C]) {
+        let z = L::splat(0.0);
+        let (mut u, mut k) = ([[z; 2]; C], [[z; 4]; C]);
+        for c in 0..C {
+            let [ox, oy] = off[c];
+            let p = [s[0] + ox, s[1] + oy, s[2], s[3]];
+            let (uc, okc) = ctrl.control_lanes_consistent(x[c], p, [s[4], s[5]]);
+            (u[c], ok[c]) = (uc, ok[c] & okc);
+            k[c] = [x[c][2], x[c][3], uc[0], uc[1]];
         }
-        let sq = |u: [L; 2]| u[0] * u[0] + u[1] * u[1];
-        let n1 = sq(u1);
-        // In a good lane both are finite and not −0, where `maxpd` is `f64::max`.
-        load(&pack.peak_sq).fast_max(n1).store(&mut out.peak_sq[o..]);
-        (load(&pack.energy) + c6 * (n1 + two * sq(u2) + two * sq(u3) + sq(u4))).store(&mut out.energy[o..]);
-        u1[0].store(&mut out.u1[0][o..]);
-        u1[1].store(&mut out.u1[1][o..]);
-        u4[0].store(&mut out.u4[0][o..]);
-        u4[1].store(&mut out.u4[1][o..]);
-        ok |= (good.bitmask() as LaneBits) << o;
+        (u, k)
+    }
+    /// `x1 + h·k` for every chain.
+    #[inline(always)]
+    fn advance_all<L: LaneVector, const C: usize>(x1: &[[L; 4]; C], h: L, k: &[[L; 4]; C]) -> [[L; 4]; C] {
+        let mut x = *x1;
+        for c in 0..C {
+            for i in 0..4 {
+                x[c][i] = x1[c][i] + h * k[c][i];
+            }
+        }
+        x
+    }
+    #[inline(always)]
+    fn sq<L: LaneVector>(u: [L; 2]) -> L {
+        u[0] * u[0] + u[1] * u[1]
+    }
+    let v = L::N;
+    let (h2, dtv, c6) = (L::splat(0.5 * dt), L::splat(dt), L::splat(dt / 6.0));
+    let two = L::splat(2.0);
+    let [s0, s1, s2, s3] = ls.stages.map(|s| [s.pos.x, s.pos.y, s.vel.x, s.vel.y, s.acc.x, s.acc.y]);
+    let st = [splat6::<L>(s0), splat6(s1), splat6(s2), splat6(s3)];
+    let lim = DIVERGENCE_LIMIT;
+    let z = L::splat(0.0);
+    let all = z.le(0.0);
+    let mut ok: LaneBits = 0;
+    for g in 0..n.div_ceil(C * v).min(W / (C * v)) {
+        let o = C * v * g;
+        let (mut off, mut x1) = ([[z; 2]; C], [[z; 4]; C]);
+        for c in 0..C {
+            let oc = o + c * v;
+            off[c] = [L::load(&pack.off[0][oc..]), L::load(&pack.off[1][oc..])];
+            for (x, a) in x1[c].iter_mut().zip(&pack.x) {
+                *x = L::load(&a[oc..]);
+            }
+        }
+        let mut good = [all; C];
+        // The sums `k1 + 2·k2 + 2·k3 + k4` (RK4's slopes) and `|u1|² + 2·|u2|² + 2·|u3|² + |u4|²`
+        // are accumulated stage by stage (the same operations in the same order), so that few
+        // values stay live across the stages.
+        let (u1, k1) = stage_all(ctrl, &st[0], &x1, &off, &mut good);
+        let (mut acc, mut en) = (k1, [z; C]);
+        for c in 0..C {
+            let oc = o + c * v;
+            en[c] = sq(u1[c]);
+            // In a good lane both are finite and not −0, where `maxpd` is `f64::max`.
+            L::load(&pack.peak_sq[oc..]).fast_max(en[c]).store(&mut out.peak_sq[oc..]);
+            if !IN_PLACE {
+                u1[c][0].store(&mut out.u1[0][oc..]);
+                u1[c][1].store(&mut out.u1[1][oc..]);
+            }
+        }
+        let (u2, k2) = stage_all(ctrl, &st[1], &advance_all(&x1, h2, &k1), &off, &mut good);
+        for c in 0..C {
+            for i in 0..4 {
+                acc[c][i] = acc[c][i] + two * k2[c][i];
+            }
+            en[c] = en[c] + two * sq(u2[c]);
+        }
+        let (u3, k3) = stage_all(ctrl, &st[2], &advance_all(&x1, h2, &k2), &off, &mut good);
+        for c in 0..C {
+            for i in 0..4 {
+                acc[c][i] = acc[c][i] + two * k3[c][i];
+            }
+            en[c] = en[c] + two * sq(u3[c]);
+        }
+        let (u4, k4) = stage_all(ctrl, &st[3], &advance_all(&x1, dtv, &k3), &off, &mut good);
+        for c in 0..C {
+            let oc = o + c * v;
+            let mut g = good[c];
+            let mut xn = [z; 4];
+            for i in 0..4 {
+                xn[i] = x1[c][i] + c6 * (acc[c][i] + k4[c][i]);
+                // (A non-finite control makes the velocity it is integrated into non-finite.)
+                g = g & xn[i].abs().le(lim);
+            }
+            let energy = L::load(&pack.energy[oc..]) + c6 * (en[c] + sq(u4[c]));
+            if IN_PLACE {
+                for (x, a) in xn.iter().zip(&mut pack.x) {
+                    x.store_where(g, &mut a[oc..]);
+                }
+                L::load(&out.peak_sq[oc..]).store_where(g, &mut pack.peak_sq[oc..]);
+                energy.store_where(g, &mut pack.energy[oc..]);
+                u4[c][0].store_where(g, &mut pack.acc[0][oc..]);
+                u4[c][1].store_where(g, &mut pack.acc[1][oc..]);
+            } else {
+                for (x, a) in xn.iter().zip(&mut out.x) {
+                    x.store(&mut a[oc..]);
+                }
+                energy.store(&mut out.energy[oc..]);
+                u4[c][0].store(&mut out.u4[0][oc..]);
+                u4[c][1].store(&mut out.u4[1][oc..]);
+            }
+            ok |= (L::bitmask(g) as LaneBits) << oc;
+        }
     }
     out.ok = ok;
 }
@@ -950,7 +1031,7 @@ fn nominal_step_vectors<L: LaneVector>(
 /// second register of padding).
 #[inline(never)]
 fn nominal_step_portable(
-    pack: &Pack,
+    pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
     ctrl: &FormationController,
@@ -958,9 +1039,9 @@ fn nominal_step_portable(
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2>(pack, n, ls, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, ctrl, dt, out);
     }
-    nominal_step_vectors::<Lanes>(pack, n, ls, ctrl, dt, out)
+    nominal_step_vectors::<Lanes, 1, false>(pack, n, ls, ctrl, dt, out)
 }
 
 /// One RK4 step of the first `n` lanes of `pack` (rounded up to a multiple of the vector width)
@@ -969,7 +1050,14 @@ fn nominal_step_portable(
 /// operation that [`Lane::step`] performs for a nominal follower, in the same order, so the
 /// results are the same bit for bit, on whichever instruction set [`crate::lanes::isa`] picks.
 #[inline(never)]
-fn nominal_step(pack: &Pack, n: usize, ls: &LeaderStep, ctrl: &FormationController, dt: f64, out: &mut NominalStep) {
+fn nominal_step(
+    pack: &mut Pack,
+    n: usize,
+    ls: &LeaderStep,
+    ctrl: &FormationController,
+    dt: f64,
+    out: &mut NominalStep,
+) {
     if n > 2 && n <= LANES {
         // One portable vector already holds every lane in two interleaved chains; a wider
         // register would only add a longer dependency chain or wider lanes of padding (and on
@@ -996,7 +1084,7 @@ fn nominal_step(pack: &Pack, n: usize, ls: &LeaderStep, ctrl: &FormationControll
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn nominal_step_avx512(
-    pack: &Pack,
+    pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
     ctrl: &FormationController,
@@ -1004,16 +1092,61 @@ fn nominal_step_avx512(
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2>(pack, n, ls, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, ctrl, dt, out);
+    }
+    if n > 16 {
+        return nominal_step_vectors::<crate::zmm::Zmm, 3, false>(pack, n, ls, ctrl, dt, out);
     }
     nominal_step_loop::<8>(pack, n, ls, ctrl, dt, out)
+}
+
+/// [`nominal_step`] for a pack whose every lane is idle, with no obstacle and nothing to
+/// record, on AVX-512 with more than 16 live lanes: the exact lanes' results are written
+/// straight into `pack` (masked stores), the others left as they were, and `out.ok` says
+/// which. Returns whether it ran (elsewhere the caller takes [`nominal_step`] and copies the
+/// results from `out`: at q = 10,000 those copies took 8 % of the step's time on AVX-512).
+#[inline(never)]
+fn nominal_step_in_place(
+    pack: &mut Pack,
+    n: usize,
+    ls: &LeaderStep,
+    ctrl: &FormationController,
+    dt: f64,
+    out: &mut NominalStep,
+) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if n > 16 && crate::lanes::isa() == Isa::Avx512 {
+        // SAFETY: `isa()` returns `Avx512` only where the processor has AVX-512F, the one
+        // feature `nominal_step_avx512_in_place` is compiled for.
+        #[allow(unsafe_code)]
+        unsafe {
+            nominal_step_avx512_in_place(pack, ls, ctrl, dt, out)
+        };
+        return true;
+    }
+    let _ = (pack, n, ls, ctrl, dt, out);
+    false
+}
+
+/// [`nominal_step_in_place`]'s step: three AVX-512 registers per pass, as
+/// [`nominal_step_avx512`]'s.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn nominal_step_avx512_in_place(
+    pack: &mut Pack,
+    ls: &LeaderStep,
+    ctrl: &FormationController,
+    dt: f64,
+    out: &mut NominalStep,
+) {
+    nominal_step_vectors::<crate::zmm::Zmm, 3, true>(pack, W, ls, ctrl, dt, out)
 }
 
 /// [`nominal_step`] in four AVX2 lanes; at most two lanes as in [`nominal_step_avx512`].
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn nominal_step_avx2(
-    pack: &Pack,
+    pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
     ctrl: &FormationController,
@@ -1021,7 +1154,7 @@ fn nominal_step_avx2(
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2>(pack, n, ls, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, ctrl, dt, out);
     }
     nominal_step_loop::<4>(pack, n, ls, ctrl, dt, out)
 }
@@ -1181,7 +1314,14 @@ fn step_pack(
     // The vector step serves the idle lanes and the busy ones that the supervisor leaves on
     // their nominal target (near an obstacle, not avoiding it): it runs unless every lane is
     // busy avoiding (then no lane is `exact`).
-    if idle || cold.iter().any(|c| c.sup.mode() == ModeKind::Nominal) {
+    // Every lane idle, no obstacle, nothing to record: where it can, the vector step writes
+    // the exact lanes' results into the pack itself.
+    let in_place = busy & all == 0
+        && rec.is_none()
+        && cx.field.is_empty()
+        && nominal_step_in_place(pack, live, ls, cx.controller, dt, out);
+    if in_place {
+    } else if idle || cold.iter().any(|c| c.sup.mode() == ModeKind::Nominal) {
         nominal_step(pack, live, ls, cx.controller, dt, out);
     } else {
         out.ok = 0;
@@ -1207,8 +1347,11 @@ fn step_pack(
     // Lanes idle, exact and clear with nothing to record: their step is complete in `out`.
     let fast = if rec.is_none() { out.ok & clear & !busy & all } else { 0 };
     if fast == all {
-        // Every lane: the results go in with one pass over the pack.
-        out.copy_live_into(pack, W);
+        // Every lane: the results go in with one pass over the pack (they are there already
+        // after an in-place step).
+        if !in_place {
+            out.copy_live_into(pack, W);
+        }
         pack.busy = 0;
         pack.slow = 0;
         return;
@@ -1238,7 +1381,13 @@ fn step_pack(
             } else {
                 f.step(c, cx, was_busy, slots, row)
             };
-            out.set_lane(l, &f);
+            // (After an in-place step, `out` holds no lane's results: this one goes into the
+            // pack, whose other lanes are complete.)
+            if in_place {
+                pack.set_lane(l, &f);
+            } else {
+                out.set_lane(l, &f);
+            }
             b
         } else {
             let x1 = Vector4::new(pack.x[0][l], pack.x[1][l], pack.x[2][l], pack.x[3][l]);
@@ -1268,8 +1417,11 @@ fn step_pack(
     // Every live lane's step is now complete in `out` (the fast and exact idle lanes from
     // `nominal_step`, the others written there above): one copy into the pack. (Before, the
     // fast lanes went in by a masked pass and the others lane by lane: 3.5 % of a step of
-    // q = 10,000 followers among 1,000 obstacles in that pass alone.)
-    out.copy_live_into(pack, live);
+    // q = 10,000 followers among 1,000 obstacles in that pass alone.) After an in-place step
+    // the exact lanes' results are in the pack already and the others were written there.
+    if !in_place {
+        out.copy_live_into(pack, live);
+    }
     pack.busy = next_busy;
     pack.slow = slow;
 }
