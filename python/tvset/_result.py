@@ -828,7 +828,7 @@ def simulate_many(
             "invalid parameter `return_errors` = True: False with stack=True (a failed run has "
             "no arrays to stack; use the list form to collect failures)"
         )
-    if stack and isinstance(scenarios, Sequence) and all(isinstance(s, Scenario) for s in scenarios):
+    if stack and all(isinstance(s, Scenario) for s in scenarios):
         # The shapes known before running (the number of records is checked after).
         for i, s in enumerate(scenarios[1:], start=1):
             for field, got, want, what in (
@@ -851,9 +851,8 @@ def simulate_many(
         progress=callback,
         pair_levels=pair_levels,
     )
-    items = list(scenarios)
     out: List[Any] = []
-    for i, (entry, scenario) in enumerate(zip(raw, items)):
+    for i, (entry, scenario) in enumerate(zip(raw, scenarios)):
         if isinstance(entry, BaseException):
             if not return_errors:
                 raise type(entry)(f"scenarios[{i}]: {entry}") from entry

@@ -379,12 +379,8 @@ impl Scenario {
     /// column of a syntax error; then the validation errors of [`Scenario::validate`].
     pub fn from_json(text: &str) -> Result<Self> {
         let mut de = serde_json::Deserializer::from_str(text);
-        let s: Scenario = serde_path_to_error::deserialize(&mut de).map_err(|e| {
-            let inner = e.inner();
-            let path = e.path().to_string();
-            let path = if path == "." || path.is_empty() { "<root>".to_string() } else { path };
-            Error::Scenario { path, message: inner.to_string() }
-        })?;
+        let s: Scenario =
+            serde_path_to_error::deserialize(&mut de).map_err(|e| at_path(e.path(), e.inner().to_string()))?;
         de.end().map_err(|e| Error::Scenario { path: "<root>".into(), message: e.to_string() })?;
         s.validate()?;
         Ok(s)
@@ -401,11 +397,8 @@ impl Scenario {
     pub fn from_json_data(text: &str) -> Result<Self> {
         let value: serde_json::Value = serde_json::from_str(text)
             .map_err(|e| Error::Scenario { path: "<root>".into(), message: e.to_string() })?;
-        let s: Scenario = serde_path_to_error::deserialize(value).map_err(|e| {
-            let path = e.path().to_string();
-            let path = if path == "." || path.is_empty() { "<root>".to_string() } else { path };
-            Error::Scenario { path, message: e.inner().to_string() }
-        })?;
+        let s: Scenario =
+            serde_path_to_error::deserialize(value).map_err(|e| at_path(e.path(), e.inner().to_string()))?;
         s.validate()?;
         Ok(s)
     }
@@ -417,11 +410,8 @@ impl Scenario {
     pub fn from_toml(text: &str) -> Result<Self> {
         let de = toml::de::Deserializer::parse(text)
             .map_err(|e| Error::Scenario { path: "<root>".into(), message: e.to_string().trim().to_string() })?;
-        let s: Scenario = serde_path_to_error::deserialize(de).map_err(|e| {
-            let path = e.path().to_string();
-            let path = if path == "." || path.is_empty() { "<root>".to_string() } else { path };
-            Error::Scenario { path, message: e.inner().message().to_string() }
-        })?;
+        let s: Scenario =
+            serde_path_to_error::deserialize(de).map_err(|e| at_path(e.path(), e.inner().message().to_string()))?;
         s.validate()?;
         Ok(s)
     }
@@ -525,6 +515,14 @@ impl Scenario {
         let field = ObstacleField::new(obstacles, self.avoidance.safety_level)?;
         Ok(Model { path, offsets, initial_states: states, controller, obstacles: field, avoidance: self.avoidance })
     }
+}
+
+/// The scenario error at a deserializer's field path (`followers[1].offset`; `<root>` for the
+/// top level), for the parsers of [`Scenario`].
+fn at_path(path: &serde_path_to_error::Path, message: String) -> Error {
+    let path = path.to_string();
+    let path = if path == "." || path.is_empty() { "<root>".to_string() } else { path };
+    Error::Scenario { path, message }
 }
 
 #[cfg(test)]

@@ -1320,11 +1320,12 @@ fn step_pack(
         && rec.is_none()
         && cx.field.is_empty()
         && nominal_step_in_place(pack, live, ls, cx.controller, dt, out);
-    if in_place {
-    } else if idle || cold.iter().any(|c| c.sup.mode() == ModeKind::Nominal) {
-        nominal_step(pack, live, ls, cx.controller, dt, out);
-    } else {
-        out.ok = 0;
+    if !in_place {
+        if idle || cold.iter().any(|c| c.sup.mode() == ModeKind::Nominal) {
+            nominal_step(pack, live, ls, cx.controller, dt, out);
+        } else {
+            out.ok = 0;
+        }
     }
     if idle {
         if cx.field.is_empty() {

@@ -338,8 +338,8 @@ impl Scenario {
             return Err(not_a(data, "data", "a dict"));
         }
         // JSON has no NaN or infinity: name the first one by its path, as TOML's validation does.
+        // (`data` is a dict, so the path names at least one key.)
         if let Some((path, value)) = first_non_finite(data, String::new())? {
-            let path = if path.is_empty() { "<root>".to_string() } else { path };
             return Err(PyTvsetError(Error::Scenario { path, message: format!("non-finite value {value}") }).into());
         }
         let json = py.import(intern!(py, "json"))?;
