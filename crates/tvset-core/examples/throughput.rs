@@ -6,6 +6,8 @@
 //! and prints the fastest, as follower-steps per second, and the mean over the `STEPS` (with
 //! obstacles the steps differ: a step in which followers detect an obstacle plans their
 //! transitions, so the fastest step is one without detections and the mean is the figure).
+//! Then times a whole run of `STEPS` steps from the start (`Simulation::step_to_end`, as
+//! `simulate` runs it), fastest of three, as follower-steps per second.
 //! `PARALLEL` is `0` (default) or `1`; parallel steps run on rayon's pool
 //! (`RAYON_NUM_THREADS` threads, default one per core).
 //!
@@ -61,6 +63,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         best.as_secs_f64() * 1e3,
         rate / 1e6,
         mean.as_secs_f64() * 1e3
+    );
+    // A whole run of `STEPS` steps from the start, as `simulate` takes it (`step_to_end`: with
+    // no obstacle and nothing recorded, blocks of steps pack by pack), the build excluded.
+    let run_opts = SimOptions { t_end: steps as f64 * dt, ..opts };
+    let mut best_run = Duration::MAX;
+    for _ in 0..3 {
+        let mut sim = Simulation::new(&Scenario::grid(q, m).model()?, &run_opts)?;
+        let start = Instant::now();
+        sim.step_to_end()?;
+        best_run = best_run.min(start.elapsed());
+    }
+    println!(
+        "  whole run of {steps} steps (step_to_end, fastest of 3): {:.1} ms = {:.2} M follower-steps/s",
+        best_run.as_secs_f64() * 1e3,
+        (q * steps) as f64 / best_run.as_secs_f64() / 1e6
     );
     Ok(())
 }

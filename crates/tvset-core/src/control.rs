@@ -277,9 +277,29 @@ impl UniversalController {
 /// `P` is not symmetric; the form is bounded by the eigenvalues 0.5 and 1.5 of its symmetric
 /// part (not by "λ_min(P) = λ_max(P) = 1" as the paper says), so eq 12 still holds with
 /// `α = 1/2`, `β = 2`.
+///
+/// Evaluated as `V = ½ eᵀ∇V` (Euler's identity for a quadratic form) from the gradient
+/// [`formation_lyapunov_gradient`], which eq 11's control needs anyway: four products and
+/// three sums instead of six and five, the same value to within a few ulps of
+/// `ex² + evx² + |ex·evx| + ey² + evy² + |ey·evy|` (every term's magnitude is at most that).
 #[inline]
 pub fn formation_lyapunov(e: &Vector4<f64>) -> f64 {
-    e[0] * e[0] + e[1] * e[1] + e[2] * e[2] + e[3] * e[3] + e[0] * e[2] + e[1] * e[3]
+    0.5 * quadratic_parts([e[0], e[1], e[2], e[3]], 2.0).0
+}
+
+/// `(2V, g, σ)` for the error `e` of eq 30, in one order of operations shared by the scalar
+/// and the vector controls (so that they agree bit for bit): the gradient
+/// `∇V = [g, σ] = [2ex + evx, 2ey + evy, ex + 2evx, ey + 2evy]` (each component correctly
+/// rounded: `2·e` is exact) and `2V = eᵀ∇V = (ex·gx + ey·gy) + (evx·σx + evy·σy)`.
+#[inline(always)]
+fn quadratic_parts<T>(e: [T; 4], two: T) -> (T, [T; 2], [T; 2])
+where
+    T: Copy + std::ops::Add<Output = T> + std::ops::Mul<Output = T>,
+{
+    let g = [two * e[0] + e[2], two * e[1] + e[3]];
+    let sigma = [e[0] + two * e[2], e[1] + two * e[3]];
+    let v2 = (e[0] * g[0] + e[1] * g[1]) + (e[2] * sigma[0] + e[3] * sigma[1]);
+    (v2, g, sigma)
 }
 
 /// The gradient `(P + Pᵀ) e = [2ex + evx, 2ey + evy, ex + 2evx, ey + 2evy]` of eq 30.
@@ -299,6 +319,8 @@ pub fn formation_lyapunov_gradient(e: &Vector4<f64>) -> Vector4<f64> {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FormationController {
     gamma: f64,
+    /// `γ/2`, the factor of `2V` in `μ` (exact for every normal `γ`).
+    half_gamma: f64,
     c0: f64,
 }
 
@@ -313,7 +335,7 @@ impl FormationController {
             return Err(Error::invalid("gamma", gamma, "a decay rate in (0, 1] (eq 32 holds only there)"));
         }
         positive("c0", c0)?;
-        Ok(FormationController { gamma, c0 })
+        Ok(FormationController { gamma, half_gamma: 0.5 * gamma, c0 })
     }
     /// The decay rate `γ`.
     pub fn gamma(&self) -> f64 {
@@ -374,9 +396,11 @@ impl FormationController {
     /// its velocity part the feed-forward). The terms `σ·(u_e − ṗ_vel)` of `μ` are then
     /// `σ·(±0)` and are left out (4 of the ~50 operations of a stage), the same bit for bit
     /// wherever the mask is set: there `σ` is finite, so each term is ±0, and adding ±0 to the
-    /// partial sum changes at most the sign of a zero, which the next addition, `+ γV` with
-    /// `γV ≥ +0` (never −0: `V`'s first term is a square), erases; `σ` non-finite clears the
-    /// mask either way. (With a non-finite `u_e` the full form clears the mask and this one
+    /// partial sum changes at most the sign of a zero, which the next addition, `+ (γ/2)·2V`,
+    /// erases: where the mask is set, `|σ|² ≥ 1e-140` and `V ≥ |σ|²/10` (as
+    /// `(ex + 2evx)² ≤ 5(ex² + evx²) ≤ 10(ex² + ex·evx + evx²)`), so the computed `2V` is a
+    /// positive normal number and `(γ/2)·2V` is positive or `+0`, never −0; `σ` non-finite
+    /// clears the mask either way. (With a non-finite `u_e` the full form clears the mask and this one
     /// may not, but then `u` is not finite, which the simulator's divergence check flags.)
     #[inline(always)]
     pub(crate) fn control_lanes_consistent<L: LaneVector>(
@@ -402,17 +426,13 @@ impl FormationController {
         // As `sigma_mu`: e = η − p (eq 30), V (eq 31), V′ = [g, σ].
         let two = L::splat(2.0);
         let e = [x[0] - p[0], x[1] - p[1], x[2] - p[2], x[3] - p[3]];
-        let v = e[0] * e[0] + e[1] * e[1] + e[2] * e[2] + e[3] * e[3] + e[0] * e[2] + e[1] * e[3];
-        let gx = two * e[0] + e[2];
-        let gy = two * e[1] + e[3];
-        let sx = e[0] + two * e[2];
-        let sy = e[1] + two * e[3];
+        let (v2, [gx, gy], [sx, sy]) = quadratic_parts(e, two);
         // The sum of `sigma_mu`, left to right.
         let mut mu = gx * (x[2] - pd[0]) + gy * (x[3] - pd[1]);
         if !consistent {
             mu = mu + sx * (ue[0] - pd[2]) + sy * (ue[1] - pd[3]);
         }
-        let mu = mu + L::splat(self.gamma) * v;
+        let mu = mu + L::splat(self.half_gamma) * v2;
         let s = sx * sx + sy * sy;
         // As `universal_gain` with `sqrt_lambda` on its plain branch.
         let lambda = mu * mu + s * s;
@@ -435,13 +455,12 @@ impl FormationController {
     #[inline(always)]
     pub(crate) fn control_lane(&self, x: [f64; 4], p: [f64; 4], pd: [f64; 4], ue: [f64; 2]) -> ([f64; 2], bool) {
         let e = [x[0] - p[0], x[1] - p[1], x[2] - p[2], x[3] - p[3]];
-        let v = e[0] * e[0] + e[1] * e[1] + e[2] * e[2] + e[3] * e[3] + e[0] * e[2] + e[1] * e[3];
-        let gx = 2.0 * e[0] + e[2];
-        let gy = 2.0 * e[1] + e[3];
-        let sx = e[0] + 2.0 * e[2];
-        let sy = e[1] + 2.0 * e[3];
-        let mu =
-            gx * (x[2] - pd[0]) + gy * (x[3] - pd[1]) + sx * (ue[0] - pd[2]) + sy * (ue[1] - pd[3]) + self.gamma * v;
+        let (v2, [gx, gy], [sx, sy]) = quadratic_parts(e, 2.0);
+        let mu = gx * (x[2] - pd[0])
+            + gy * (x[3] - pd[1])
+            + sx * (ue[0] - pd[2])
+            + sy * (ue[1] - pd[3])
+            + self.half_gamma * v2;
         let s = sx * sx + sy * sy;
         let lambda = mu * mu + s * s;
         let root = lambda.sqrt();

@@ -1621,7 +1621,9 @@ impl Simulation {
                 fold_level(row, 0, lowest.level);
             }
         }
-        let ring_len = params.horizon_steps + 2;
+        // `horizon + 2` slots for step-by-step stepping (steps `n − 1` to `n + horizon`), and
+        // [`BLOCK_STEPS`] more for a block planned `horizon` past its last step.
+        let ring_len = params.horizon_steps + 2 + BLOCK_STEPS as usize;
         let mut leader = Leader {
             path: model.path.clone(),
             sup: Supervisor::new(),
@@ -1963,7 +1965,14 @@ impl Simulation {
         self.finish()
     }
 
-    /// Steps to `t_end` ([`Simulation::step`] until [`Simulation::finished`]). With parallel
+    /// Steps to `t_end` ([`Simulation::step`] until [`Simulation::finished`], with the same
+    /// results bit for bit). While no obstacle is in the field, every follower is idle and
+    /// nothing is recorded, the followers are stepped up to [`BLOCK_STEPS`] steps at a time,
+    /// each one's steps in a row; when one of them then diverges, the error is the one
+    /// [`Simulation::step`] would return (the first divergence by time, then by follower),
+    /// [`Simulation::steps_taken`] is the step of the divergence and the diverged follower is
+    /// at its last good state, but other followers may have been stepped up to
+    /// `BLOCK_STEPS − 1` steps past it. With parallel
     /// stepping, called from outside rayon's pools, the loop is moved onto a thread of rayon's
     /// global pool (one hand-over for the whole loop), where each step's work reaches the other
     /// threads through the worker's own deque without allocating. [`Simulation::step`] called
@@ -1982,9 +1991,90 @@ impl Simulation {
 
     fn step_loop(&mut self) -> Result<()> {
         while !self.finished() {
-            self.step()?;
+            match self.block_len() {
+                b if b >= 2 => self.advance_block(b)?,
+                _ => self.step()?,
+            }
         }
         Ok(())
+    }
+
+    /// How many steps from the current one [`Simulation::advance_block`] may take: up to
+    /// [`BLOCK_STEPS`], none recorded, and only while no follower can meet anything but its
+    /// nominal step (no obstacle, every follower idle), so that the followers are independent
+    /// of one another and of everything but the leader's planned steps. 0 otherwise.
+    fn block_len(&self) -> u64 {
+        if !self.field.is_empty() || self.packs.iter().any(|p| p.busy != 0) {
+            return 0;
+        }
+        let mut b = BLOCK_STEPS.min(self.n_steps - self.n);
+        if self.record_every != 0 {
+            // The next recorded step ends the block (`n` itself: no block).
+            b = b.min(self.n.next_multiple_of(self.record_every) - self.n);
+        }
+        b
+    }
+
+    /// Takes `b` steps (`2 ≤ b ≤` [`Simulation::block_len`]) pack by pack: each pack its `b`
+    /// steps in a row while it is in the first-level cache, instead of every pack once per
+    /// step (at q = 100,000 the packs are 16 MB, and a step streams them from memory). Each
+    /// pack's step is [`step_pack`]'s, the same as [`Simulation::step`] takes, so the states,
+    /// metrics and event log are the same bit for bit; so is the error of a divergence (the
+    /// first by step, then by follower index), with one difference, documented at
+    /// [`Simulation::step_to_end`]: other followers may then have been stepped further.
+    fn advance_block(&mut self, b: u64) -> Result<()> {
+        let n = self.n;
+        let horizon = self.params.horizon_steps as u64;
+        // The leader planned `horizon` steps past the block's last step, as step-by-step
+        // stepping has it at that step; where its planning fails, the block stops short of the
+        // step that would meet the failure, and that step (stepped alone) reports it.
+        let mut b = b;
+        while self.leader.next <= n + b - 1 + horizon {
+            if self.leader.generate(&self.params, &self.field).is_err() {
+                b = (self.leader.next - horizon).saturating_sub(n);
+                break;
+            }
+        }
+        if b < 2 {
+            return self.step();
+        }
+        let parallel = self.steps_in_parallel();
+        let cols = self.result.metrics.min_level_columns;
+        let steps = BlockSteps {
+            params: &self.params,
+            field: &self.field,
+            controller: &self.controller,
+            ring: &self.leader.ring,
+            n,
+            b,
+        };
+        let block = Block {
+            packs: &mut self.packs,
+            cold: &mut self.cold,
+            min_level: &mut self.result.metrics.min_level[cols..],
+            rec: None,
+        };
+        let first = run_block(parallel, block, &steps, cols, &mut self.scratch);
+        // The steps taken: all `b`, or up to the first divergence (whose step reports it).
+        let done = first.map_or(b, |d| d.step);
+        let dt = self.params.dt;
+        for k in n..=(n + done).min(n + b - 1) {
+            let ls = &self.leader.ring[self.ring_index(k)];
+            let t = k as f64 * dt;
+            for &(kind, j) in &ls.events[..ls.n_events as usize] {
+                self.result.events.push(Event { t, vehicle: VehicleId::Leader, kind, obstacle: j });
+            }
+        }
+        self.n = n + done;
+        match first {
+            Some(BlockDivergence { follower, diverged: (t, quantity, value), .. }) => Err(Error::Diverged {
+                t,
+                vehicle: VehicleId::Follower(follower),
+                quantity: quantity.to_string(),
+                value,
+            }),
+            None => Ok(()),
+        }
     }
 
     /// Closes the run at the current time (records the final state) and returns the result.
@@ -2029,6 +2119,124 @@ impl Simulation {
             std::iter::once(leader_blocked).chain(self.cold.iter().map(|f| f.sup.blocked())).collect();
         Ok(res)
     }
+}
+
+/// The most steps [`Simulation::step_to_end`] takes at a time, each pack of followers its
+/// steps in a row. At q = 100,000 with no obstacle, a pack's steps then run from the
+/// first-level cache rather than from memory.
+pub const BLOCK_STEPS: u64 = 32;
+
+/// The steps `n..n + b` of a block ([`Simulation::advance_block`]), for [`run_block`].
+struct BlockSteps<'a> {
+    params: &'a SupervisorParams,
+    field: &'a ObstacleField,
+    controller: &'a FormationController,
+    ring: &'a [LeaderStep],
+    n: u64,
+    b: u64,
+}
+
+/// The first divergence of a block: its step (from the block's first, 0-based), the
+/// follower, and what diverged (as [`Cold::diverged`]).
+#[derive(Debug, Clone, Copy)]
+struct BlockDivergence {
+    step: u64,
+    follower: usize,
+    diverged: (f64, &'static str, f64),
+}
+
+impl BlockDivergence {
+    /// The earlier of two (by step, then by follower).
+    fn first(a: Option<Self>, b: Option<Self>) -> Option<Self> {
+        match (a, b) {
+            (Some(x), Some(y)) => Some(if (y.step, y.follower) < (x.step, x.follower) { y } else { x }),
+            (x, None) => x,
+            (None, y) => y,
+        }
+    }
+}
+
+/// Steps every pack of `block` through the steps of `steps`, sequentially or (with
+/// `parallel`, as [`run_followers`]) with rayon, and returns the first divergence (the
+/// block's follower indices). A pack stops at its first divergence.
+fn run_block(
+    parallel: bool,
+    block: Block<'_>,
+    steps: &BlockSteps<'_>,
+    m: usize,
+    out: &mut NominalStep,
+) -> Option<BlockDivergence> {
+    #[cfg(feature = "parallel")]
+    if parallel {
+        return run_block_parallel(block, steps, m);
+    }
+    let _ = parallel;
+    run_block_sequential(block, steps, m, out)
+}
+
+#[cfg(feature = "parallel")]
+fn run_block_parallel(block: Block<'_>, steps: &BlockSteps<'_>, m: usize) -> Option<BlockDivergence> {
+    if block.cold.len() <= PARALLEL_GRAIN {
+        return run_block_sequential(block, steps, m, &mut NominalStep::default());
+    }
+    let half = block.packs.len() / 2;
+    let (a, b) = block.split_at(half, m);
+    let (da, db) = rayon::join(|| run_block_parallel(a, steps, m), || run_block_parallel(b, steps, m));
+    BlockDivergence::first(da, db.map(|d| BlockDivergence { follower: d.follower + half * W, ..d }))
+}
+
+/// [`run_block`] on one thread: pack after pack, each through its steps.
+fn run_block_sequential(
+    block: Block<'_>,
+    steps: &BlockSteps<'_>,
+    m: usize,
+    out: &mut NominalStep,
+) -> Option<BlockDivergence> {
+    let Block { packs, cold, min_level, .. } = block;
+    let len = steps.ring.len();
+    let first_slot = (steps.n % len as u64) as usize;
+    let mut first = None;
+    for (p, cold) in cold.chunks_mut(W).enumerate() {
+        if let Some(ahead) = packs.get(p + 1) {
+            prefetch(ahead);
+        }
+        let pack = &mut packs[p];
+        let min_level = &mut min_level[p * W * m..(p * W + cold.len()) * m];
+        let mut slot = first_slot;
+        for j in 0..steps.b {
+            let n = steps.n + j;
+            let cx = StepContext {
+                params: steps.params,
+                field: steps.field,
+                controller: steps.controller,
+                ring: steps.ring,
+                ls: &steps.ring[slot],
+                n,
+                t: n as f64 * steps.params.dt,
+                integrate: true,
+            };
+            step_pack(pack, cold, &cx, &mut None, 0, min_level, m, out);
+            slot = if slot + 1 == len { 0 } else { slot + 1 };
+            // Only lanes stepped one at a time can diverge (idle followers with no obstacle
+            // have no events to report).
+            let mut slow = pack.slow;
+            let mut diverged = None;
+            while slow != 0 {
+                let l = slow.trailing_zeros() as usize;
+                slow &= slow - 1;
+                debug_assert_eq!(cold[l].n_events, 0);
+                if let Some(d) = cold[l].diverged {
+                    diverged = Some(BlockDivergence { step: j, follower: p * W + l, diverged: d });
+                    break;
+                }
+            }
+            if diverged.is_some() {
+                first = BlockDivergence::first(first, diverged);
+                break;
+            }
+        }
+    }
+    first
 }
 
 /// With [`SimOptions::parallel`], followers are stepped with rayon only from this many on:

@@ -1,0 +1,148 @@
+//! `Simulation::step_to_end` (and so `simulate`) steps the followers in blocks of up to
+//! `BLOCK_STEPS` steps, pack by pack, while no obstacle is in the field, every follower is idle
+//! and nothing is recorded. Checked here against `Simulation::step` called step by step: the
+//! same result bit for bit (every recorded value, metric and event, compared through `Debug`,
+//! which prints each `f64` so that it reads back to the same bits and tells −0 from +0), over
+//! random formations, run lengths, `record_every` (blocks end at each recorded step) and
+//! paths, sequentially and in parallel; and the same error, at the same step, with the diverged
+//! follower at the same last good state, when a follower diverges inside a block.
+
+use proptest::prelude::*;
+use tvset::path::Path;
+use tvset::scenario::{FollowerSpec, PathSpec, Scenario};
+use tvset::sim::{simulate, SimOptions, SimResult, Simulation, BLOCK_STEPS};
+use tvset::Error;
+
+/// The run taken step by step with [`Simulation::step`] (no blocks), and the simulation as it
+/// stopped.
+fn step_by_step(s: &Scenario, opts: &SimOptions) -> (Result<SimResult, Error>, Option<Simulation>) {
+    let mut sim = Simulation::new(&s.model().unwrap(), opts).unwrap();
+    while !sim.finished() {
+        if let Err(e) = sim.step() {
+            return (Err(e), Some(sim));
+        }
+    }
+    (sim.finish(), None)
+}
+
+/// The run through `step_to_end` (blocks where they apply), and the simulation as it stopped.
+fn blocked(s: &Scenario, opts: &SimOptions) -> (Result<SimResult, Error>, Option<Simulation>) {
+    let mut sim = Simulation::new(&s.model().unwrap(), opts).unwrap();
+    match sim.step_to_end() {
+        Err(e) => (Err(e), Some(sim)),
+        Ok(()) => (sim.finish(), None),
+    }
+}
+
+/// Asserts that both runs end the same way: equal results bit for bit, or the same error at
+/// the same step with the diverged follower in the same state.
+fn assert_same(s: &Scenario, opts: &SimOptions, what: &str) -> bool {
+    let (a, sim_a) = step_by_step(s, opts);
+    let (b, sim_b) = blocked(s, opts);
+    match (&a, &b) {
+        (Ok(ra), Ok(rb)) => {
+            assert_eq!(format!("{ra:?}"), format!("{rb:?}"), "{what}: results differ");
+            false
+        }
+        (Err(ea), Err(eb)) => {
+            assert_eq!(format!("{ea:?}"), format!("{eb:?}"), "{what}: errors differ");
+            let (sa, sb) = (sim_a.unwrap(), sim_b.unwrap());
+            assert_eq!(sa.steps_taken(), sb.steps_taken(), "{what}: stopped at different steps");
+            if let Error::Diverged { vehicle: tvset::VehicleId::Follower(i), .. } = ea {
+                let bits = |v: nalgebra::Vector4<f64>| v.map(f64::to_bits);
+                assert_eq!(bits(sa.state(*i)), bits(sb.state(*i)), "{what}: diverged follower {i}'s state");
+            }
+            true
+        }
+        _ => panic!("{what}: step by step {a:?}, through step_to_end {b:?}"),
+    }
+}
+
+fn opts(steps: usize, record_every: usize, parallel: bool) -> SimOptions {
+    SimOptions { t_end: steps as f64 * 0.01, dt: 0.01, record_every, parallel, ..Default::default() }
+}
+
+fn scenario(q: usize, sinusoid: bool) -> Scenario {
+    let mut s = Scenario::grid(q, 0);
+    if sinusoid {
+        s.leader.path = PathSpec::Sinusoid { origin: [0.0, 0.0], speed: 1.0, amplitude: 2.0, frequency: 0.3 };
+    }
+    s
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 192, ..ProptestConfig::default() })]
+
+    /// Random formations (one follower possibly on its target, whose lane is stepped one at a
+    /// time), lengths (also not multiples of the block) and recording strides.
+    #[test]
+    fn step_to_end_equals_step_by_step(
+        q in 1usize..60,
+        steps in 0usize..(3 * BLOCK_STEPS as usize + 5),
+        record_every in prop::sample::select(vec![0usize, 1, 2, 7, 33, 1000]),
+        sinusoid in any::<bool>(),
+        on_target in prop::option::of(0usize..60),
+    ) {
+        let mut s = scenario(q, sinusoid);
+        if let Some(i) = on_target.filter(|&i| i < q) {
+            let k = s.model().unwrap().path.sample(0.0);
+            let off = s.followers[i].offset;
+            s.followers[i].initial_state = [k.pos.x + off[0], k.pos.y + off[1], k.vel.x, k.vel.y];
+        }
+        assert_same(&s, &opts(steps, record_every, false), &format!("q = {q}, {steps} steps, record_every = {record_every}"));
+    }
+
+    /// A follower far out and moving away (its lane leaves the vector step's exact range, and it
+    /// may pass the divergence limit of 1e100 after some steps), among ordinary ones: the same
+    /// result or the same error either way.
+    #[test]
+    fn divergence_inside_a_block_is_reported_as_step_by_step(
+        q in 2usize..60,
+        who in 0usize..60,
+        mantissa in 5.0f64..9.9,
+        speed in 0.0f64..1.5,
+        steps in 1usize..(2 * BLOCK_STEPS as usize + 3),
+    ) {
+        let mut s = scenario(q, true);
+        let i = who % q;
+        let x = mantissa * 1e99;
+        s.followers[i] = FollowerSpec { offset: s.followers[i].offset, initial_state: [x, x, speed * x, 0.0] };
+        assert_same(&s, &opts(steps, 0, false), &format!("q = {q}, follower {i} at {x:e}, speed {speed}"));
+    }
+}
+
+/// Two followers in different packs diverge inside the same block, one at step 17 (alone:
+/// `x = 9e99` moving out at `x`/s) and one at step 4 (`x = 9.8e99` at `x/2`/s), either the one
+/// with the higher index first or the other: the error names the first by time, at its step,
+/// as step by step does, whichever pack was stepped first.
+#[test]
+fn the_first_divergence_by_time_is_reported() {
+    let q = 60;
+    let (late, early) = ((9.0e99, 1.0), (9.8e99, 0.5));
+    for (a, b, first) in [(late, early, 50), (early, late, 3)] {
+        let mut s = scenario(q, false);
+        for (i, (x, speed)) in [(3, a), (50, b)] {
+            s.followers[i] = FollowerSpec { offset: s.followers[i].offset, initial_state: [x, 0.0, speed * x, 0.0] };
+        }
+        let o = opts(3 * BLOCK_STEPS as usize, 0, false);
+        assert!(assert_same(&s, &o, &format!("follower {first} first")), "the run does not diverge");
+        let (err, sim) = blocked(&s, &o);
+        match err.unwrap_err() {
+            Error::Diverged { vehicle: tvset::VehicleId::Follower(i), .. } if i == first => {}
+            e => panic!("expected follower {first} first: {e:?}"),
+        }
+        assert_eq!(sim.unwrap().steps_taken(), 4, "the first divergence is at the fifth step");
+    }
+}
+
+/// Above the parallel threshold, parallel blocks give the sequential result bit for bit.
+#[test]
+fn parallel_blocks_equal_step_by_step() {
+    for (steps, record_every) in [(3 * BLOCK_STEPS as usize + 1, 0), (70, 25)] {
+        let s = scenario(600, true);
+        let o = opts(steps, record_every, true);
+        assert_same(&s, &o, &format!("parallel, {steps} steps, record_every = {record_every}"));
+        let seq = simulate(&s, &SimOptions { parallel: false, ..o }).unwrap();
+        assert_eq!(format!("{seq:?}"), format!("{:?}", simulate(&s, &o).unwrap()), "parallel vs sequential");
+    }
+}
