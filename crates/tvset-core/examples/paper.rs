@@ -1,8 +1,10 @@
-//! The paper's scenario end to end: `cargo run --release --example paper [-- paper|guarded [REPEATS]]`.
+//! The paper's scenario end to end:
+//! `cargo run --release -p tvset-core --example paper [-- paper|guarded [REPEATS [RECORD_EVERY]]]`.
 //!
 //! Prints the event log and the metrics of the `paper` preset over t ∈ [0, 80] at dt = 0.01
-//! (recording every step), and the fastest of `REPEATS` (default 1) whole `simulate` calls —
-//! the same call `tvset.simulate` makes, for a side-by-side comparison with Python.
+//! (recording every `RECORD_EVERY` steps, default 1; 0 records nothing, the metrics and events
+//! only), and the fastest of `REPEATS` (default 1) whole `simulate` calls — the same call
+//! `tvset.simulate` makes, for a side-by-side comparison with Python.
 //!
 //! The calls are timed two ways, one loop each: with the previous result freed first (as a Python
 //! loop `for _ in ...: tvset.simulate(s)` frees it), and with it still alive while the next run
@@ -19,8 +21,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         None => Policy::Guarded,
     };
     let repeats: usize = std::env::args().nth(2).map(|s| s.parse()).transpose()?.unwrap_or(1).max(1);
+    let record_every: usize = std::env::args().nth(3).map(|s| s.parse()).transpose()?.unwrap_or(1);
     let scenario = Scenario::paper();
-    let opts = SimOptions { t_end: 80.0, dt: 0.01, record_every: 1, policy: Some(policy), ..Default::default() };
+    let opts = SimOptions { t_end: 80.0, dt: 0.01, record_every, policy: Some(policy), ..Default::default() };
     let (mut freed, mut alive) = (std::time::Duration::MAX, std::time::Duration::MAX);
     let mut r = simulate(&scenario, &opts)?;
     // Two loops, not one alternating: each pattern leaves the heap in its own state.
@@ -36,8 +39,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         alive = alive.min(start.elapsed());
     }
     println!(
-        "paper preset, policy = {}, t in [0, 80], dt = 0.01 (fastest of {}: {:.3} ms with the previous \
-         result freed first, as a Python loop does; {:.3} ms with it alive)",
+        "paper preset, policy = {}, t in [0, 80], dt = 0.01, record_every = {record_every} (fastest of {}: \
+         {:.3} ms with the previous result freed first, as a Python loop does; {:.3} ms with it alive)",
         policy.as_str(),
         repeats,
         freed.as_secs_f64() * 1e3,
