@@ -146,3 +146,51 @@ fn parallel_blocks_equal_step_by_step() {
         assert_eq!(format!("{seq:?}"), format!("{:?}", simulate(&s, &o).unwrap()), "parallel vs sequential");
     }
 }
+
+/// Runs longer than the leader's planning ring (634 slots with the default 6 s lookahead), so
+/// that the blocks read it across its wrap, with and without a record every 32 steps (the
+/// block length: a block ends at every recorded step).
+#[test]
+fn long_runs_read_the_ring_across_its_wrap() {
+    for record_every in [0, 32, 1000] {
+        assert_same(
+            &scenario(30, true),
+            &opts(700, record_every, false),
+            &format!("700 steps, record_every = {record_every}"),
+        );
+    }
+}
+
+/// The leader's reference passes the divergence limit at t = 6.45 s; it is planned 6 s ahead,
+/// so step by step the run stops at step 45 with the leader's error, inside the block of steps
+/// 32..64: the block stops short of it and the same error comes at the same step.
+#[test]
+fn a_leader_planning_failure_inside_a_block_is_reported_as_step_by_step() {
+    let (start, v) = ([9e99, 0.0], [1e99 / 6.45, 0.0]);
+    let mut s = scenario(5, false);
+    s.leader.path = PathSpec::Line { start, velocity: v };
+    for f in &mut s.followers {
+        f.initial_state = [start[0] + f.offset[0], start[1] + f.offset[1], v[0], v[1]];
+    }
+    let o = opts(700, 0, false);
+    assert!(assert_same(&s, &o, "leader planning failure"), "the run does not fail");
+    let (err, sim) = blocked(&s, &o);
+    assert!(matches!(err, Err(Error::Diverged { vehicle: tvset::VehicleId::Leader, .. })), "{err:?}");
+    let n = sim.unwrap().steps_taken();
+    assert!(n > 32 && n < 64, "stopped at step {n}, not inside the second block");
+}
+
+/// A divergence in the upper half of a parallel batch (the half whose follower indices are
+/// offset when the halves' first divergences are combined).
+#[test]
+fn a_divergence_in_a_parallel_block_names_the_right_follower() {
+    let mut s = scenario(600, true);
+    let x = 9.8e99;
+    s.followers[450] = FollowerSpec { offset: s.followers[450].offset, initial_state: [x, x, 0.5 * x, 0.0] };
+    let o = opts(80, 0, true);
+    assert!(assert_same(&s, &o, "parallel divergence"), "the run does not diverge");
+    match blocked(&s, &o).0 {
+        Err(Error::Diverged { vehicle: tvset::VehicleId::Follower(450), .. }) => {}
+        e => panic!("expected follower 450: {e:?}"),
+    }
+}

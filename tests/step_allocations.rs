@@ -113,6 +113,14 @@ fn main() {
             assert!(seen[ModeKind::OnCycle as usize], "grid, {policy:?}: some follower circles an obstacle");
         }
     }
+    // No obstacle and nothing recorded: step_to_end takes blocks of steps pack by pack
+    // (`tests/block_steps.rs`), sequentially and on the pool, 800 steps (25 blocks).
+    let open = Scenario::grid(400, 0);
+    for parallel in [false, true] {
+        let opts = SimOptions { t_end: 8.0, dt: 0.01, record_every: 0, parallel, policy: None, ..Default::default() };
+        let (n, _) = count(&open, &opts, |sim| sim.step_to_end().unwrap());
+        assert_eq!(n, 0, "no obstacle, parallel = {parallel}: {n} allocations in step_to_end()'s blocks");
+    }
     // Individual step() calls from this (non-pool) thread with parallel stepping: sequential
     // there (rayon's global injector would allocate a block per 63 hand-offs).
     let opts = SimOptions { t_end: 8.0, dt: 0.01, record_every: 0, parallel: true, policy: None, ..Default::default() };

@@ -281,7 +281,9 @@ impl UniversalController {
 /// Evaluated as `V = ½ eᵀ∇V` (Euler's identity for a quadratic form) from the gradient
 /// [`formation_lyapunov_gradient`], which eq 11's control needs anyway: four products and
 /// three sums instead of six and five, the same value to within a few ulps of
-/// `ex² + evx² + |ex·evx| + ey² + evy² + |ey·evy|` (every term's magnitude is at most that).
+/// `ex² + evx² + |ex·evx| + ey² + evy² + |ey·evy|` (every term's magnitude is at most that)
+/// while `2V` is below `f64::MAX` (beyond, about `|e| > 1e154`, it is `+∞`; the simulator's
+/// states stay below 1e100).
 #[inline]
 pub fn formation_lyapunov(e: &Vector4<f64>) -> f64 {
     0.5 * quadratic_parts([e[0], e[1], e[2], e[3]], 2.0).0
@@ -319,7 +321,8 @@ pub fn formation_lyapunov_gradient(e: &Vector4<f64>) -> Vector4<f64> {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FormationController {
     gamma: f64,
-    /// `γ/2`, the factor of `2V` in `μ` (exact for every normal `γ`).
+    /// `γ/2`, the factor of `2V` in `μ` in the scalar and the vector controls alike (exact for
+    /// every normal `γ`).
     half_gamma: f64,
     c0: f64,
 }
@@ -492,17 +495,16 @@ impl FormationController {
         feedforward: &Vector2<f64>,
     ) -> (Vector2<f64>, f64) {
         let e = state - target;
-        let v = formation_lyapunov(&e);
-        let gx = 2.0 * e[0] + e[2];
-        let gy = 2.0 * e[1] + e[3];
-        let sigma = Vector2::new(e[0] + 2.0 * e[2], e[1] + 2.0 * e[3]);
+        let (v2, [gx, gy], [sx, sy]) = quadratic_parts([e[0], e[1], e[2], e[3]], 2.0);
+        let sigma = Vector2::new(sx, sy);
         // μ = V′(Aη − ṗ) + σᵀ u_e + γV, with V′ = [g_pos, σ]:
-        //   = g_pos·(v − ṗ_pos) + σ·(u_e − ṗ_vel) + γV.
+        //   = g_pos·(v − ṗ_pos) + σ·(u_e − ṗ_vel) + (γ/2)·2V, in the order of the vector
+        //   controls (`control_lanes_with`, `control_lane`).
         let mu = gx * (state[2] - target_rate[0])
             + gy * (state[3] - target_rate[1])
             + sigma.x * (feedforward.x - target_rate[2])
             + sigma.y * (feedforward.y - target_rate[3])
-            + self.gamma * v;
+            + self.half_gamma * v2;
         (sigma, mu)
     }
 

@@ -2078,6 +2078,9 @@ impl Simulation {
     }
 
     /// Closes the run at the current time (records the final state) and returns the result.
+    /// After an error from [`Simulation::step_to_end`], followers other than the diverged one
+    /// may be up to `BLOCK_STEPS − 1` steps past it (see there), and the final record and the
+    /// metrics are theirs as they stand.
     ///
     /// # Errors
     /// As [`Simulation::step`].
