@@ -735,6 +735,29 @@ def _progress_arg(progress: Any) -> Optional[Callable[[int, int], Any]]:
     )
 
 
+def _record_count(t_end: Any, dt: Any, record_every: Any) -> Optional[int]:
+    """The number of records of a run (``len(result.t)``) as the simulator counts them:
+    ``n = round(t_end / dt)`` steps (half away from zero, as Rust's ``f64::round``), a record
+    every ``record_every`` steps and at the end; ``None`` for anything but plain valid numbers
+    (the run itself then reports the error)."""
+    if isinstance(t_end, bool) or isinstance(dt, bool) or isinstance(record_every, bool):
+        return None
+    if not isinstance(t_end, (int, float)) or not isinstance(dt, (int, float)) or not isinstance(record_every, int):
+        return None
+    t_end, dt = float(t_end), float(dt)
+    if not (t_end >= 0.0 and dt > 0.0 and record_every >= 0) or t_end == float("inf"):
+        return None
+    x = t_end / dt
+    if not x <= 1e12:
+        return None
+    n = int(x)  # x >= 0: the floor; x - n is exact
+    if x - n >= 0.5:
+        n += 1
+    if record_every == 0:
+        return 0
+    return n // record_every + 1 + (n % record_every != 0)
+
+
 def simulate_many(
     scenarios: Iterable[Scenario],
     t_end: Optional[float] = None,
@@ -796,7 +819,8 @@ def simulate_many(
         As :func:`simulate`, for the first failing scenario (unless ``return_errors``).
         With ``stack``: an ``InvalidParameterError`` naming the first scenario whose shape
         differs from the first one's and the field (``scenarios[i].q``, ``.m``, or ``.t``
-        for the number of records), for an empty batch, or with ``return_errors=True``.
+        for the number of records), before any run starts; for an empty batch, or with
+        ``return_errors=True``.
     KeyboardInterrupt
         On Ctrl-C during the batch.
 
@@ -829,15 +853,27 @@ def simulate_many(
             "no arrays to stack; use the list form to collect failures)"
         )
     if stack and all(isinstance(s, Scenario) for s in scenarios):
-        # The shapes known before running (the number of records is checked after).
+        # The shapes, before running: followers, obstacles, and the number of records where the
+        # options are plain numbers (else the runs report them; the stacking checks again).
+        def records(s: Scenario) -> Optional[int]:
+            sim = s.simulation
+            return _record_count(
+                sim["t_end"] if t_end is None else t_end,
+                sim["dt"] if dt is None else dt,
+                sim["record_every"] if record_every is None else record_every,
+            )
+
+        first = records(scenarios[0]) if scenarios else None
         for i, s in enumerate(scenarios[1:], start=1):
             for field, got, want, what in (
                 ("q", s.n_followers, scenarios[0].n_followers, "followers"),
                 ("m", s.n_obstacles, scenarios[0].n_obstacles, "obstacles"),
+                ("t", records(s), first, "recorded times (set by t_end, dt and record_every)"),
             ):
-                if got != want:
+                if got is not None and want is not None and got != want:
+                    shown = f"{got} records" if field == "t" else str(got)
                     raise InvalidParameterError(
-                        f"invalid parameter `scenarios[{i}].{field}` = {got}: the same number of {what} "
+                        f"invalid parameter `scenarios[{i}].{field}` = {shown}: the same number of {what} "
                         f"as scenarios[0] ({want}) to stack the results; use the list form "
                         f"(stack=False) for runs of different shapes"
                     )

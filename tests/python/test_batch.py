@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import tvset
-from tvset._result import _ARRAYS
+from tvset._result import _ARRAYS, _record_count
 
 BASE = tvset.Scenario.paper()
 
@@ -88,9 +88,12 @@ def test_stacking_needs_the_same_shapes_and_names_the_field():
     d = BASE.to_dict()
     d["simulation"]["t_end"] = 3.0
     shorter = tvset.Scenario.from_dict(d)
+    calls = []
     with pytest.raises(tvset.InvalidParameterError, match=r"`scenarios\[1\]\.t` = 301 records: the same number of recorded times") as info:
-        tvset.simulate_many([BASE, shorter], dt=0.01, stack=True)
+        tvset.simulate_many([BASE, shorter], dt=0.01, stack=True, progress=lambda d, n: calls.append(d))
     assert "t_end" in str(info.value) and "(8001)" in str(info.value)
+    # Found before any run: the progress callback was never called.
+    assert calls == []
     # The list form takes mixed shapes.
     mixed = tvset.simulate_many(two + [more_followers], t_end=1.0)
     assert [r.q for r in mixed] == [2, 2, 3]
@@ -223,3 +226,19 @@ def test_ctrl_c_cancels_the_batch():
     assert word == "KeyboardInterrupt"
     # 2,000 runs take seconds at least; the interrupted batch stops within a poll or two.
     assert float(elapsed) < 3.0 and int(done) < 2000, out.stdout
+
+
+@pytest.mark.parametrize("t_end", [0.0, 0.004, 0.005, 0.015, 0.025, 0.1, 0.125, 0.3, 1.0, 1.2345, 2.5])
+@pytest.mark.parametrize("dt", [0.01, 0.02, 0.05, 0.1])
+@pytest.mark.parametrize("record_every", [0, 1, 2, 3, 7])
+def test_record_count_is_the_runs_number_of_records(t_end, dt, record_every):
+    # The count simulate_many(stack=True) checks before running is len(result.t), also at the
+    # half-way points of t_end / dt (0.005 / 0.01, 0.025 / 0.05, ...: rounded half away from zero).
+    s = tvset.Scenario.grid(1)
+    r = tvset.simulate(s, t_end=t_end, dt=dt, record_every=record_every)
+    assert _record_count(t_end, dt, record_every) == len(r.t)
+
+
+def test_record_count_leaves_bad_options_to_the_run():
+    for args in [(-1.0, 0.01, 1), (1.0, 0.0, 1), (float("nan"), 0.01, 1), (float("inf"), 0.01, 1), (1.0, 0.01, -1), ("1", 0.01, 1), (1.0, 0.01, True), (1e20, 1e-3, 1)]:
+        assert _record_count(*args) is None, args
