@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from ._errors import InvalidParameterError
 from ._result import SimResult
 from ._tvset import Scenario
 
@@ -82,6 +83,13 @@ def _check_result(result: Any) -> SimResult:
 def _scenario(result: SimResult, scenario: Optional[Scenario]) -> Optional[Scenario]:
     if scenario is not None and not isinstance(scenario, Scenario):
         raise TypeError(f"scenario must be a tvset.Scenario or None, got {type(scenario).__name__}")
+    if scenario is not None and (scenario.n_followers, scenario.n_obstacles) != (result.q, result.m):
+        # Obstacles or offsets of another scenario would be drawn against these trajectories.
+        raise InvalidParameterError(
+            f"invalid parameter `scenario` = a scenario of {scenario.n_followers} followers and "
+            f"{scenario.n_obstacles} obstacles: the scenario of the result ({result.q} followers, "
+            f"{result.m} obstacles), or None for result.scenario"
+        )
     return scenario if scenario is not None else result.scenario
 
 
@@ -212,7 +220,8 @@ def phase_portrait(result: SimResult, scenario: Optional[Scenario] = None, ax: O
     result : SimResult
         A recorded run (``record_every >= 1``).
     scenario : Scenario, optional
-        For the obstacles; default ``result.scenario``.
+        For the obstacles; default ``result.scenario``. One of another shape (other numbers of
+        followers or obstacles than the result's) raises ``InvalidParameterError``.
     ax : matplotlib.axes.Axes, optional
         Where to draw; default a new figure.
 
@@ -275,7 +284,9 @@ def formation_snapshots(
     result : SimResult
         A recorded run.
     scenario : Scenario, optional
-        For the obstacles and the desired offsets; default ``result.scenario``.
+        For the obstacles and the desired offsets; default ``result.scenario``. One of another
+        shape (other numbers of followers or obstacles than the result's) raises
+        ``InvalidParameterError``.
     times : sequence of float, optional
         The snapshot times (each snapped to the nearest recorded time); default nine evenly
         spaced times from the first to the last recorded one.
@@ -414,7 +425,8 @@ def animate(
     result : SimResult
         A recorded run.
     scenario : Scenario, optional
-        For the obstacles; default ``result.scenario``.
+        For the obstacles; default ``result.scenario``. One of another shape (other numbers of
+        followers or obstacles than the result's) raises ``InvalidParameterError``.
     path : str or os.PathLike
         The GIF to write.
     fps : int, optional
@@ -532,7 +544,8 @@ def save_figures(
     result : SimResult
         A recorded run.
     scenario : Scenario or None
-        For the obstacles; ``None`` uses ``result.scenario``.
+        For the obstacles; ``None`` uses ``result.scenario``. One of another shape raises
+        ``InvalidParameterError`` before anything is written.
     directory : str or os.PathLike
         Where to write ``phase_portrait.png``, ``formation.png`` and ``control_forces.png``.
     dpi : int, optional
@@ -555,6 +568,7 @@ def save_figures(
     [True, True, True]
     """
     result = _check_result(result)
+    _scenario(result, scenario)  # (checked before anything is written)
     out = Path(os.fspath(directory))
     out.mkdir(parents=True, exist_ok=True)
     written = []

@@ -150,6 +150,18 @@ def test_plot_errors(paper, result):
         plot.animate(result, path="x.gif", stride=0)
 
 
+def test_plots_refuse_a_scenario_of_another_shape(paper, result, tmp_path):
+    # The paper preset's result drawn with the obstacles of a 2-follower, 0-obstacle scenario.
+    other = tvset.Scenario.grid(2)
+    msg = r"`scenario` = a scenario of 2 followers and 0 obstacles: the scenario of the result \(2 followers, 3 obstacles\)"
+    for draw in (plot.phase_portrait, plot.formation_snapshots):
+        with pytest.raises(tvset.InvalidParameterError, match=msg):
+            draw(result, other)
+    with pytest.raises(ValueError, match=msg):
+        plot.save_figures(result, other, tmp_path / "figs")
+    assert not (tmp_path / "figs").exists(), "nothing is written for a mismatched scenario"
+
+
 def test_missing_matplotlib_is_a_clear_import_error(tmp_path):
     # A fake "matplotlib" that fails to import, first on sys.path.
     fake = tmp_path / "fake"
