@@ -282,3 +282,36 @@ def test_batch_non_finite_and_overflow_errors_name_the_place():
     big[200] = [1e300, 0.0, 1e300, 0.0]
     with pytest.raises(tvset.InvalidParameterError, match=r"row 200"):
         ctrl.control(big, p, dp, ue)
+
+
+class _FloatList(list):
+    pass
+
+
+class _MyFloat(float):
+    pass
+
+
+@pytest.mark.parametrize("n", [1, 7])
+def test_rows_as_lists_and_tuples_equal_arrays_bit_for_bit(n):
+    """One row as a list or tuple of Python floats is read directly (not through numpy): the
+    same bits as the float64 array, with signed zeros, infinities and NaNs (the control is then
+    reported or NaN-free as for the array); lists of ints, mixed items, subclasses and nested
+    lists take numpy's conversion, to the same values."""
+    ctrl = tvset.FormationController(0.3, 0.7)
+    x, p, dp, ue = split(special_rows(n, seed=11 + n))
+    for i in range(n):
+        rows = [x[i], p[i], dp[i], ue[i]]
+        want = ctrl.control(*rows)
+        for form in (list, tuple, _FloatList):
+            got = ctrl.control(*(form(float(v) for v in r) for r in rows))
+            assert_bits_equal(got, want)
+        mixed = [[_MyFloat(v) if k % 2 else float(v) for k, v in enumerate(r)] for r in rows]
+        assert_bits_equal(ctrl.control(*mixed), want)
+    ints = [[1, 2, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0], [0, 0]]
+    assert_bits_equal(ctrl.control(*ints), ctrl.control(*(np.array(r, dtype=np.float64) for r in ints)))
+    assert_bits_equal(ctrl.control([-0.0, 0.0, -0.0, 0.0], [0.0] * 4, [0.0] * 4, [-0.0, 0.0]), ctrl.control(np.array([-0.0, 0.0, -0.0, 0.0]), np.zeros(4), np.zeros(4), np.array([-0.0, 0.0])))
+    with pytest.raises(ValueError, match=r"state\[0\].*nan|non-finite|not finite"):
+        ctrl.control([float("nan"), 0.0, 0.0, 0.0], [0.0] * 4, [0.0] * 4, [0.0] * 2)
+    with pytest.raises(ValueError, match="shape"):
+        ctrl.control([1.0, 2.0, 3.0], [0.0] * 4, [0.0] * 4, [0.0] * 2)

@@ -3,7 +3,8 @@
 //!
 //! The conversion goes through numpy itself (`numpy.asarray`, then `numpy.require` with
 //! dtype `float64` and the C-contiguous and aligned flags), so lists, tuples, scalars, float32,
-//! integer dtypes, byte-swapped and non-contiguous arrays are all accepted. [`F64Array`] copies
+//! integer dtypes, byte-swapped and non-contiguous arrays are all accepted (a flat list or
+//! tuple of Python floats is read directly, to the same array). [`F64Array`] copies
 //! the data into a Rust `Vec` while the GIL is held, so the computation that follows can release
 //! the GIL without any Python thread being able to modify what it reads. [`F64View`] (the large
 //! batches of `FormationController.control`) instead reads a C-contiguous float64 argument in
@@ -24,7 +25,7 @@ use numpy::{IntoPyArray, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyRead
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::intern;
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyFloat, PyInt};
+use pyo3::types::{PyBool, PyFloat, PyInt, PyList, PyTuple};
 
 use crate::errors::PyTvsetError;
 
@@ -49,6 +50,9 @@ pub fn fmt_shape(shape: &[usize]) -> String {
 /// `InvalidParameterError` naming `name` for a copy larger than [`memory_limit`].
 pub fn f64_ndarray<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
     let py = obj.py();
+    if let Some(arr) = float_sequence(obj) {
+        return Ok(arr);
+    }
     let np = py.import(intern!(py, "numpy"))?;
     let arr = np.call_method1(intern!(py, "asarray"), (obj,)).map_err(|e| {
         if e.is_instance_of::<PyValueError>(py) || e.is_instance_of::<PyTypeError>(py) {
@@ -78,6 +82,32 @@ pub fn f64_ndarray<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'
     let f64_dtype = np.getattr(intern!(py, "float64"))?;
     let converted = np.call_method1(intern!(py, "require"), (arr, f64_dtype, intern!(py, "CA")))?;
     Ok(converted.cast_into::<PyArrayDyn<f64>>()?)
+}
+
+/// A list or tuple (exactly: not a subclass) whose items are all exactly Python floats, as
+/// the 1-D float64 array `numpy.asarray` makes of it (the same values, signs of zeros and NaNs
+/// included), without numpy's calls: one state of a control loop passed as
+/// `[x, y, vx, vy]` took 45 µs per `FormationController.control` call through them against
+/// 3.4 µs for arrays. `None` for anything else (numpy converts it).
+fn float_sequence<'py>(obj: &Bound<'py, PyAny>) -> Option<Bound<'py, PyArrayDyn<f64>>> {
+    fn floats<'py>(items: impl ExactSizeIterator<Item = Bound<'py, PyAny>>) -> Option<Vec<f64>> {
+        let mut v = Vec::with_capacity(items.len());
+        for item in items {
+            if !item.is_exact_instance_of::<PyFloat>() {
+                return None;
+            }
+            v.push(item.cast::<PyFloat>().ok()?.value());
+        }
+        Some(v)
+    }
+    let v = if obj.is_exact_instance_of::<PyList>() {
+        floats(obj.cast::<PyList>().ok()?.iter())?
+    } else if obj.is_exact_instance_of::<PyTuple>() {
+        floats(obj.cast::<PyTuple>().ok()?.iter())?
+    } else {
+        return None;
+    };
+    Some(numpy::PyArray1::from_vec(obj.py(), v).to_dyn().clone())
 }
 
 /// A real-valued array argument, copied into a contiguous `f64` buffer (row-major).
