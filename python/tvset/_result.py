@@ -735,27 +735,14 @@ def _progress_arg(progress: Any) -> Optional[Callable[[int, int], Any]]:
     )
 
 
-def _record_count(t_end: Any, dt: Any, record_every: Any) -> Optional[int]:
-    """The number of records of a run (``len(result.t)``) as the simulator counts them:
-    ``n = round(t_end / dt)`` steps (half away from zero, as Rust's ``f64::round``), a record
-    every ``record_every`` steps and at the end; ``None`` for anything but plain valid numbers
-    (the run itself then reports the error)."""
-    if isinstance(t_end, bool) or isinstance(dt, bool) or isinstance(record_every, bool):
+def _record_count(scenario: Scenario, t_end: Any, dt: Any, record_every: Any) -> Optional[int]:
+    """The number of records (``len(result.t)``) of a run of ``scenario`` with these options
+    (its own where ``None``), as the simulator counts them (``_tvset.record_count``); ``None``
+    for options the run itself refuses (it then reports them)."""
+    try:
+        return _tvset.record_count(scenario, t_end=t_end, dt=dt, record_every=record_every)
+    except (TypeError, ValueError):
         return None
-    if not isinstance(t_end, (int, float)) or not isinstance(dt, (int, float)) or not isinstance(record_every, int):
-        return None
-    t_end, dt = float(t_end), float(dt)
-    if not (t_end >= 0.0 and dt > 0.0 and record_every >= 0) or t_end == float("inf"):
-        return None
-    x = t_end / dt
-    if not x <= 1e12:
-        return None
-    n = int(x)  # x >= 0: the floor; x - n is exact
-    if x - n >= 0.5:
-        n += 1
-    if record_every == 0:
-        return 0
-    return n // record_every + 1 + (n % record_every != 0)
 
 
 def simulate_many(
@@ -856,12 +843,7 @@ def simulate_many(
         # The shapes, before running: followers, obstacles, and the number of records where the
         # options are plain numbers (else the runs report them; the stacking checks again).
         def records(s: Scenario) -> Optional[int]:
-            sim = s.simulation
-            return _record_count(
-                sim["t_end"] if t_end is None else t_end,
-                sim["dt"] if dt is None else dt,
-                sim["record_every"] if record_every is None else record_every,
-            )
+            return _record_count(s, t_end, dt, record_every)
 
         first = records(scenarios[0]) if scenarios else None
         for i, s in enumerate(scenarios[1:], start=1):

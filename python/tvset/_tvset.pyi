@@ -19,6 +19,7 @@ __all__ = [
     "Scenario",
     "simulate_arrays",
     "simulate_many_arrays",
+    "record_count",
     "MODE_NAMES",
     "EVENT_KINDS",
     "instruction_set",
@@ -198,5 +199,12 @@ def simulate_many_arrays(
     progress: Optional[Callable[[int, int], Any]] = None,
     pair_levels: Optional[str] = None,
 ) -> List[Union[Dict[str, Any], BaseException]]: ...
+
+def record_count(
+    scenario: Scenario,
+    t_end: Optional[float] = None,
+    dt: Optional[float] = None,
+    record_every: Optional[int] = None,
+) -> Optional[int]: ...
 
 def instruction_set() -> str: ...

@@ -236,9 +236,9 @@ def test_record_count_is_the_runs_number_of_records(t_end, dt, record_every):
     # half-way points of t_end / dt (0.005 / 0.01, 0.025 / 0.05, ...: rounded half away from zero).
     s = tvset.Scenario.grid(1)
     r = tvset.simulate(s, t_end=t_end, dt=dt, record_every=record_every)
-    assert _record_count(t_end, dt, record_every) == len(r.t)
+    assert _record_count(s, t_end, dt, record_every) == len(r.t)
 
 
 def test_record_count_leaves_bad_options_to_the_run():
     for args in [(-1.0, 0.01, 1), (1.0, 0.0, 1), (float("nan"), 0.01, 1), (float("inf"), 0.01, 1), (1.0, 0.01, -1), ("1", 0.01, 1), (1.0, 0.01, True), (1e20, 1e-3, 1)]:
-        assert _record_count(*args) is None, args
+        assert _record_count(tvset.Scenario.grid(1), *args) is None, args

@@ -159,6 +159,30 @@ impl PairLevels {
     }
 }
 
+impl SimOptions {
+    /// The steps a run with these options takes, `n = round(t_end / dt)`, and the times it
+    /// records (the length of [`SimResult::t`]: every `record_every`-th step and the last, none
+    /// with `record_every = 0`). `None` for options [`Simulation::new`] refuses (`dt` not a
+    /// finite number > 0, `t_end` negative or not finite, more than 1e12 steps).
+    pub fn steps_and_records(&self) -> Option<(u64, u64)> {
+        let (t_end, dt) = (self.t_end, self.dt);
+        if !(t_end.is_finite() && t_end >= 0.0 && dt.is_finite() && dt > 0.0) {
+            return None;
+        }
+        let steps = (t_end / dt).round();
+        if steps > 1e12 {
+            return None;
+        }
+        let n = steps as u64;
+        let every = self.record_every as u64;
+        let records = match n.checked_div(every) {
+            None => 0,
+            Some(full) => full + 1 + u64::from(!n.is_multiple_of(every)),
+        };
+        Some((n, records))
+    }
+}
+
 impl Default for SimOptions {
     fn default() -> Self {
         SimOptions {
@@ -1580,11 +1604,11 @@ impl Simulation {
                 format!("one initial state per follower ({q})"),
             ));
         }
-        let steps_f = (options.t_end / options.dt).round();
-        if steps_f > 1e12 {
-            return Err(Error::invalid("t_end / dt", crate::error::num(steps_f), "at most 1e12 steps"));
-        }
-        let n_steps = steps_f as u64;
+        // (`dt` and `t_end` are valid here: only the step count can be out of range.)
+        let Some((n_steps, n_records)) = options.steps_and_records() else {
+            let steps = (options.t_end / options.dt).round();
+            return Err(Error::invalid("t_end / dt", crate::error::num(steps), "at most 1e12 steps"));
+        };
         let mut avoidance = model.avoidance;
         if let Some(p) = options.policy {
             avoidance.policy = p;
@@ -1655,16 +1679,13 @@ impl Simulation {
             q
         ];
         let record_every = options.record_every as u64;
-        let n_records = match n_steps.checked_div(record_every) {
-            None => 0,
-            Some(full) => full as usize + 1 + usize::from(!n_steps.is_multiple_of(record_every)),
-        };
+        let n_records = n_records as usize;
         // The recording buffers, allocated fallibly: a huge `t_end / dt` with recording on is
         // an error naming the run's size, not an abort.
         let rec = |per_record: usize| RecordingSize {
             n_records,
             per_record,
-            steps: steps_f,
+            steps: n_steps as f64,
             record_every: options.record_every,
         };
         let result = SimResult {
@@ -1842,9 +1863,7 @@ impl Simulation {
         let next_li = if li + 1 == self.leader.ring.len() { 0 } else { li + 1 };
         let ls = &self.leader.ring[li];
         // Leader bookkeeping: events, metrics, recording.
-        for &(kind, j) in &ls.events[..ls.n_events as usize] {
-            self.result.events.push(Event { t, vehicle: VehicleId::Leader, kind, obstacle: j });
-        }
+        push_leader_events(&mut self.result.events, ls, t);
         if integrate {
             let next = self.leader.ring[next_li].stages[0];
             let a = ls.stages[0];
@@ -2059,11 +2078,8 @@ impl Simulation {
         let done = first.map_or(b, |d| d.step);
         let dt = self.params.dt;
         for k in n..=(n + done).min(n + b - 1) {
-            let ls = &self.leader.ring[self.ring_index(k)];
-            let t = k as f64 * dt;
-            for &(kind, j) in &ls.events[..ls.n_events as usize] {
-                self.result.events.push(Event { t, vehicle: VehicleId::Leader, kind, obstacle: j });
-            }
+            let li = self.ring_index(k);
+            push_leader_events(&mut self.result.events, &self.leader.ring[li], k as f64 * dt);
         }
         self.n = n + done;
         match first {
@@ -2124,6 +2140,13 @@ impl Simulation {
     }
 }
 
+/// Appends the leader's events of step `ls` (at time `t`) to the log.
+fn push_leader_events(events: &mut Vec<Event>, ls: &LeaderStep, t: f64) {
+    for &(kind, j) in &ls.events[..ls.n_events as usize] {
+        events.push(Event { t, vehicle: VehicleId::Leader, kind, obstacle: j });
+    }
+}
+
 /// The most steps [`Simulation::step_to_end`] takes at a time, each pack of followers its
 /// steps in a row. At q = 100,000 with no obstacle, a pack's steps then run from the
 /// first-level cache rather than from memory.
@@ -2179,13 +2202,9 @@ fn run_block(
 
 #[cfg(feature = "parallel")]
 fn run_block_parallel(block: Block<'_>, steps: &BlockSteps<'_>, m: usize) -> Option<BlockDivergence> {
-    if block.cold.len() <= PARALLEL_GRAIN {
-        return run_block_sequential(block, steps, m, &mut NominalStep::default());
-    }
-    let half = block.packs.len() / 2;
-    let (a, b) = block.split_at(half, m);
-    let (da, db) = rayon::join(|| run_block_parallel(a, steps, m), || run_block_parallel(b, steps, m));
-    BlockDivergence::first(da, db.map(|d| BlockDivergence { follower: d.follower + half * W, ..d }))
+    split_join(block, m, &|b| run_block_sequential(b, steps, m, &mut NominalStep::default()), &|da, db, k| {
+        BlockDivergence::first(da, db.map(|d| BlockDivergence { follower: d.follower + k, ..d }))
+    })
 }
 
 /// [`run_block`] on one thread: pack after pack, each through its steps.
@@ -2274,13 +2293,27 @@ fn run_followers(parallel: bool, block: Block<'_>, cx: &StepContext<'_>, m: usiz
 
 #[cfg(feature = "parallel")]
 fn run_parallel(block: Block<'_>, cx: &StepContext<'_>, m: usize) {
+    split_join(block, m, &|b| run_sequential(b, cx, m, &mut NominalStep::default()), &|(), (), _| ());
+}
+
+/// Halves `block` recursively with `rayon::join` (stack-allocated jobs on the worker's own
+/// deque) down to [`PARALLEL_GRAIN`] followers, runs `leaf` on each part, and combines the two
+/// halves' results with `join(first, second, k)`, `k` the second half's first follower in the
+/// block.
+#[cfg(feature = "parallel")]
+fn split_join<R: Send>(
+    block: Block<'_>,
+    m: usize,
+    leaf: &(impl Fn(Block<'_>) -> R + Sync),
+    join: &(impl Fn(R, R, usize) -> R + Sync),
+) -> R {
     if block.cold.len() <= PARALLEL_GRAIN {
-        run_sequential(block, cx, m, &mut NominalStep::default());
-        return;
+        return leaf(block);
     }
     let half = block.packs.len() / 2;
     let (a, b) = block.split_at(half, m);
-    rayon::join(|| run_parallel(a, cx, m), || run_parallel(b, cx, m));
+    let (ra, rb) = rayon::join(|| split_join(a, m, leaf, join), || split_join(b, m, leaf, join));
+    join(ra, rb, half * W)
 }
 
 /// Steps (or, at the final record, records) every follower of `block` in index order; `out` is

@@ -686,20 +686,7 @@ impl RunArgs {
 /// The bytes the recorded arrays of a run of `q` followers will take, or `None` when the
 /// options are invalid (the core reports those, naming the parameter).
 fn record_bytes(options: &SimOptions, q: usize) -> Option<u128> {
-    let (t_end, dt) = (options.t_end, options.dt);
-    if !(t_end.is_finite() && t_end >= 0.0 && dt.is_finite() && dt > 0.0) {
-        return None;
-    }
-    let steps = (t_end / dt).round();
-    if steps.is_nan() || steps > 1e12 {
-        return None;
-    }
-    let n_steps = steps as u128;
-    let every = options.record_every as u128;
-    let n_records = match n_steps.checked_div(every) {
-        None => 0,
-        Some(full) => full + 1 + u128::from(!n_steps.is_multiple_of(every)),
-    };
+    let n_records = u128::from(options.steps_and_records()?.1);
     // t, leader (6), formation error: 8 f64; states (4q), controls (2q): 6q f64;
     // modes (u8) and mode obstacles (i32) per vehicle: 5 (q + 1) bytes.
     let q = q as u128;
@@ -744,6 +731,22 @@ fn check_horizon_memory(py: Python<'_>, sc: &CoreScenario, options: &SimOptions)
 fn scenario_arg<'a, 'py>(obj: &'a Bound<'py, PyAny>, name: &str) -> PyResult<&'a Bound<'py, Scenario>> {
     obj.cast::<Scenario>()
         .map_err(|_| PyTypeError::new_err(format!("{name} must be a tvset.Scenario, got {}", type_name(obj))))
+}
+
+/// The number of times a run of ``scenario`` records (``len(result.t)``) with these options
+/// (the scenario's own where ``None``), or ``None`` for options the run refuses. For
+/// :func:`tvset.simulate_many`'s check of a stacked batch before it runs.
+#[pyfunction]
+#[pyo3(signature = (scenario, t_end = None, dt = None, record_every = None))]
+pub fn record_count(
+    scenario: &Bound<'_, PyAny>,
+    t_end: Option<&Bound<'_, PyAny>>,
+    dt: Option<&Bound<'_, PyAny>>,
+    record_every: Option<&Bound<'_, PyAny>>,
+) -> PyResult<Option<u64>> {
+    let scenario = scenario_arg(scenario, "scenario")?;
+    let args = RunArgs::extract(t_end, dt, None, record_every, None, None)?;
+    Ok(args.options(&scenario.get().inner).steps_and_records().map(|(_, records)| records))
 }
 
 /// Runs a scenario and returns the raw result as a dict of numpy arrays; use
@@ -1006,6 +1009,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Scenario>()?;
     m.add_function(wrap_pyfunction!(simulate_arrays, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_many_arrays, m)?)?;
+    m.add_function(wrap_pyfunction!(record_count, m)?)?;
     m.add("MODE_NAMES", PyTuple::new(m.py(), MODES.map(|k| k.as_str()))?)?;
     m.add("EVENT_KINDS", PyTuple::new(m.py(), EVENTS.map(|k| k.as_str()))?)?;
     Ok(())
