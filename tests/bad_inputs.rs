@@ -280,24 +280,32 @@ fn empty_formation_is_an_error_naming_followers() {
 
 #[test]
 fn huge_initial_state_diverges_at_the_start_naming_vehicle_and_quantity() {
-    // 1e300 squared overflows in the first control: an error at t = 0, also for a run of zero
-    // steps (which used to return a recording holding that NaN control).
-    for t_end in [2.0, 0.0] {
+    // A start beyond the divergence limit is a divergence at t = 0 naming the component, also
+    // for a run of zero steps (which used to return a recording of it; its control, once NaN
+    // from an overflow, is now finite: eq 11 is evaluated rescaled at such magnitudes).
+    for (t_end, state, quantity, value) in [
+        (2.0, "[1e300, 1, 0, 0]", "state[0] (x)", 1e300),
+        (0.0, "[1e300, 1, 0, 0]", "state[0] (x)", 1e300),
+        (2.0, "[0, 1, 0, -1.5e100]", "state[3] (vy)", -1.5e100),
+    ] {
         let mut s =
-            Scenario::from_json(&base_with("\"initial_state\": [0, 1, 0, 0]", "\"initial_state\": [1e300, 1, 0, 0]"))
+            Scenario::from_json(&base_with("\"initial_state\": [0, 1, 0, 0]", &format!("\"initial_state\": {state}")))
                 .unwrap();
         s.simulation.t_end = t_end;
         let err = simulate(&s, &s.simulation.options()).unwrap_err();
         assert!(
-            matches!(&err, Error::Diverged { t, vehicle: VehicleId::Follower(0), quantity, value }
-                if *t == 0.0 && quantity == "control" && value.is_nan()),
+            matches!(&err, Error::Diverged { t, vehicle: VehicleId::Follower(0), quantity: q, value: v }
+                if *t == 0.0 && q == quantity && *v == value),
             "{err:?}"
         );
-        assert_mentions(&err.to_string(), &["diverged at t = 0: follower 0 has control = NaN"]);
+        assert_mentions(&err.to_string(), &[&format!("diverged at t = 0: follower 0 has {quantity} = {value:e}")]);
     }
-    // 1e110 is finite through the first control and leaves the divergence limit in the step.
-    let s = Scenario::from_json(&base_with("\"initial_state\": [0, 1, 0, 0]", "\"initial_state\": [0, 1, 1e110, 0]"))
-        .unwrap();
+    // 9e99 is within the limit, and a gain of 1e4 takes the velocity past it in the first step.
+    let mut doc: serde_json::Value =
+        serde_json::from_str(&base_with("\"initial_state\": [0, 1, 0, 0]", "\"initial_state\": [0, 1, 9e99, 0]"))
+            .unwrap();
+    doc["controller"] = json!({"gamma": 1, "c0": 1e4});
+    let s = Scenario::from_json(&doc.to_string()).unwrap();
     let err = simulate(&s, &s.simulation.options()).unwrap_err();
     assert!(
         matches!(&err, Error::Diverged { t, vehicle: VehicleId::Follower(0), quantity, value }

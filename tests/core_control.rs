@@ -263,6 +263,63 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(config(3000))]
+
+    /// Exact homogeneity up to the top of float64: with every input (state, target, its rate,
+    /// the feed-forward; any reference, consistent or not) scaled by `2^j`, `j` from 0 to
+    /// 1,010, eq 11 gives `2^j u` bit for bit wherever that is finite (and an infinite
+    /// component exactly where `2^j u` overflows). Below |e| ≈ 1e75 this is plain
+    /// floating-point scaling; above, `control` evaluates eq 11 rescaled (from |e| ≈ 1e154
+    /// `V` and `|σ|²` overflow and the plain formula gives NaN). With the result at the
+    /// moderate scale checked against the reference formula elsewhere, this pins the control
+    /// at every magnitude.
+    #[test]
+    fn controller_exactly_homogeneous_to_the_top_of_float64(
+        x in arr4(10.0), p in arr4(10.0), pd in arr4(10.0), ue in [-10.0..10.0f64, -10.0..10.0],
+        j in prop_oneof![0i32..=1010, 480i32..=560], (gamma, c0) in gains(),
+    ) {
+        let ctrl = FormationController::new(gamma, c0).unwrap();
+        let (x, p, pd, ue) = (v4(x), v4(p), v4(pd), Vector2::new(ue[0], ue[1]));
+        let u = ctrl.control(&x, &p, &pd, &ue);
+        // Away from `σ = 0` and its tiny-σ branch (thresholds that do not scale with `j`).
+        let sigma = lyap_grad(&(x - p)).fixed_rows::<2>(2).into_owned();
+        prop_assume!(sigma.norm() > 1e-3);
+        let sc = 2f64.powi(j);
+        let us = ctrl.control(&(x * sc), &(p * sc), &(pd * sc), &(ue * sc));
+        for k in 0..2 {
+            let want = u[k] * sc;
+            prop_assert!(
+                us[k].to_bits() == want.to_bits(),
+                "j = {j}: component {k} is {:e}, 2^j u = {want:e} (u = {u:?})", us[k]
+            );
+        }
+    }
+}
+
+#[test]
+fn controller_at_extreme_magnitudes_matches_the_rescaled_formula_and_keeps_nan() {
+    // A state near the top of float64 with a moderate target: e ≈ 1.6e308, σ and V overflow;
+    // the control is finite where (c0 + gain)·σ is, and +-inf where it is not.
+    let ctrl = FormationController::new(0.2, 0.2).unwrap();
+    let z4 = Vector4::zeros();
+    let z2 = Vector2::zeros();
+    let tiny = ctrl.control(&Vector4::new(1e-3, 0.0, 0.0, 0.0), &z4, &z4, &z2);
+    let big = ctrl.control(&Vector4::new(1e305, 0.0, 0.0, 0.0), &z4, &z4, &z2);
+    // 1e305 = 1e308 · 1e-3 is not a power of two apart: compare to 1e-12 relative.
+    let rel = (big / 1e308 - tiny).norm() / tiny.norm();
+    assert!(big.iter().all(|c| c.is_finite()) && rel < 1e-12, "{big} vs {tiny}, rel {rel:e}");
+    let over = ctrl.control(&Vector4::new(1.7e308, 0.0, 0.0, 0.0), &z4, &z4, &z2);
+    assert!(over.x == f64::NEG_INFINITY && over.y == 0.0, "{over}");
+    // Non-finite inputs still give a non-finite control (and do not loop).
+    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        let u = ctrl.control(&Vector4::new(bad, 0.0, 0.0, 0.0), &z4, &z4, &z2);
+        assert!(u.iter().any(|c| !c.is_finite()), "{bad}: {u}");
+        let u = ctrl.control(&z4, &z4, &z4, &Vector2::new(0.0, bad));
+        assert!(u.iter().any(|c| !c.is_finite()), "{bad}: {u}");
+    }
+}
+
 /// One RK4 step of the closed loop `η̇ = [v, u(t, η)]` tracking `reference(t)`.
 fn closed_loop_rhs(
     ctrl: &FormationController,

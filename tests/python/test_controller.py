@@ -279,9 +279,28 @@ def test_batch_non_finite_and_overflow_errors_name_the_place():
     with pytest.raises(tvset.InvalidParameterError, match=r"feedforward\[1\]"):
         ctrl.control(x, p, dp, np.array([0.0, math.nan]))
     big = x.copy()
-    big[200] = [1e300, 0.0, 1e300, 0.0]
+    # |u| >= c0·|σ| = 0.2 · 5.1e308: beyond float64 (a state of 1e300 is not: see below).
+    big[200] = [1.7e308, 0.0, 1.7e308, 0.0]
     with pytest.raises(tvset.InvalidParameterError, match=r"row 200"):
         ctrl.control(big, p, dp, ue)
+
+
+def test_control_is_exactly_homogeneous_up_to_the_top_of_float64():
+    """Every input scaled by 2^j gives 2^j u bit for bit, up to j = 1000 (|e| near 1e302):
+    eq 11 is homogeneous, and past |e| ~ 1e75 the control is evaluated rescaled (from ~1e154
+    the plain formula's V and |σ|² overflow; it used to report a "not finite" control there)."""
+    ctrl = tvset.FormationController(0.5, 0.3)
+    rng = np.random.default_rng(3)
+    x, p, dp = rng.uniform(-10, 10, (3, 300, 4))
+    ue = rng.uniform(-10, 10, (300, 2))
+    sigma = (x - p)[:, :2] + 2 * (x - p)[:, 2:]
+    assert np.min(np.linalg.norm(sigma, axis=1)) > 1e-2  # away from the σ = 0 branches
+    u = ctrl.control(x, p, dp, ue)
+    assert np.max(np.abs(u)) < 2.0**20
+    for j in (60, 200, 509, 600, 800, 1000):
+        s = 2.0**j
+        assert_bits_equal(ctrl.control(x * s, p * s, dp * s, ue * s), u * s)
+        assert_bits_equal(ctrl.control(x[7] * s, p[7] * s, dp[7] * s, ue[7] * s), u[7] * s)
 
 
 class _FloatList(list):

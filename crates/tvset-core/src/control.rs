@@ -145,6 +145,13 @@ pub fn universal_gain(mu: f64, s: f64) -> f64 {
     }
 }
 
+/// `2^k` for `-1022 <= k <= 1023` (a normal number, exactly).
+#[inline]
+fn pow2(k: i32) -> f64 {
+    debug_assert!((-1022..=1023).contains(&k));
+    f64::from_bits(((k + 1023) as u64) << 52)
+}
+
 /// `√λ = √(μ² + s²)`: plain `sqrt` where the squares are safe, `hypot` outside.
 #[inline]
 pub fn sqrt_lambda(mu: f64, s: f64) -> f64 {
@@ -352,8 +359,15 @@ impl FormationController {
     /// The control `u` of eq 11 for the state `η = [x, y, ẋ, ẏ]` tracking the target `p` with
     /// rate `ṗ` and feed-forward `u_e`. No heap allocation; a few nanoseconds.
     ///
+    /// Accurate for every finite input: where `|σ|²` or `|μ|` reach 1e150 (`|e|` beyond about
+    /// 1e75, where the plain formula's `V` and `|σ|²` would go on to overflow) it is evaluated
+    /// rescaled by a power of two, so `control(2^j · inputs) = 2^j · control(inputs)` bit for bit
+    /// for `j >= 0` (away from `σ ≈ 0`, whose thresholds do not scale); a component is infinite
+    /// only where `u` itself exceeds `f64::MAX`.
+    ///
     /// Always inlined (the simulator's RK4 stages are a chain of four of these, and a call per
-    /// stage showed in profiles); the rare tiny-`σ` branch stays out of line.
+    /// stage showed in profiles); the rare tiny-`σ` and extreme-magnitude branches stay out of
+    /// line.
     #[inline(always)]
     pub fn control(
         &self,
@@ -367,10 +381,53 @@ impl FormationController {
         if s == 0.0 {
             return *feedforward;
         }
+        if !(s < 1e150 && mu.abs() < 1e150) {
+            // Extreme magnitudes (`|e|` beyond about 1e75; `σ`, `|σ|²` or `μ` may have
+            // overflowed), or an input that is not finite.
+            return self.control_huge(state, target, target_rate, feedforward);
+        }
         if mu > 0.0 && s < 1e-200 {
             return self.control_tiny_sigma(&sigma, mu, s, feedforward);
         }
         feedforward - (self.c0 + universal_gain(mu, s)) * sigma
+    }
+
+    /// [`FormationController::control`] where `|σ|²` or `|μ|` reach 1e150: finite inputs of
+    /// extreme magnitude (`|e|` beyond about 1e75; from about 1e154 on, `|σ|²` and `V` exceed
+    /// `f64::MAX` and the plain formula gives NaN).
+    ///
+    /// Eq 11 is homogeneous: scaling every input (state, target, its rate, the feed-forward) by
+    /// `c > 0` scales `e`, `σ` and every factor of `μ`'s products by `c`, so `μ` and `|σ|²` by
+    /// `c²`, leaves the gain `(μ + √(μ² + |σ|⁴))/|σ|²` unchanged and scales `u` by `c`. So the
+    /// control is evaluated on the inputs scaled by the power of two `c` that brings the
+    /// largest of them into `[2, 4)`, and the result is scaled back by `1/c`. Scaling by a power
+    /// of two is exact (inputs below `2⁻¹⁰²¹` of the largest lose bits to underflow, a relative
+    /// error of that order in `|u|`), so `control(2^K · inputs) = 2^K · control(inputs)` bit for
+    /// bit for every `K >= 0` and moderate inputs, until `u` itself exceeds `f64::MAX` (then it
+    /// is infinite, and the batch and simulator callers report an overflow). Non-finite inputs
+    /// give the plain formula's (non-finite) result.
+    #[cold]
+    #[inline(never)]
+    fn control_huge(
+        &self,
+        state: &Vector4<f64>,
+        target: &Vector4<f64>,
+        target_rate: &Vector4<f64>,
+        feedforward: &Vector2<f64>,
+    ) -> Vector2<f64> {
+        let inputs = || state.iter().chain(target.iter()).chain(target_rate.iter()).chain(feedforward.iter());
+        if !inputs().all(|v| v.is_finite()) {
+            let (sigma, mu) = self.sigma_mu(state, target, target_rate, feedforward);
+            return feedforward - (self.c0 + universal_gain(mu, sigma.norm_squared())) * sigma;
+        }
+        // The binary exponent `k` of the largest input (`2^k <= top < 2^(k+1)`; here `top` is
+        // above 1e70, and `k` is clamped only for safety). The scaled inputs are below 4, where
+        // `|σ|²` and `|μ|` are far below 1e150: the call takes the main path, never this one.
+        let top = inputs().fold(0.0f64, |m, v| m.max(v.abs()));
+        let k = (((top.to_bits() >> 52) & 0x7ff) as i32 - 1023).clamp(0, 1023);
+        let (down, up) = (pow2(1 - k), pow2(k - 1));
+        let u = self.control(&(state * down), &(target * down), &(target_rate * down), &(feedforward * down));
+        u * up
     }
 
     /// The control of [`FormationController::control`] for [`LaneVector::N`] followers at once
@@ -508,7 +565,9 @@ impl FormationController {
         (sigma, mu)
     }
 
-    /// Every intermediate quantity of eq 11 at one state (for analysis and tests).
+    /// Every intermediate quantity of eq 11 at one state (for analysis and tests). They are
+    /// computed at the inputs' own scale, so `v`, `mu` and `sqrt_lambda` overflow from about
+    /// `|e| > 1e154`; `u` (from [`FormationController::control`]) does not.
     pub fn terms(
         &self,
         state: &Vector4<f64>,

@@ -56,6 +56,9 @@ use crate::supervisor::{
 /// Above this magnitude a state or control counts as diverged.
 pub const DIVERGENCE_LIMIT: f64 = 1e100;
 
+/// The components of a follower's state as a divergence names them.
+const STATE_NAMES: [&str; 4] = ["state[0] (x)", "state[1] (y)", "state[2] (vx)", "state[3] (vy)"];
+
 /// A validated system to simulate: the leader's path, the followers, the controller, the
 /// obstacles and the supervisor's configuration.
 #[derive(Debug, Clone, PartialEq)]
@@ -791,8 +794,7 @@ impl Lane {
         // Divergence: report the first offending component.
         for (k, v) in x_new.iter().enumerate() {
             if !v.is_finite() || v.abs() > DIVERGENCE_LIMIT {
-                const NAMES: [&str; 4] = ["state[0] (x)", "state[1] (y)", "state[2] (vx)", "state[3] (vy)"];
-                c.diverged = Some((t + dt, NAMES[k], *v));
+                c.diverged = Some((t + dt, STATE_NAMES[k], *v));
                 return true;
             }
         }
@@ -1738,6 +1740,15 @@ impl Simulation {
         for i in 0..q {
             let pack = &mut sim.packs[i / W];
             let mut f = pack.lane(i % W);
+            // A start beyond the divergence limit is a divergence at t = 0, as a step's.
+            if let Some((k, &v)) = f.x.iter().enumerate().find(|(_, v)| v.abs() > DIVERGENCE_LIMIT) {
+                return Err(Error::Diverged {
+                    t: 0.0,
+                    vehicle: VehicleId::Follower(i),
+                    quantity: STATE_NAMES[k].into(),
+                    value: v,
+                });
+            }
             let kin = Kinematics { pos: s0.pos + f.offset, ..s0 };
             let (p, pd, ue) = reference_terms(&kin);
             f.acc = sim.controller.control(&f.x, &p, &pd, &ue);
