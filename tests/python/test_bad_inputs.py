@@ -577,7 +577,8 @@ def test_empty_batches_give_empty_results():
         ("jacobian at 1e300", lambda: LC.jacobian([[1e300, 1e300]]), "points[0]"),
         ("quintic at t = 1e300", lambda: QU.eval([0.0, 1e300]), "t[1]"),
         ("quintic of duration 1e-300", lambda: tvset.Quintic(0.0, 1e-300, np.zeros((3, 2)), np.ones((3, 2))), "t1 - t0"),
-        ("control at 1e300", lambda: FC.control([1e300] * 4, [0.0] * 4, [0.0] * 4, [0.0, 0.0]), "state"),
+        # (At 1e300 the control is finite, ~5e300: evaluated rescaled. At 1e308, |u| > float64.)
+        ("control at 1e308", lambda: FC.control([1e308] * 4, [0.0] * 4, [0.0] * 4, [0.0, 0.0]), "state"),
         ("semi-axes 1e-320", lambda: tvset.Ellipse([0.0, 0.0], 1e-320, 1.0), "a"),
         ("semi-axes 1e300", lambda: tvset.Ellipse([0.0, 0.0], 1e300, 1e300), "a"),
         ("omega 1e-320", lambda: tvset.LimitCycle(E, 1e-320), "omega"),
