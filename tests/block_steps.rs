@@ -93,14 +93,15 @@ proptest! {
     }
 
     /// A follower far out and moving away (its lane leaves the vector step's exact range, and it
-    /// may pass the divergence limit of 1e100 after some steps), among ordinary ones: the same
-    /// result or the same error either way.
+    /// may pass the divergence limit of 1e100 after some steps; it starts within it, as a start
+    /// beyond it is an error at t = 0), among ordinary ones: the same result or the same error
+    /// either way.
     #[test]
     fn divergence_inside_a_block_is_reported_as_step_by_step(
         q in 2usize..60,
         who in 0usize..60,
         mantissa in 5.0f64..9.9,
-        speed in 0.0f64..1.5,
+        speed in 0.0f64..1.0,
         steps in 1usize..(2 * BLOCK_STEPS as usize + 3),
     ) {
         let mut s = scenario(q, true);

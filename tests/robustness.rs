@@ -320,5 +320,10 @@ fn zero_step_run_from_a_huge_state_is_an_error_not_a_nan() {
     let s = Scenario::from_json(&text).unwrap();
     assert_eq!(s.simulation.t_end, 0.0);
     let err = simulate(&s, &s.simulation.options()).unwrap_err();
-    assert!(matches!(err, Error::Diverged { t, quantity: ref q, .. } if t == 0.0 && q == "control"), "{err:?}");
+    // (Its start, 1e300, is beyond the divergence limit: reported before the run, naming the
+    // component. Before, it was caught by the NaN control at t = 0, which is now finite.)
+    assert!(
+        matches!(err, Error::Diverged { t, quantity: ref q, value, .. } if t == 0.0 && q.starts_with("state[") && value.abs() > tvset::sim::DIVERGENCE_LIMIT),
+        "{err:?}"
+    );
 }

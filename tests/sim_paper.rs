@@ -103,7 +103,10 @@ fn recording_stride_and_no_recording() {
 #[test]
 fn divergence_stops_with_an_error_naming_time_vehicle_and_value() {
     let mut s = Scenario::paper();
-    s.followers[0].initial_state = [-20.0, -2.0, 1e110, 0.0];
+    // Within the divergence limit at the start (beyond it is an error at t = 0), and a gain
+    // of 1e4 takes the velocity past it in the first step.
+    s.followers[0].initial_state = [-20.0, -2.0, 9e99, 0.0];
+    s.controller.c0 = 1e4;
     let err = simulate(&s, &SimOptions { t_end: 1.0, ..Default::default() }).unwrap_err();
     match &err {
         tvset::Error::Diverged { t, vehicle, quantity, value } => {
@@ -116,7 +119,7 @@ fn divergence_stops_with_an_error_naming_time_vehicle_and_value() {
     }
     let msg = err.to_string();
     // A finite but exploding value is printed in scientific notation, not as 108 digits.
-    assert!(msg.contains("follower 0") && msg.contains("e107") && msg.len() < 100, "{msg}");
+    assert!(msg.contains("follower 0") && msg.contains("e103") && msg.len() < 100, "{msg}");
 }
 
 proptest::proptest! {

@@ -415,7 +415,8 @@ def animate(
     trail: Optional[float] = None,
     dpi: int = 80,
 ) -> Path:
-    """Writes the run as an animated GIF (matplotlib's ``PillowWriter``).
+    """Writes the run as an animated GIF (rendered with matplotlib, written with Pillow, as
+    matplotlib's ``PillowWriter`` does).
 
     Each frame shows the obstacles, the paths so far (or the last ``trail`` seconds), the
     vehicles and the formation polygon.
@@ -466,9 +467,6 @@ def animate(
     frames = list(range(0, n, stride))
     if frames[-1] != n - 1:
         frames.append(n - 1)
-    _matplotlib()
-    from matplotlib.animation import PillowWriter
-
     fig, ax = _new_figure(_plane_figsize(result, scenario, width=8.0))
     _draw_obstacles(ax, scenario, label=False)
     everything = np.vstack([result.leader[:, :2], result.states[:, :, :2].reshape(-1, 2)])
@@ -508,21 +506,42 @@ def animate(
             f"{'L' if v == 0 else v - 1}:{_short_mode(int(c))}" for v, c in enumerate(result.modes[k])
         )
         label.set_text(f"t = {result.t[k]:6.2f}   modes (L = leader, i = follower i) {modes}")
-        return [lead_trail, lead_dot, polygon, label, *trails, *dots]
+        # (In the order a full render draws them: lines by creation, then the title.)
+        return [lead_trail, lead_dot, *trails, *dots, polygon, label]
 
     # Lay the figure out once, on the last frame (the widest title), then freeze the layout:
-    # re-running the layout engine for every frame would dominate the cost. Frames go straight
-    # to the writer (one draw each; FuncAnimation.save would draw every frame twice).
+    # re-running the layout engine for every frame would dominate the cost. The static part
+    # (axes, grid, obstacles) is rendered once; each frame restores it and draws only the
+    # moving artists (blitting), and the frames go to Pillow directly. Before, every frame
+    # was a full figure render through ``PillowWriter`` (the paper preset's 196 frames: ~50 s).
+    # The frames share one palette, that of the last frame (every colour is in it: the whole
+    # trails), so each frame is mapped to it rather than quantized on its own (30 ms a frame).
+    from PIL import Image
+
+    def rgb() -> "Image.Image":
+        return Image.fromarray(np.asarray(canvas.buffer_rgba())[:, :, :3].copy())
+
+    moving = [lead_trail, lead_dot, *trails, *dots, polygon, label]
+    canvas = fig.canvas
+    fig.set_dpi(dpi)
     draw(frames[-1])
-    fig.canvas.draw()
+    canvas.draw()
     fig.set_layout_engine("none")
+    palette = rgb().quantize(colors=255)
+    for a in moving:
+        a.set_animated(True)
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
+    images = []
+    for k in frames:
+        canvas.restore_region(background)
+        for a in draw(k):
+            fig.draw_artist(a)
+        images.append(rgb().quantize(palette=palette, dither=Image.Dither.NONE))
     target = Path(os.fspath(path))
     target.parent.mkdir(parents=True, exist_ok=True)
-    writer = PillowWriter(fps=fps)
-    with writer.saving(fig, str(target), dpi):
-        for k in frames:
-            draw(k)
-            writer.grab_frame()
+    # As ``PillowWriter`` does: ``1000/fps`` ms a frame, looping.
+    images[0].save(target, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
     return target
 
 

@@ -1160,11 +1160,15 @@ mod tests {
         assert_eq!(run(&x, &p, &z2, &mut out), Err("non-finite value in `target[257, 3]`: NaN".into()));
         p[4 * 257 + 3] = 0.0;
         assert_eq!(run(&x, &p, &[0.0, f64::NAN], &mut out), Err("non-finite value in `feedforward[1]`: NaN".into()));
-        // Finite input whose control overflows: the row and its inputs are named.
+        // Finite input whose control overflows: the row and its inputs are named. (At 1e300
+        // the control is finite, evaluated rescaled; at 1.7e308, |u| >= c0·|σ| is not.)
         let mut big = x.clone();
         big[4 * 200..4 * 201].copy_from_slice(&[1e300, 0.0, 1e300, 0.0]);
+        assert_eq!(run(&big, &p, &z2, &mut out), Ok(()));
+        assert!(out[400].is_finite() && out[400].abs() > 1e300, "{}", out[400]);
+        big[4 * 200..4 * 201].copy_from_slice(&[1.7e308, 0.0, 1.7e308, 0.0]);
         let e = run(&big, &p, &z2, &mut out).unwrap_err();
-        assert!(e.contains("(row 200)") && e.contains("1e300"), "{e}");
+        assert!(e.contains("(row 200)") && e.contains("1.7e308"), "{e}");
         // Lengths.
         let e = run(&x[..8], &p, &z2, &mut out).unwrap_err();
         assert!(e.contains("`state` = 2 rows") && e.contains("300 rows"), "{e}");
