@@ -155,6 +155,7 @@ def test_rectangle_corners_give_the_circumscribed_ellipse(w, h, angle, center):
     st.lists(reals(0, 2 * math.pi), max_size=10),
 )
 @example(k=4, radius=1.5, rot=0.0, center=(0.0, 0.0), extra=[2.0])  # a=1.5000102 at the default tolerance
+@example(k=3, radius=1.0, rot=1.5, center=(0.0, 1.0), extra=[0.0, 2.0])  # centre off by 7.8e-6 at the default
 def test_points_on_a_circle_give_that_circle(k, radius, rot, center, extra):
     # A regular k-gon (whose enclosing ellipse is its circumcircle) plus more points on it.
     t = np.concatenate([rot + 2 * np.pi * np.arange(k) / k, np.asarray(extra, dtype=float)])
@@ -171,7 +172,12 @@ def test_points_on_a_circle_give_that_circle(k, radius, rot, center, extra):
     assert_contains(tight, pts)
     assert tight.a == pytest.approx(radius, rel=3 * math.sqrt(1e-14))
     assert tight.b == pytest.approx(radius, rel=3 * math.sqrt(1e-14))
-    np.testing.assert_allclose(e.center, center, rtol=0, atol=1e-7 * (radius + abs(np.asarray(center)).max()))
+    # The centre, like the axes, is known to about sqrt(tolerance)·radius: the area is flat to
+    # second order in it too (k = 3, radius 1, centre (0, 1), points at 0 and 2 rad besides:
+    # off by 7.8e-6 at the default tolerance, where 1e-7 was asserted before).
+    scale = abs(np.asarray(center)).max()
+    np.testing.assert_allclose(e.center, center, rtol=0, atol=3 * math.sqrt(AREA_TOL) * radius + 1e-9 * scale)
+    np.testing.assert_allclose(tight.center, center, rtol=0, atol=3 * math.sqrt(1e-14) * radius + 1e-9 * scale)
 
 
 @given(point_sets, st.tuples(reals(-1e3, 1e3), reals(-1e3, 1e3)), reals(-math.pi, math.pi))
