@@ -315,6 +315,23 @@ fn huge_initial_state_diverges_at_the_start_naming_vehicle_and_quantity() {
 }
 
 #[test]
+fn huge_offset_is_a_divergence_at_the_start_naming_the_reference() {
+    // A formation target beyond the divergence limit: an error at t = 0, also for a run of zero
+    // steps (whose formation error would otherwise be +inf: |η − p| overflows).
+    for t_end in [2.0, 0.0] {
+        let mut s = Scenario::from_json(&base_with("\"offset\": [-2, 0]", "\"offset\": [1e200, 0]")).unwrap();
+        s.simulation.t_end = t_end;
+        let err = simulate(&s, &s.simulation.options()).unwrap_err();
+        assert!(
+            matches!(&err, Error::Diverged { t, vehicle: VehicleId::Follower(0), quantity, value }
+                if *t == 0.0 && quantity == "reference" && *value == 1e200),
+            "{err:?}"
+        );
+        assert_mentions(&err.to_string(), &["diverged at t = 0: follower 0 has reference = 1e200"]);
+    }
+}
+
+#[test]
 fn huge_gain_diverges_with_time_vehicle_quantity_and_value() {
     let s = Scenario::from_json(&base_set("/controller", json!({"gamma": 1, "c0": 1e300}))).unwrap();
     let err = simulate(&s, &s.simulation.options()).unwrap_err();

@@ -297,6 +297,124 @@ proptest! {
     }
 }
 
+/// A value `m·10^x` with a random sign, `m` in [1, 10), `x` in `lo..=hi` (or exactly 0).
+fn spread(lo: i32, hi: i32) -> impl Strategy<Value = f64> {
+    prop_oneof![
+        9 => (1.0..10.0f64, lo..=hi, any::<bool>()).prop_map(|(m, x, neg)| if neg { -m } else { m } * 10f64.powi(x)),
+        1 => Just(0.0),
+    ]
+}
+
+/// Eq 11 for a double integrator written out independently, with `hypot` for `√λ`: `None`
+/// where an intermediate is not finite or `|σ|²` is below 1e-290 (tiny-σ territory). Also
+/// returns the scale of the result's rounding: `|u_e|` plus `(c0 + gain)|σ|` with the gain
+/// of `Σ|μ's terms|` (a cancellation in `μ` is amplified by at most that).
+fn reference_control(
+    gamma: f64,
+    c0: f64,
+    x: &Vector4<f64>,
+    p: &Vector4<f64>,
+    pd: &Vector4<f64>,
+    ue: &Vector2<f64>,
+) -> Option<(Vector2<f64>, f64)> {
+    let e = x - p;
+    let dv = lyap_grad(&e);
+    let sigma = Vector2::new(dv[2], dv[3]);
+    let terms = [
+        dv[0] * (x[2] - pd[0]),
+        dv[1] * (x[3] - pd[1]),
+        dv[2] * (ue.x - pd[2]),
+        dv[3] * (ue.y - pd[3]),
+        gamma * lyap(&e),
+    ];
+    let mu: f64 = terms.iter().sum();
+    let mu_abs: f64 = terms.iter().map(|t| t.abs()).sum();
+    let s = sigma.norm_squared();
+    if !(mu_abs.is_finite() && s.is_finite() && s >= 1e-290) {
+        return None;
+    }
+    let gain_of = |m: f64| {
+        let root = m.hypot(s);
+        if m >= 0.0 {
+            (m + root) / s
+        } else {
+            s / (root - m)
+        }
+    };
+    let (gain, gain_abs) = (gain_of(mu), gain_of(mu_abs));
+    let u = ue - (c0 + gain) * sigma;
+    // (Largest components, not norms: a norm's squares would overflow near 1e154.)
+    let scale = ue.amax() + (c0 + gain_abs) * sigma.amax();
+    (u.iter().all(|c| c.is_finite()) && scale.is_finite()).then_some((u, scale))
+}
+
+proptest! {
+    #![proptest_config(config(4000))]
+
+    /// Every input of its own magnitude, from 1e-150 to 1e150 (a small error against a huge
+    /// `ṗ` or `u_e`, a huge error against moderate rates, …): wherever the independent
+    /// formula's intermediates are finite, `control` agrees with it to 1e-12 of the result's
+    /// scale. This covers the main path and both branches of the extreme-magnitude evaluation
+    /// (a tiny `σ` against the inputs once lost `|σ|²` to underflow there and returned `u_e`).
+    #[test]
+    fn controller_matches_an_independent_formula_across_magnitudes(
+        x in [spread(-150, 150), spread(-150, 150), spread(-150, 150), spread(-150, 150)],
+        p in [spread(-150, 150), spread(-150, 150), spread(-150, 150), spread(-150, 150)],
+        pd in [spread(-150, 150), spread(-150, 150), spread(-150, 150), spread(-150, 150)],
+        ue in [spread(-150, 150), spread(-150, 150)],
+        (gamma, c0) in gains(),
+    ) {
+        check_against_reference(gamma, c0, x, p, pd, ue)?;
+    }
+
+    /// The same with a moderate state and target (errors from 1e-10 to 1e10) against rates
+    /// and feed-forwards up to 1e300: `σ` far below the largest input, the regime where the
+    /// rescaled evaluation must not lose `|σ|²` to underflow.
+    #[test]
+    fn controller_matches_an_independent_formula_against_huge_rates(
+        x in [spread(-10, 10), spread(-10, 10), spread(-10, 10), spread(-10, 10)],
+        p in [spread(-10, 10), spread(-10, 10), spread(-10, 10), spread(-10, 10)],
+        pd in [spread(-10, 300), spread(-10, 300), spread(-10, 300), spread(-10, 300)],
+        ue in [spread(-10, 300), spread(-10, 300)],
+        (gamma, c0) in gains(),
+    ) {
+        check_against_reference(gamma, c0, x, p, pd, ue)?;
+    }
+}
+
+/// `control` against [`reference_control`] (skipped where the reference is not finite).
+fn check_against_reference(
+    gamma: f64,
+    c0: f64,
+    x: [f64; 4],
+    p: [f64; 4],
+    pd: [f64; 4],
+    ue: [f64; 2],
+) -> Result<(), TestCaseError> {
+    let ctrl = FormationController::new(gamma, c0).unwrap();
+    let (x, p, pd, ue) = (v4(x), v4(p), v4(pd), Vector2::new(ue[0], ue[1]));
+    let Some((want, scale)) = reference_control(gamma, c0, &x, &p, &pd, &ue) else { return Ok(()) };
+    let u = ctrl.control(&x, &p, &pd, &ue);
+    prop_assert!(
+        (u - want).amax() <= 1e-12 * scale + TINY,
+        "control {u:?} vs reference {want:?} (scale {scale:e}) for x {x:?}, p {p:?}, pd {pd:?}, ue {ue:?}"
+    );
+    Ok(())
+}
+
+#[test]
+fn a_small_error_against_a_huge_rate_keeps_its_control() {
+    // σ = (1, 0), μ = ±1e300 (from ṗ_vel = ∓1e300): the inputs' scale (1e300) is far above σ's.
+    let ctrl = FormationController::new(0.2, 0.2).unwrap();
+    let (x, p, ue) = (Vector4::new(1.0, 0.0, 0.0, 0.0), Vector4::zeros(), Vector2::zeros());
+    // μ > 0: gain = (μ + √(μ² + 1)) ≈ 2e300, u = −(c0 + gain)σ.
+    let u = ctrl.control(&x, &p, &Vector4::new(0.0, 0.0, -1e300, 0.0), &ue);
+    assert!((u.x + 2e300).abs() <= 1e-15 * 2e300 && u.y == 0.0, "{u}");
+    // μ < 0: gain = 1/(√(μ² + 1) − μ) ≈ 5e-301, u = −(c0 + gain)σ = (−c0, 0).
+    let u = ctrl.control(&x, &p, &Vector4::new(0.0, 0.0, 1e300, 0.0), &ue);
+    assert_eq!((u.x, u.y), (-0.2, 0.0));
+}
+
 #[test]
 fn controller_at_extreme_magnitudes_matches_the_rescaled_formula_and_keeps_nan() {
     // A state near the top of float64 with a moderate target: e ≈ 1.6e308, σ and V overflow;
@@ -315,7 +433,8 @@ fn controller_at_extreme_magnitudes_matches_the_rescaled_formula_and_keeps_nan()
     for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
         let u = ctrl.control(&Vector4::new(bad, 0.0, 0.0, 0.0), &z4, &z4, &z2);
         assert!(u.iter().any(|c| !c.is_finite()), "{bad}: {u}");
-        let u = ctrl.control(&z4, &z4, &z4, &Vector2::new(0.0, bad));
+        // (σ ≠ 0 here, so this reaches the extreme-magnitude branch's finiteness check.)
+        let u = ctrl.control(&Vector4::new(1.0, 0.0, 0.0, 0.0), &z4, &z4, &Vector2::new(0.0, bad));
         assert!(u.iter().any(|c| !c.is_finite()), "{bad}: {u}");
     }
 }

@@ -537,11 +537,13 @@ def animate(
         canvas.restore_region(background)
         for a in draw(k):
             fig.draw_artist(a)
-        images.append(rgb().quantize(palette=palette, dither=Image.Dither.NONE))
+        images.append(rgb().quantize(palette=palette, dither=0))  # 0: no dithering (Pillow >= 9)
     target = Path(os.fspath(path))
     target.parent.mkdir(parents=True, exist_ok=True)
-    # As ``PillowWriter`` does: ``1000/fps`` ms a frame, looping.
-    images[0].save(target, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+    # As ``PillowWriter`` does: ``1000/fps`` ms a frame, looping; the format from the file's
+    # extension (a GIF for ``.gif`` or none).
+    fmt = "GIF" if target.suffix.lower() in ("", ".gif") else None
+    images[0].save(target, format=fmt, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
     return target
 
 

@@ -360,10 +360,11 @@ impl FormationController {
     /// rate `ṗ` and feed-forward `u_e`. No heap allocation; a few nanoseconds.
     ///
     /// Accurate for every finite input: where `|σ|²` or `|μ|` reach 1e150 (`|e|` beyond about
-    /// 1e75, where the plain formula's `V` and `|σ|²` would go on to overflow) it is evaluated
-    /// rescaled by a power of two, so `control(2^j · inputs) = 2^j · control(inputs)` bit for bit
-    /// for `j >= 0` (away from `σ ≈ 0`, whose thresholds do not scale); a component is infinite
-    /// only where `u` itself exceeds `f64::MAX`.
+    /// 1e75, or a huge `ṗ` or `u_e`, where the plain formula's `V`, `|σ|²` or `μ` would go on to
+    /// overflow) it is evaluated rescaled by a power of two, so that
+    /// `control(2^j · inputs) = 2^j · control(inputs)` bit for bit for `j >= 0` (away from
+    /// `σ ≈ 0`, whose thresholds do not scale); a component is infinite only where `u` itself
+    /// exceeds `f64::MAX`.
     ///
     /// Always inlined (the simulator's RK4 stages are a chain of four of these, and a call per
     /// stage showed in profiles); the rare tiny-`σ` and extreme-magnitude branches stay out of
@@ -393,19 +394,28 @@ impl FormationController {
     }
 
     /// [`FormationController::control`] where `|σ|²` or `|μ|` reach 1e150: finite inputs of
-    /// extreme magnitude (`|e|` beyond about 1e75; from about 1e154 on, `|σ|²` and `V` exceed
-    /// `f64::MAX` and the plain formula gives NaN).
+    /// extreme magnitude (`|e|` beyond about 1e75, or a huge `ṗ` or `u_e`; from about 1e154 on
+    /// the plain formula's `V`, `|σ|²` or `μ` overflow).
     ///
     /// Eq 11 is homogeneous: scaling every input (state, target, its rate, the feed-forward) by
     /// `c > 0` scales `e`, `σ` and every factor of `μ`'s products by `c`, so `μ` and `|σ|²` by
-    /// `c²`, leaves the gain `(μ + √(μ² + |σ|⁴))/|σ|²` unchanged and scales `u` by `c`. So the
-    /// control is evaluated on the inputs scaled by the power of two `c` that brings the
-    /// largest of them into `[2, 4)`, and the result is scaled back by `1/c`. Scaling by a power
-    /// of two is exact (inputs below `2⁻¹⁰²¹` of the largest lose bits to underflow, a relative
-    /// error of that order in `|u|`), so `control(2^K · inputs) = 2^K · control(inputs)` bit for
-    /// bit for every `K >= 0` and moderate inputs, until `u` itself exceeds `f64::MAX` (then it
-    /// is infinite, and the batch and simulator callers report an overflow). Non-finite inputs
-    /// give the plain formula's (non-finite) result.
+    /// `c²`, leaves the gain `(μ + √(μ² + |σ|⁴))/|σ|²` unchanged and scales `u` by `c`; scaling
+    /// by a power of two is exact. So:
+    ///
+    /// * The inputs are scaled by the power of two that brings the largest into `[2, 4)`. Where
+    ///   `|σ|²` is then at least 1e-140 (`σ` not tiny against the inputs), eq 11 is evaluated
+    ///   there on the main path (every square and product far from overflow and underflow) and
+    ///   scaled back, so `control(2^K · inputs) = 2^K · control(inputs)` bit for bit for every
+    ///   `K >= 0` and inputs of that kind.
+    /// * Otherwise (`σ` below about 1e-70 of the largest input, say a huge `ṗ` against a small
+    ///   error) that scale would lose `|σ|²` to underflow, so the inputs are only scaled down,
+    ///   to at most `2⁵⁰¹` (every product stays below `2¹⁰⁰⁹`), and eq 11 is evaluated with
+    ///   its full-range forms: `√λ` as a `hypot`, and for `μ > 0` the gain applied as
+    ///   `((μ + √λ)/|σ|)·(σ/|σ|)`, which does not overflow where `(μ + √λ)/|σ|²` would.
+    ///
+    /// A component is infinite only where `u` itself exceeds `f64::MAX` (the batch and the
+    /// simulator then report an overflow). Non-finite inputs give the plain formula's
+    /// (non-finite) result.
     #[cold]
     #[inline(never)]
     fn control_huge(
@@ -421,13 +431,32 @@ impl FormationController {
             return feedforward - (self.c0 + universal_gain(mu, sigma.norm_squared())) * sigma;
         }
         // The binary exponent `k` of the largest input (`2^k <= top < 2^(k+1)`; here `top` is
-        // above 1e70, and `k` is clamped only for safety). The scaled inputs are below 4, where
-        // `|σ|²` and `|μ|` are far below 1e150: the call takes the main path, never this one.
+        // above 1e70, and `k` is clamped only for safety).
         let top = inputs().fold(0.0f64, |m, v| m.max(v.abs()));
         let k = (((top.to_bits() >> 52) & 0x7ff) as i32 - 1023).clamp(0, 1023);
-        let (down, up) = (pow2(1 - k), pow2(k - 1));
-        let u = self.control(&(state * down), &(target * down), &(target_rate * down), &(feedforward * down));
-        u * up
+        let scaled = |c: f64| (state * c, target * c, target_rate * c, feedforward * c);
+        // The largest input in [2, 4): `|σ|²` and `|μ|` are below ~1e3, so where `|σ|²` is not
+        // tiny this is `control`'s main path (the one the moderate scale takes).
+        let (x, p, pd, ue) = scaled(pow2(1 - k));
+        let (sigma, mu) = self.sigma_mu(&x, &p, &pd, &ue);
+        let s = sigma.norm_squared();
+        if s >= 1e-140 {
+            return (ue - (self.c0 + universal_gain(mu, s)) * sigma) * pow2(k - 1);
+        }
+        // `σ` tiny against the inputs: scaled down only as far as products require.
+        let j = (500 - k).min(0);
+        let (x, p, pd, ue) = scaled(pow2(j));
+        let (sigma, mu) = self.sigma_mu(&x, &p, &pd, &ue);
+        let s = sigma.norm_squared();
+        let u = if s == 0.0 {
+            ue
+        } else if mu > 0.0 {
+            self.control_tiny_sigma(&sigma, mu, s, &ue)
+        } else {
+            // For `μ <= 0` the gain `s/(√λ − μ)` is at most 1.
+            ue - (self.c0 + universal_gain(mu, s)) * sigma
+        };
+        u * pow2(-j)
     }
 
     /// The control of [`FormationController::control`] for [`LaneVector::N`] followers at once
@@ -534,7 +563,8 @@ impl FormationController {
         (u, exact)
     }
 
-    /// `(μ + √λ)/|σ|²` overflows for tiny `σ`: apply it as `((μ + √λ)/|σ|)·(σ/|σ|)`.
+    /// `(μ + √λ)/|σ|²` overflows for tiny `σ` (against `μ`): apply it as
+    /// `((μ + √λ)/|σ|)·(σ/|σ|)`, for `μ > 0`.
     #[cold]
     #[inline(never)]
     fn control_tiny_sigma(&self, sigma: &Vector2<f64>, mu: f64, s: f64, feedforward: &Vector2<f64>) -> Vector2<f64> {

@@ -1750,6 +1750,11 @@ impl Simulation {
                 });
             }
             let kin = Kinematics { pos: s0.pos + f.offset, ..s0 };
+            // So is a formation target beyond it (a huge offset): the formation error would
+            // not be finite.
+            if !reference_ok(&kin) {
+                return Err(diverged(0.0, VehicleId::Follower(i), "reference", &kin));
+            }
             let (p, pd, ue) = reference_terms(&kin);
             f.acc = sim.controller.control(&f.x, &p, &pd, &ue);
             // As in a step: a non-finite control is a divergence (a run of zero steps would
