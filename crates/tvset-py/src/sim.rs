@@ -487,7 +487,11 @@ impl Scenario {
         Ok(model.obstacles.obstacles().iter().map(|o| Ellipse { inner: *o.ellipse() }).collect())
     }
 
-    /// The obstacles' limit cycles (eqs 16/20) as :class:`LimitCycle` objects.
+    /// The obstacles' limit cycles (eqs 16/20) as :class:`LimitCycle` objects. For an obstacle
+    /// with ``"direction": "auto"`` the sign of its cycle's ``omega`` is not a choice of the
+    /// scenario: the cycle returned turns counter-clockwise (``omega > 0``), and the supervisor
+    /// picks the side per vehicle and encounter (``SimResult.events`` and ``modes`` say which
+    /// obstacle; the recorded trajectory shows the side).
     #[getter]
     fn limit_cycles(&self) -> PyResult<Vec<LimitCycle>> {
         let model = core(self.inner.model())?;
