@@ -413,6 +413,14 @@ fn a_small_error_against_a_huge_rate_keeps_its_control() {
     // μ < 0: gain = 1/(√(μ² + 1) − μ) ≈ 5e-301, u = −(c0 + gain)σ = (−c0, 0).
     let u = ctrl.control(&x, &p, &Vector4::new(0.0, 0.0, 1e300, 0.0), &ue);
     assert_eq!((u.x, u.y), (-0.2, 0.0));
+    // σ = (1e-14, 0) against ṗ_vel = −1e300: μ = 1e286, |σ|² = 1e-28 and μ/|σ|² = 1e314 would
+    // overflow, but gain·σ = (μ + √λ)/|σ| ≈ 2e300 does not.
+    let u = ctrl.control(&Vector4::new(1e-14, 0.0, 0.0, 0.0), &p, &Vector4::new(0.0, 0.0, -1e300, 0.0), &ue);
+    assert!((u.x + 2e300).abs() <= 1e-14 * 2e300 && u.y == 0.0, "{u}");
+    // σ = 0 exactly: eq 11 gives u = u_e whatever the rates.
+    let e0 = Vector4::new(2.0, 0.0, -1.0, 0.0);
+    let u = ctrl.control(&e0, &p, &Vector4::new(1e300, 0.0, -1e300, 0.0), &Vector2::new(3.0, 4.0));
+    assert_eq!((u.x, u.y), (3.0, 4.0));
 }
 
 #[test]

@@ -408,10 +408,11 @@ impl FormationController {
     ///   scaled back, so `control(2^K · inputs) = 2^K · control(inputs)` bit for bit for every
     ///   `K >= 0` and inputs of that kind.
     /// * Otherwise (`σ` below about 1e-70 of the largest input, say a huge `ṗ` against a small
-    ///   error) that scale would lose `|σ|²` to underflow, so the inputs are only scaled down,
-    ///   to at most `2⁵⁰¹` (every product stays below `2¹⁰⁰⁹`), and eq 11 is evaluated with
-    ///   its full-range forms: `√λ` as a `hypot`, and for `μ > 0` the gain applied as
-    ///   `((μ + √λ)/|σ|)·(σ/|σ|)`, which does not overflow where `(μ + √λ)/|σ|²` would.
+    ///   error) that scale would lose `|σ|²` to underflow, and `μ/|σ|²` may overflow where `u`
+    ///   does not; so eq 11 is evaluated with every quantity divided by `|σ|` (no square of
+    ///   `σ` is formed), on inputs only scaled down (below `2¹⁰²⁰`). It is then accurate to a
+    ///   few ulps of `|u_e| + (c0 + gain)|σ|` (with the gain of `μ`'s terms in absolute value),
+    ///   short of intermediates within a small factor of `f64::MAX`.
     ///
     /// A component is infinite only where `u` itself exceeds `f64::MAX` (the batch and the
     /// simulator then report an overflow). Non-finite inputs give the plain formula's
@@ -443,19 +444,31 @@ impl FormationController {
         if s >= 1e-140 {
             return (ue - (self.c0 + universal_gain(mu, s)) * sigma) * pow2(k - 1);
         }
-        // `σ` tiny against the inputs: scaled down only as far as products require.
-        let j = (500 - k).min(0);
+        // `σ` tiny against the inputs (`|σ|²` would underflow, and `μ/|σ|²` overflow, though `u`
+        // is representable): eq 11 with every quantity divided by `|σ|` (a `hypot`). With
+        // `m = μ/|σ|` (from `ĝ = g/|σ|` and the unit vector `σ/|σ|`, `2V/|σ| = e·[ĝ, σ/|σ|]`)
+        // and `h = √λ/|σ| = hypot(m, |σ|)`, the gain times `σ` is `(m + h)·σ/|σ|` for `μ > 0`
+        // and `|σ|/(h − m)·σ` otherwise (no cancellation: `h − m >= |m|`). The inputs are only
+        // scaled down, below `2^1020`, so that `e` and the gradient stay finite.
+        let j = (1019 - k).min(0);
         let (x, p, pd, ue) = scaled(pow2(j));
-        let (sigma, mu) = self.sigma_mu(&x, &p, &pd, &ue);
-        let s = sigma.norm_squared();
-        let u = if s == 0.0 {
-            ue
-        } else if mu > 0.0 {
-            self.control_tiny_sigma(&sigma, mu, s, &ue)
-        } else {
-            // For `μ <= 0` the gain `s/(√λ − μ)` is at most 1.
-            ue - (self.c0 + universal_gain(mu, s)) * sigma
-        };
+        let e = x - p;
+        let (_, [gx, gy], [sx, sy]) = quadratic_parts([e[0], e[1], e[2], e[3]], 2.0);
+        let n = sx.hypot(sy);
+        if n == 0.0 {
+            // Eq 11 at `σ = 0` (or `σ` below the scaled inputs' resolution, `2⁻¹⁰⁷⁴`).
+            return ue * pow2(-j);
+        }
+        let sigma = Vector2::new(sx, sy);
+        let (gx, gy, unit) = (gx / n, gy / n, sigma / n);
+        let v2 = (e[0] * gx + e[1] * gy) + (e[2] * unit.x + e[3] * unit.y);
+        let m = gx * (x[2] - pd[0])
+            + gy * (x[3] - pd[1])
+            + unit.x * (ue.x - pd[2])
+            + unit.y * (ue.y - pd[3])
+            + self.half_gamma * v2;
+        let h = m.hypot(n);
+        let u = if m > 0.0 { ue - self.c0 * sigma - (m + h) * unit } else { ue - (self.c0 + n / (h - m)) * sigma };
         u * pow2(-j)
     }
 
