@@ -417,6 +417,21 @@ fn a_small_error_against_a_huge_rate_keeps_its_control() {
     // overflow, but gain·σ = (μ + √λ)/|σ| ≈ 2e300 does not.
     let u = ctrl.control(&Vector4::new(1e-14, 0.0, 0.0, 0.0), &p, &Vector4::new(0.0, 0.0, -1e300, 0.0), &ue);
     assert!((u.x + 2e300).abs() <= 1e-14 * 2e300 && u.y == 0.0, "{u}");
+    // At the top of float64 (k = 1022, scaled down by 2^-3): m = 1e307 exactly, u bit for bit.
+    let u = ctrl.control(&x, &p, &Vector4::new(0.0, 0.0, -8e307, 0.0), &ue);
+    assert_eq!((u.x, u.y), (-1.6e308, 0.0));
+    let u = ctrl.control(&x, &p, &Vector4::new(0.0, 0.0, 8e307, 0.0), &ue);
+    assert_eq!((u.x, u.y), (-0.2, 0.0));
+    // σ = (1e-163, 0): |σ|² underflows to 0, yet gain·σ ≈ 2μ/|σ| = 4e100 (μ = 2e-63 from an
+    // inconsistent ṗ_pos = −1e100); it used to return u_e = 0. The generic formula too.
+    let tiny = Vector4::new(1e-163, 0.0, 0.0, 0.0);
+    let rate = Vector4::new(-1e100, 0.0, 0.0, 0.0);
+    let u = ctrl.control(&tiny, &p, &rate, &ue);
+    assert!((u.x + 4e100).abs() <= 1e-14 * 4e100 && u.y == 0.0, "{u}");
+    let agent = DoubleIntegratorAgent { target: p, target_rate: rate, feedforward: ue };
+    let mut ug = Vector2::zeros();
+    UniversalController::new(0.2, 0.2).unwrap().control(&agent, 0.0, &tiny, &mut ug);
+    assert!((ug.x + 4e100).abs() <= 1e-14 * 4e100 && ug.y == 0.0, "{ug}");
     // σ = 0 exactly: eq 11 gives u = u_e whatever the rates.
     let e0 = Vector4::new(2.0, 0.0, -1.0, 0.0);
     let u = ctrl.control(&e0, &p, &Vector4::new(1e300, 0.0, -1e300, 0.0), &Vector2::new(3.0, 4.0));

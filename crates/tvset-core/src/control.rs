@@ -273,7 +273,18 @@ impl UniversalController {
         let sigma = g.transpose() * dv;
         let mu = rho + self.gamma * v + agent.lyapunov_time_derivative(t, x) + sigma.dot(&ue);
         let s = sigma.norm_squared();
-        let u = if s == 0.0 { ue } else { ue - (self.c0 + universal_gain(mu, s)) * sigma };
+        let u = if sigma.iter().all(|c| *c == 0.0) {
+            ue
+        } else if mu > 0.0 && s < 1e-200 {
+            // Tiny `σ` (its square may even underflow to 0): `(μ + √λ)/|σ|²` would overflow, so
+            // the gain is applied as `((μ + √λ)/|σ|)·(σ/|σ|)`, `|σ|` scaled by its largest
+            // component so that it does not underflow.
+            let a = sigma.amax();
+            let n = a * (sigma / a).norm();
+            ue - self.c0 * sigma - ((mu + sqrt_lambda(mu, s)) / n) * (sigma / n)
+        } else {
+            ue - (self.c0 + universal_gain(mu, s)) * sigma
+        };
         ControlTerms { v, sigma, mu, sqrt_lambda: sqrt_lambda(mu, s), u }
     }
 }
@@ -379,7 +390,9 @@ impl FormationController {
     ) -> Vector2<f64> {
         let (sigma, mu) = self.sigma_mu(state, target, target_rate, feedforward);
         let s = sigma.norm_squared();
-        if s == 0.0 {
+        // `σ = 0` itself, not `|σ|² = 0`: below |σ| ≈ 1.6e-162 the square underflows to 0 while
+        // the gain times `σ` need not be small (the tiny-`σ` branch below).
+        if sigma.x == 0.0 && sigma.y == 0.0 {
             return *feedforward;
         }
         if !(s < 1e150 && mu.abs() < 1e150) {
@@ -412,7 +425,9 @@ impl FormationController {
     ///   does not; so eq 11 is evaluated with every quantity divided by `|σ|` (no square of
     ///   `σ` is formed), on inputs only scaled down (below `2¹⁰²⁰`). It is then accurate to a
     ///   few ulps of `|u_e| + (c0 + gain)|σ|` (with the gain of `μ`'s terms in absolute value),
-    ///   short of intermediates within a small factor of `f64::MAX`.
+    ///   short of intermediates within a small factor of `f64::MAX`, and of `|g|/|σ|` beyond
+    ///   `f64::MAX` (the gradient's position part that much larger than `σ`), where the result
+    ///   is NaN, which callers report, never a wrong number.
     ///
     /// A component is infinite only where `u` itself exceeds `f64::MAX` (the batch and the
     /// simulator then report an overflow). Non-finite inputs give the plain formula's
