@@ -102,10 +102,15 @@ impl FormationController {
     /// the cores. Every row equals the single-row call bit for bit, whatever the layout, the
     /// broadcasting or the number of threads.
     ///
+    /// Accurate for every finite input, of any magnitude: where eq 11's squares would
+    /// overflow or underflow it is evaluated rescaled by a power of two (so scaling every
+    /// argument by ``2**j``, ``j >= 0``, scales the result by ``2**j`` bit for bit).
+    ///
     /// Raises
     /// ------
     /// ValueError
-    ///     For wrong shapes or mismatched ``N``; ``InvalidParameterError`` for NaN or inf.
+    ///     For wrong shapes or mismatched ``N``; ``InvalidParameterError`` for NaN or inf, and
+    ///     naming the row where the control itself exceeds float64.
     ///
     /// Examples
     /// --------
