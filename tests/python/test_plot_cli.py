@@ -138,6 +138,30 @@ def test_animation_writes_a_gif(paper, tmp_path):
         assert 2 <= im.n_frames <= len(range(0, len(r.t), 5)) + 1
 
 
+def test_animation_frames_do_not_depend_on_the_frames_before(paper, tmp_path):
+    """Each frame is drawn on the restored static background (blitting): the first and last
+    frames are pixel for pixel the same whether 2 frames or every recorded sample are drawn,
+    with a trail window (stale trails from earlier frames would show) and without."""
+    import numpy as np
+    from PIL import Image
+
+    r = tvset.simulate(paper, t_end=3.0, record_every=20)
+    n = len(r.t)
+    for trail in (None, 0.5):
+        few = plot.animate(r, path=tmp_path / f"few-{trail}.gif", stride=n, trail=trail)
+        every = plot.animate(r, path=tmp_path / f"every-{trail}.gif", stride=1, trail=trail)
+        with Image.open(few) as a, Image.open(every) as b:
+            assert (a.n_frames, b.n_frames) == (2, n)
+            for ka, kb in ((0, 0), (1, n - 1)):
+                a.seek(ka)
+                b.seek(kb)
+                pa, pb = np.asarray(a.convert("RGB")), np.asarray(b.convert("RGB"))
+                assert pa.shape == pb.shape
+                assert np.array_equal(pa, pb), f"trail {trail}: frame {kb} differs in {np.sum(pa != pb)} values"
+            b.seek(n // 2)
+            assert not np.array_equal(np.asarray(b.convert("RGB")), pb), "the frames do not move"
+
+
 def test_plot_errors(paper, result):
     empty = tvset.simulate(paper, t_end=1.0, record_every=0)
     with pytest.raises(ValueError, match="record_every"):
