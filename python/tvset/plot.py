@@ -513,7 +513,7 @@ def animate(
     # re-running the layout engine for every frame would dominate the cost. The static part
     # (axes, grid, obstacles) is rendered once; each frame restores it and draws only the
     # moving artists (blitting), and the frames go to Pillow directly. Before, every frame
-    # was a full figure render through ``PillowWriter`` (the paper preset's 196 frames: ~50 s).
+    # was a full figure render through ``PillowWriter`` (the paper preset's 197 frames: ~50 s).
     # The frames share one palette, that of the last frame (every colour is in it: the whole
     # trails), so each frame is mapped to it rather than quantized on its own (30 ms a frame).
     from PIL import Image
@@ -521,10 +521,9 @@ def animate(
     def rgb() -> "Image.Image":
         return Image.fromarray(np.asarray(canvas.buffer_rgba())[:, :, :3].copy())
 
-    moving = [lead_trail, lead_dot, *trails, *dots, polygon, label]
     canvas = fig.canvas
     fig.set_dpi(dpi)
-    draw(frames[-1])
+    moving = draw(frames[-1])
     canvas.draw()
     fig.set_layout_engine("none")
     palette = rgb().quantize(colors=255)

@@ -56,8 +56,13 @@ use crate::supervisor::{
 /// Above this magnitude a state or control counts as diverged.
 pub const DIVERGENCE_LIMIT: f64 = 1e100;
 
-/// The components of a follower's state as a divergence names them.
-const STATE_NAMES: [&str; 4] = ["state[0] (x)", "state[1] (y)", "state[2] (vx)", "state[3] (vy)"];
+/// The first component of a follower's state that is not finite or exceeds
+/// [`DIVERGENCE_LIMIT`], named as a divergence names it, with its value.
+#[inline]
+fn state_divergence(x: &Vector4<f64>) -> Option<(&'static str, f64)> {
+    const NAMES: [&str; 4] = ["state[0] (x)", "state[1] (y)", "state[2] (vx)", "state[3] (vy)"];
+    x.iter().position(|v| !v.is_finite() || v.abs() > DIVERGENCE_LIMIT).map(|k| (NAMES[k], x[k]))
+}
 
 /// A validated system to simulate: the leader's path, the followers, the controller, the
 /// obstacles and the supervisor's configuration.
@@ -792,11 +797,9 @@ impl Lane {
             (dt / 6.0) * (u1.norm_squared() + 2.0 * u2.norm_squared() + 2.0 * u3.norm_squared() + u4.norm_squared());
         self.acc = u4;
         // Divergence: report the first offending component.
-        for (k, v) in x_new.iter().enumerate() {
-            if !v.is_finite() || v.abs() > DIVERGENCE_LIMIT {
-                c.diverged = Some((t + dt, STATE_NAMES[k], *v));
-                return true;
-            }
+        if let Some((name, v)) = state_divergence(&x_new) {
+            c.diverged = Some((t + dt, name, v));
+            return true;
         }
         for v in us.iter().flat_map(|u| u.iter()) {
             if !v.is_finite() {
@@ -1741,13 +1744,8 @@ impl Simulation {
             let pack = &mut sim.packs[i / W];
             let mut f = pack.lane(i % W);
             // A start beyond the divergence limit is a divergence at t = 0, as a step's.
-            if let Some((k, &v)) = f.x.iter().enumerate().find(|(_, v)| v.abs() > DIVERGENCE_LIMIT) {
-                return Err(Error::Diverged {
-                    t: 0.0,
-                    vehicle: VehicleId::Follower(i),
-                    quantity: STATE_NAMES[k].into(),
-                    value: v,
-                });
+            if let Some((name, value)) = state_divergence(&f.x) {
+                return Err(Error::Diverged { t: 0.0, vehicle: VehicleId::Follower(i), quantity: name.into(), value });
             }
             let kin = Kinematics { pos: s0.pos + f.offset, ..s0 };
             // So is a formation target beyond it (a huge offset): the formation error would
