@@ -37,7 +37,9 @@ def batch(draw, consistent: bool):
 def sigma_not_tiny(state, target):
     e = state - target
     sigma = np.stack([e[:, 0] + 2 * e[:, 2], e[:, 1] + 2 * e[:, 3]], axis=1)
-    s = np.linalg.norm(sigma, axis=1)
+    # (hypot, not a norm of squares: those underflow below |σ| ≈ 1.6e-162 and would pass a
+    # tiny σ off as σ = 0.)
+    s = np.hypot(sigma[:, 0], sigma[:, 1])
     # |σ| below ~1e-100 is the Rust suite's business (SPEC §8); keep the comparison honest.
     return np.all((s == 0) | (s > 1e-100))
 
@@ -283,6 +285,14 @@ def test_batch_non_finite_and_overflow_errors_name_the_place():
     big[200] = [1.7e308, 0.0, 1.7e308, 0.0]
     with pytest.raises(tvset.InvalidParameterError, match=r"row 200"):
         ctrl.control(big, p, dp, ue)
+
+
+def test_a_sigma_whose_square_underflows_is_not_taken_for_zero():
+    """σ = −3c·(1, 1) with c = 5.4e-255 (|σ|² underflows to 0) against unit rates: μ = 12c and
+    gain·σ = ((μ + √λ)/|σ|)·σ/|σ| ≈ −4·(1, 1), so u ≈ (4, 4) (eq 11 by hand; u = u_e = 0 before)."""
+    c = 5.37911292e-255
+    u = tvset.FormationController(1.0, 1.0).control([0.0] * 4, [c] * 4, [1.0] * 4, [0.0, 0.0])
+    np.testing.assert_allclose(u, [4.0, 4.0], rtol=1e-14)
 
 
 def test_control_is_exactly_homogeneous_up_to_the_top_of_float64():
