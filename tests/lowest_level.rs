@@ -132,3 +132,48 @@ fn empty_and_small_fields() {
     assert_eq!(got.first_inside, Some((1, e1.level(&p))));
     assert_eq!(got.level, e1.level(&p));
 }
+
+/// The obstacles whose reach disc, widened by `extra`, holds `p`: the disc test of
+/// `for_each_near` over every obstacle, in index order.
+fn near_scan(field: &ObstacleField, p: &Vector2<f64>, extra: f64) -> Vec<usize> {
+    (0..field.len())
+        .filter(|&j| {
+            let r = field.reach(j) + extra;
+            (p - field.obstacles()[j].ellipse().center()).norm_squared() <= r * r
+        })
+        .collect()
+}
+
+proptest! {
+    #![proptest_config(config(300))]
+
+    /// The grid's one-cell queries (`extra` up to the padding; a step no longer than that)
+    /// visit exactly the obstacles of the full disc test: the grid never misses one, however
+    /// fine its cells.
+    #[test]
+    fn one_cell_queries_are_the_full_scan(
+        field in field(),
+        queries in prop::collection::vec(
+            (any::<prop::sample::Index>(), -2.0..2.0f64, -2.0..2.0f64, 0.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64),
+            1..20,
+        ),
+    ) {
+        for (i, x, y, e, dx, dy) in queries {
+            let i = i.index(field.len());
+            let p = field.obstacles()[i].ellipse().center() + 2.0 * field.reach(i) * Vector2::new(x, y);
+            let extra = field.pad() * e;
+            let mut got = Vec::new();
+            field.for_each_near(&p, extra, |j, _| got.push(j));
+            got.sort_unstable();
+            prop_assert_eq!(&got, &near_scan(&field, &p, extra), "p = {:?}, extra = {}", p, extra);
+            // A step of length up to a third of the padding from `p`.
+            let b = p + (field.pad() / 3.0) * Vector2::new(dx, dy) * std::f64::consts::FRAC_1_SQRT_2;
+            let len = (b - p).norm();
+            let mut got = Vec::new();
+            let near_b = field.for_each_near_step(&p, &b, len, |j, _| got.push(j));
+            got.sort_unstable();
+            prop_assert_eq!(&got, &near_scan(&field, &p, len), "p = {:?}, b = {:?}", p, b);
+            prop_assert_eq!(near_b, !near_scan(&field, &b, len).is_empty(), "p = {:?}, b = {:?}", p, b);
+        }
+    }
+}

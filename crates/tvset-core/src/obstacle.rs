@@ -179,6 +179,11 @@ impl NearCell {
     }
 }
 
+/// The broad phase's grid has at most this many cells per obstacle ([`Grid::build`]).
+const CELLS_PER_OBSTACLE: usize = 64;
+/// … and at most this many registrations (an obstacle in each cell its padded reach touches).
+const REGISTRATIONS_PER_OBSTACLE: usize = 16;
+
 #[derive(Debug, Clone, PartialEq)]
 struct Grid {
     origin: Vector2<f64>,
@@ -221,22 +226,39 @@ impl Grid {
         }
         mean_reach /= reach.len() as f64;
         let span = hi - lo;
-        // Cells about twice the typical reach, at most ~4 cells per obstacle.
-        let max_cells = (4 * centers.len()).max(1) as f64;
-        let mut cell = (2.0 * mean_reach).max(1e-9);
-        while (span.x / cell).ceil() * (span.y / cell).ceil() > max_cells {
-            cell *= 1.5;
-        }
-        let nx = ((span.x / cell).ceil() as usize).max(1);
-        let ny = ((span.y / cell).ceil() as usize).max(1);
-        let mut counts = vec![0u32; nx * ny + 1];
-        let range = |c: &Vector2<f64>, r: f64| {
+        // Cells about twice the typical reach, coarsened (by 1.5 at a time) until there are at
+        // most `CELLS_PER_OBSTACLE` cells and `REGISTRATIONS_PER_OBSTACLE` registrations per
+        // obstacle: memory stays O(m) however the obstacles are spread or sized. (Fine cells
+        // keep a dense field's cells mostly empty: in `Scenario::grid(2000, 200)` 59 % of the
+        // followers' steps looked up a cell holding an obstacle that was not near them (and
+        // took the slow path to find that out) with at most 4 cells per obstacle, 33 % with 64.)
+        let n = centers.len();
+        let max_cells = (CELLS_PER_OBSTACLE * n) as f64;
+        let max_items = REGISTRATIONS_PER_OBSTACLE * n;
+        let dims = |cell: f64| (((span.x / cell).ceil() as usize).max(1), ((span.y / cell).ceil() as usize).max(1));
+        let range = |c: &Vector2<f64>, r: f64, cell: f64, (nx, ny): (usize, usize)| {
             let x0 = axis_cell(c.x - r, lo.x, cell, nx);
             let x1 = axis_cell(c.x + r, lo.x, cell, nx);
             let y0 = axis_cell(c.y - r, lo.y, cell, ny);
             let y1 = axis_cell(c.y + r, lo.y, cell, ny);
             (x0, x1, y0, y1)
         };
+        let registrations = |cell: f64| {
+            let d = dims(cell);
+            let mut total = 0usize;
+            for (c, &r) in centers.iter().zip(reach) {
+                let (x0, x1, y0, y1) = range(c, r, cell, d);
+                total = total.saturating_add((x1 - x0 + 1).saturating_mul(y1 - y0 + 1));
+            }
+            total
+        };
+        let mut cell = (2.0 * mean_reach).max(1e-9);
+        while (span.x / cell).ceil() * (span.y / cell).ceil() > max_cells || registrations(cell) > max_items {
+            cell *= 1.5;
+        }
+        let (nx, ny) = dims(cell);
+        let mut counts = vec![0u32; nx * ny + 1];
+        let range = |c: &Vector2<f64>, r: f64| range(c, r, cell, (nx, ny));
         for (c, &r) in centers.iter().zip(reach) {
             let (x0, x1, y0, y1) = range(c, r);
             for iy in y0..=y1 {
@@ -643,6 +665,39 @@ pub struct LowestLevel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The grid stays within its memory bounds (at most 64 cells and 16 registrations per
+    /// obstacle) for layouts that would break a grid sized by the reach alone: a huge span
+    /// with tiny obstacles, discs far larger than their spacing, mixed sizes, one obstacle.
+    /// Every obstacle is still registered in the cell of its centre.
+    #[test]
+    fn grid_memory_is_bounded_per_obstacle() {
+        let line = |n: usize, spacing: f64, reach: f64| {
+            let c: Vec<Vector2<f64>> = (0..n).map(|i| Vector2::new(i as f64 * spacing, 0.0)).collect();
+            (c, vec![reach; n])
+        };
+        let mut layouts = vec![
+            line(1, 1.0, 0.5),
+            line(2, 1e12, 1.0),
+            line(1000, 1.0, 1000.0),
+            line(1000, 1e6, 1e-3),
+            line(50, 0.5, 3.0),
+        ];
+        let mixed: Vec<Vector2<f64>> =
+            (0..400).map(|i| Vector2::new((i % 20) as f64 * 7.0, (i / 20) as f64 * 5.0 + (i as f64).sin())).collect();
+        let reach: Vec<f64> = (0..400).map(|i| if i % 37 == 0 { 60.0 } else { 0.4 + 0.1 * (i % 5) as f64 }).collect();
+        layouts.push((mixed, reach));
+        for (n, (centers, reach)) in layouts.iter().enumerate() {
+            let g = Grid::build(centers, reach);
+            let m = centers.len();
+            assert!(g.nx * g.ny <= CELLS_PER_OBSTACLE * m, "layout {n}: {} x {} cells for {m} obstacles", g.nx, g.ny);
+            assert!(g.items.len() <= REGISTRATIONS_PER_OBSTACLE * m, "layout {n}: {} registrations", g.items.len());
+            assert_eq!(g.starts.len(), g.nx * g.ny + 1, "layout {n}");
+            for (j, c) in centers.iter().enumerate() {
+                assert!(g.cell_items(c).contains(&(j as u32)), "layout {n}: obstacle {j} not in its centre's cell");
+            }
+        }
+    }
 
     #[test]
     fn step_query_matches_the_two_point_queries() {
