@@ -46,7 +46,9 @@
 //!   acceleration to the cycle solution that starts at its position (so a follower tracks it
 //!   with `V = 0`). The plan — the quintic and the cycle solution's approach to the ellipse
 //!   after it, until its level is below `1e-3` — is checked at every simulation step against
-//!   every obstacle (the level along each step's cubic interpolant, SPEC §8); if it would enter
+//!   every obstacle (the level along each step's cubic interpolant, SPEC §8), and its cycle
+//!   solution must keep eq 16's level identity under RK4 ([`keeps_level_identity`]: from far
+//!   outside an ellipse, at a large `dt`, RK4's step of eq 16 is unstable); if it would enter
 //!   an ellipse, shorter durations `T_in/2, T_in/4, …` (down to two steps) are tried, and the
 //!   next detected obstacle. With no clear plan the vehicle keeps its current reference and
 //!   plans again at the next step while that is safe to wait for (a transition out verified
@@ -891,11 +893,15 @@ impl Supervisor {
         let settle_steps = ((0.5 * (1.0 + params.cfg.safety_level).ln() + 3.5) / dt).ceil() as usize;
         let mut n = params.in_steps;
         let mut best: Option<InPlan> = None;
+        let l_start = cycle.ellipse().level(&now.pos);
         loop {
             let z_end = integrate_cycle(cycle, now.pos, dt, n);
             let (f, a) = cycle.velocity_and_acceleration(&z_end);
             let end = Kinematics::new(z_end, f, a);
-            if let Ok(q) = Quintic::new(t, t + n as f64 * dt, now, &end) {
+            // (Guarded) a cycle solution that RK4 does not integrate stably at this `dt` is no
+            // plan at all: its checks would judge positions that run off to infinity.
+            let stable = !guarded || keeps_level_identity(cycle.ellipse(), l_start, &z_end);
+            if let (true, Ok(q)) = (stable, Quintic::new(t, t + n as f64 * dt, now, &end)) {
                 if !guarded {
                     return Some(InPlan { clear: 0.0, quintic: q, z_end, steps: n, reversed });
                 }
@@ -1252,6 +1258,19 @@ pub fn settles_alone(field: &ObstacleField, j: usize, cycle: &LimitCycle, z: &Ve
     let radius = e.bounding_radius() * (1.0 + l.max(0.0)).sqrt() * (1.0 + 1e-6);
     let step = 2.0 * dt * (cycle.h_matrix().norm() + l.abs() + 1.0) * radius;
     !field.any_other_near(&e.center(), radius + 2.0 * step, j)
+}
+
+/// Whether `z`, reached by RK4 steps of the cycle ODE from a point at level `l0`, is where the
+/// exact solution could be: along it `l̇ = −2 l (l + 1)` ([`crate::limit_cycle`]), so `l` moves
+/// monotonically from `l0` toward 0 and never exceeds `max(l0, 0)` (checked with `10⁻⁶`
+/// relative slack for RK4's error). Far outside the ellipse the field is stiff: along `x̃` its
+/// Jacobian `J = H − l I − x̃ ∇lᵀ` has `x̃·∇l = 2(l + 1)`, an eigenvalue near `−(3l + 2)`, and
+/// RK4's step is unstable once `dt·(3l + 2)` leaves RK4's stability interval (about 2.8). The
+/// integrated level then grows instead of decaying (from `l0 ≈ 59` at `dt = 0.047`, the
+/// solution was at 10¹⁶ after two steps), which this rejects.
+pub fn keeps_level_identity(ellipse: &Ellipse, l0: f64, z: &Vector2<f64>) -> bool {
+    let l = ellipse.level(z);
+    l <= l0.max(0.0) + 1e-6 * (1.0 + l0.abs())
 }
 
 /// RK4 integration of the cycle ODE from `z0` over `n` steps of `dt` (the same scheme and
