@@ -1,14 +1,18 @@
 //! Scenarios that a stress search outside the random suite's ranges (`tests/random_scenarios.rs`)
-//! found, pinned with the property each broke. Both are valid scenarios at the edge of the
-//! avoidance settings (transition times of a few steps, dt up to 0.047, k from 0.3 to 1.9).
+//! found, pinned with the property each broke. All are valid scenarios at the edge of the
+//! settings the guarantees are measured for (transition times of a few steps, dt up to 0.047, k
+//! from 0.3 to 1.9; or a leader blocked for tens of seconds).
 //!
-//! Both diverged before the transition in's plan was required to follow eq 16's level identity
-//! under RK4 (`supervisor::keeps_level_identity`): a vehicle leaving a cycle at speed, with no
-//! clear plan onto the obstacle it had just detected, planned to go back onto the cycle it was
-//! leaving from far outside that ellipse (level about 59), where RK4's step of eq 16 is unstable
-//! at this `dt`; the cycle solution ran off to 1e16 within two steps, the plan's checks judged
-//! positions that far away clear, and the reference went to NaN (G) or took the follower to
-//! 1e261 (G2).
+//! - **G, G2** diverged before the transition in's plan was required to follow eq 16's level
+//!   identity under RK4 (`supervisor::keeps_level_identity`): a vehicle leaving a cycle at speed,
+//!   with no clear plan onto the obstacle it had just detected, planned to go back onto the cycle
+//!   it was leaving from far outside that ellipse (level about 59), where RK4's step of eq 16 is
+//!   unstable at this `dt`; the cycle solution ran off to 1e16 within two steps, the plan's
+//!   checks judged positions that far away clear, and the reference went to NaN (G) or took the
+//!   follower to 1e261 (G2).
+//! - **A, A2** entered ellipses before a vehicle flagged blocked was limited to calm exits: the
+//!   leader left its cycle by a blend that caught up with a virtual reference tens of seconds
+//!   ahead (43 and 410 m/s), and its follower crossed safety bands within a step.
 
 use nalgebra::Vector2;
 use proptest::prelude::*;
@@ -26,8 +30,18 @@ const G_LEADER: &str = r#"{"name": "stress-1064", "leader": {"path": {"kind": "l
 /// A follower (k = 0.31, dt = 0.025) went to x = 1.2e261 at t = 41.35.
 const G2_FOLLOWER: &str = r#"{"name": "stress-1166", "leader": {"path": {"kind": "sinusoid", "origin": [0.0, 0.0], "speed": 2.843215468347372, "amplitude": 1.9473506075529232, "frequency": 0.3500482296408103}}, "followers": [{"offset": [-12.709941934272022, -9.530626214524121], "initial_state": [-27.90689277978774, 0.5417881462114753, 0.899682072308746, -0.6454810674111267]}], "controller": {"gamma": 0.6583129355504076, "c0": 0.7984416357044449}, "obstacles": [{"center": [41.073714725163, -4.753316086313188], "a": 3.483364139254574, "b": 0.5983716427343927, "phi": -1.8644037565369267, "omega": 1.9942343972268657, "direction": "auto"}, {"center": [61.58245799852932, -8.175534270817622], "a": 0.4249509623199707, "b": 1.0076723247816457, "phi": 2.450695007677095, "speed": 1.024438894966378}, {"center": [45.266151583606245, -8.607649103164642], "a": 1.5007483592132749, "b": 1.6349384999885808, "phi": 1.3996752208972634, "speed": 4.930837062041896}, {"center": [36.590103862576996, -9.67200523273147], "a": 2.257713365842357, "b": 0.26856155109271695, "phi": -0.8327289901752692, "speed": 0.6197169156656567}, {"center": [62.13455525519492, -10.215138947216179], "a": 0.421277225264996, "b": 1.2862023649883114, "phi": -0.5098773914041881, "speed": 0.6024607163678087}], "avoidance": {"safety_level": 0.31174632700932786, "transition_in": 0.7311164611573097, "transition_out": 5.057661701121032, "max_revolutions": 1.4693484116391278, "lookahead": 11.2512219116818, "emergency_time": 0.3842423929003068, "policy": "guarded"}, "simulation": {"t_end": 43.0, "dt": 0.025350572059446515, "record_every": 1}}"#;
 
+/// A leader flagged blocked at t = 43.1 used to leave obstacle 0's cycle at t = 77 by a blend
+/// that caught up with its virtual reference 34 s ahead (peak speed 43 m/s, 48 times its
+/// nominal speed); its follower tracked it and crossed obstacle 0's safety band in a step
+/// (min l = −0.245).
+const A_BLOCKED_LEADER: &str = r#"{"name": "stress-2346", "leader": {"path": {"kind": "waypoints", "times": [0.0, 19.89343812795496, 39.78687625590992, 59.680314383864875, 79.57375251181983, 99.4671906397748], "points": [[0.0, 0.0], [16.056918575792896, 8.098738047954631], [32.11383715158579, 10.039641121108284], [48.17075572737868, 1.1989875062367243], [64.22767430317158, -7.585080893698455], [80.28459287896449, -17.065263384526613]]}}, "followers": [{"offset": [-23.851980835761765, 8.969686955589221], "initial_state": [-37.26437145238332, 3.6470222843897275, 3.197824761349189, -3.036967166441841]}], "controller": {"gamma": 0.5729407726485785, "c0": 0.3004873765995736}, "obstacles": [{"center": [20.25507424985918, 10.225765607134033], "a": 1.2936427969653488, "b": 0.3954205510781515, "phi": -1.3493330843491342, "omega": -0.6994296012575444}, {"center": [24.09178695539622, 11.866471350971482], "a": 3.382815006616769, "b": 1.469411336355073, "phi": 0.5500451660673744, "omega": -0.6303344891887606}], "avoidance": {"safety_level": 1.0, "transition_in": 1.0, "transition_out": 2.0, "max_revolutions": 2.0, "lookahead": 6.0, "emergency_time": 1.0, "policy": "guarded"}, "simulation": {"t_end": 81.0, "dt": 0.017035219958356308, "record_every": 1}}"#;
+
+/// The same with a block of 65 s: an exit at 410 m/s took the follower through obstacle 3
+/// undetected (min l = −0.756).
+const A2_BLOCKED_LEADER: &str = r#"{"name": "stress-1492", "leader": {"path": {"kind": "line", "start": [0.0, 0.0], "velocity": [2.584388568079677, -0.8668090819616487]}}, "followers": [{"offset": [-7.1884639261851895, 5.8339587175095495], "initial_state": [-11.578182093693085, 11.468589638581015, -0.23173663737575945, -0.5920581504787972]}], "controller": {"gamma": 0.425453496147537, "c0": 0.3415509345406823}, "obstacles": [{"center": [40.48697224166666, -13.460619046924222], "a": 2.99187249124484, "b": 2.655276307359308, "phi": 0.6357085538323242, "omega": -0.704510367416127}, {"center": [49.04492316630893, -16.887097536579553], "a": 1.8780417094734514, "b": 1.4352280364154342, "phi": 2.1189394924798064, "omega": -1.414064066967733}, {"center": [56.67613883389211, -17.777136079592026], "a": 0.8352450376223904, "b": 1.3555244173273555, "phi": 0.690548448938952, "omega": -4.278794286106821}, {"center": [86.7668144581088, -24.29520608307774], "a": 0.5536332451198777, "b": 1.3727089287429999, "phi": -0.636100019668504, "omega": -1.568649493763908}], "avoidance": {"safety_level": 1.2155161747816998, "transition_in": 3.0701230908893695, "transition_out": 1.5818248309999443, "max_revolutions": 3.1904688062959217, "lookahead": 4.9501642839664814, "emergency_time": 2.5004837188527604, "policy": "guarded"}, "simulation": {"t_end": 82.0, "dt": 0.008603754635385095, "record_every": 1}}"#;
+
 /// Runs a scenario file with its own settings; every recorded array must be finite.
-fn run_finite(text: &str) {
+fn run_finite(text: &str) -> tvset::sim::SimResult {
     let s = Scenario::from_json(text).unwrap();
     let opts = SimOptions { t_end: s.simulation.t_end, dt: s.simulation.dt, record_every: 1, ..Default::default() };
     let r = simulate(&s, &opts).unwrap_or_else(|e| panic!("{}: {e}", s.name.as_deref().unwrap_or("?")));
@@ -37,6 +51,7 @@ fn run_finite(text: &str) {
         assert!(a.iter().all(|v| v.is_finite()), "{name} has a non-finite value");
     }
     assert!(r.metrics.min_level.iter().all(|v| v.is_finite()));
+    r
 }
 
 #[test]
@@ -47,6 +62,21 @@ fn leader_going_back_from_far_out_does_not_diverge() {
 #[test]
 fn follower_going_back_from_far_out_does_not_diverge() {
     run_finite(G2_FOLLOWER);
+}
+
+/// A vehicle flagged blocked leaves its cycle only by a calm blend (peak speed at most twice
+/// the larger of its own and its virtual reference's, plus 1): here none appears, so the
+/// leader keeps circulating, flagged, and every vehicle stays out of every ellipse.
+#[test]
+fn a_blocked_leader_does_not_leave_at_speed() {
+    for text in [A_BLOCKED_LEADER, A2_BLOCKED_LEADER] {
+        let r = run_finite(text);
+        assert!(r.metrics.blocked[0], "the leader is flagged blocked");
+        let min = r.metrics.min_level.iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(min >= -1e-6, "min l = {min}");
+        let peak = r.leader.chunks(6).map(|k| k[2].hypot(k[3])).fold(0.0, f64::max);
+        assert!(peak < 10.0, "leader reference peak speed {peak}");
+    }
 }
 
 /// The instability itself: from level 59 of G's obstacle 0, two RK4 steps of dt = 0.0467 throw

@@ -100,7 +100,12 @@
 //!   frame over the whole encounter — every stint on the cycle, returns included (a return does
 //!   not reset it); past `max_revolutions` full turns a [`EventKind::Blocked`] event is emitted
 //!   once and the vehicle is flagged ([`Supervisor::blocked`]). It keeps circulating safely and
-//!   keeps trying to exit (by the hold rule's blend once its returns are used up).
+//!   keeps trying to exit (by the hold rule's blend once its returns are used up), from then on
+//!   only by a *calm* blend (see **Exit** (iii)): its virtual reference has run far ahead while
+//!   it circled, so a blend catching up with it is fast (the candidates of flagged vehicles in
+//!   the digest's random runs peaked at 25 m/s at the median, up to 228), and in a stress search
+//!   such exits (43 and 410 m/s) carried a leader's followers through safety bands within a
+//!   step. So a flagged vehicle usually circles to the end of the run: safety before liveness.
 //! * **Direction** ([`Rotation::Auto`] obstacles): at detection the supervisor picks the side
 //!   whose detour deviates less from the nominal path ([`preferred_side`]): for each direction
 //!   it integrates the cycle solution from the vehicle's position against the virtual
@@ -1022,6 +1027,12 @@ impl Supervisor {
         // reference's, plus 1); failing that, the slowest clear blend.
         let j = self.obstacle;
         let hold = self.returns >= MAX_RETURNS;
+        // Past `max_revolutions` in this encounter (flagged blocked), only a calm blend: the
+        // virtual reference has run far ahead while the vehicle circled, and a blend that
+        // catches up with it (at tens or hundreds of m/s after a block of tens of seconds)
+        // carries a leader's followers through safety bands in a step. A flagged vehicle keeps
+        // circulating safely instead (safety before liveness).
+        let over = self.angle.abs() >= TAU * params.cfg.max_revolutions;
         let mut slowest: Option<(f64, bool, usize, usize)> = None;
         let mut first_calm: Option<(usize, usize)> = None;
         for n in [out, 2 * out, 3 * out, (out / 2).max(1)] {
@@ -1083,6 +1094,9 @@ impl Supervisor {
                 self.gentle_handover(params, field, t + verified as f64 * dt, &at, m, verified, virt)
             });
             let calm = 2.0 * now.vel.norm().max(virt.at_step(n).vel.norm()) + 1.0;
+            if over && peak > calm {
+                continue;
+            }
             if peak <= calm && gentle {
                 return Some(ExitPlan::Blend(n, verified));
             }
