@@ -189,7 +189,8 @@ pub struct AvoidanceConfig {
     /// Duration `T_out` of the quintic back to the nominal reference, seconds. Default 2.
     pub transition_out: f64,
     /// Full turns on a cycle, over one encounter (returns onto it included), after which a
-    /// vehicle is reported blocked. Default 2.
+    /// vehicle is reported blocked; from then on it leaves the cycle only by a calm blend, so it
+    /// usually circles to the end of the run (module docs, **Liveness**). Default 2.
     pub max_revolutions: f64,
     /// Look-ahead horizon over which the virtual reference must be past an obstacle before a
     /// guarded exit, seconds; at least `transition_out`. Default 6.
