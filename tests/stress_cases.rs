@@ -10,6 +10,9 @@
 //!   unstable at this `dt`; the cycle solution ran off to 1e16 within two steps, the plan's
 //!   checks judged positions that far away clear, and the reference went to NaN (G) or took the
 //!   follower to 1e261 (G2).
+//! - **B, C, E** entered ellipses before detection looked one step ahead where a step crosses
+//!   most of the safety band (a thin ellipse at speed, or a small `k`): detected already deep in
+//!   the band, the vehicle was left a two-step transition in, or a late one it lagged behind.
 //! - **A, A2** entered ellipses before a vehicle flagged blocked was limited to calm exits: the
 //!   leader left its cycle by a blend that caught up with a virtual reference tens of seconds
 //!   ahead (43 and 410 m/s), and its follower crossed safety bands within a step.
@@ -39,6 +42,19 @@ const A_BLOCKED_LEADER: &str = r#"{"name": "stress-2346", "leader": {"path": {"k
 /// The same with a block of 65 s: an exit at 410 m/s took the follower through obstacle 3
 /// undetected (min l = −0.756).
 const A2_BLOCKED_LEADER: &str = r#"{"name": "stress-1492", "leader": {"path": {"kind": "line", "start": [0.0, 0.0], "velocity": [2.584388568079677, -0.8668090819616487]}}, "followers": [{"offset": [-7.1884639261851895, 5.8339587175095495], "initial_state": [-11.578182093693085, 11.468589638581015, -0.23173663737575945, -0.5920581504787972]}], "controller": {"gamma": 0.425453496147537, "c0": 0.3415509345406823}, "obstacles": [{"center": [40.48697224166666, -13.460619046924222], "a": 2.99187249124484, "b": 2.655276307359308, "phi": 0.6357085538323242, "omega": -0.704510367416127}, {"center": [49.04492316630893, -16.887097536579553], "a": 1.8780417094734514, "b": 1.4352280364154342, "phi": 2.1189394924798064, "omega": -1.414064066967733}, {"center": [56.67613883389211, -17.777136079592026], "a": 0.8352450376223904, "b": 1.3555244173273555, "phi": 0.690548448938952, "omega": -4.278794286106821}, {"center": [86.7668144581088, -24.29520608307774], "a": 0.5536332451198777, "b": 1.3727089287429999, "phi": -0.636100019668504, "omega": -1.568649493763908}], "avoidance": {"safety_level": 1.2155161747816998, "transition_in": 3.0701230908893695, "transition_out": 1.5818248309999443, "max_revolutions": 3.1904688062959217, "lookahead": 4.9501642839664814, "emergency_time": 2.5004837188527604, "policy": "guarded"}, "simulation": {"t_end": 82.0, "dt": 0.008603754635385095, "record_every": 1}}"#;
+
+/// A thin ellipse (b/a = 0.148) at speed 2.56, dt = 0.018: follower 0 at 8.7 m/s went from
+/// l = 1.31 to 0.135 in one step, was left a two-step transition in, and ended inside
+/// (min l = −0.118).
+const B_THIN_FAST: &str = r#"{"name": "stress-1029", "leader": {"path": {"kind": "sinusoid", "origin": [0.0, 0.0], "speed": 2.5592988080815062, "amplitude": 0.19678614466580857, "frequency": 0.15120873941966745}}, "followers": [{"offset": [-11.055570660861747, -0.9269995458336648], "initial_state": [-13.446656725311442, 2.7456483197686623, -0.4286805769849229, 0.3715839478640741]}], "controller": {"gamma": 0.20057292659023596, "c0": 0.7644985801061134}, "obstacles": [{"center": [33.93552085750021, -1.7745478597680244], "a": 0.2109856698950524, "b": 1.4281102561477712, "phi": -0.6950618782145099, "omega": 2.004781864255311}, {"center": [38.92589131425783, 0.13963194951554678], "a": 2.420317895137539, "b": 0.9415808543015398, "phi": -0.05812487882181472, "omega": 2.7400534086534947}], "avoidance": {"safety_level": 1.0, "transition_in": 1.0, "transition_out": 2.0, "max_revolutions": 2.0, "lookahead": 6.0, "emergency_time": 1.0, "policy": "guarded"}, "simulation": {"t_end": 21.0, "dt": 0.01836786105793123, "record_every": 1}}"#;
+
+/// A thin ellipse (b/a = 0.13) at speed 2.5, dt = 0.015: detected late, the follower tracked
+/// its cycle solution with a lag that took it inside for 95 steps (min l = −3.1e-3).
+const C_THIN_LAG: &str = r#"{"name": "stress-1443", "leader": {"path": {"kind": "sinusoid", "origin": [0.0, 0.0], "speed": 2.5104202076093847, "amplitude": 3.1517231111666, "frequency": 0.28742119312941844}}, "followers": [{"offset": [0.24194323354667802, 9.592670682315639], "initial_state": [5.711001584553468, 10.565875384208647, 1.7175606513181916, 1.7887925202617296]}], "controller": {"gamma": 0.21743360070216095, "c0": 0.5744553708903742}, "obstacles": [{"center": [40.14487056193654, -4.08369468541216], "a": 3.29312775497929, "b": 0.4799472296378853, "phi": 2.1973331291878857, "omega": 2.097390283420551}, {"center": [39.81984773962293, 3.3999367735182027], "a": 2.755955821395365, "b": 0.35605616517891614, "phi": 0.8039315114560148, "omega": -1.286277090516805}], "avoidance": {"safety_level": 1.0, "transition_in": 1.0, "transition_out": 2.0, "max_revolutions": 2.0, "lookahead": 6.0, "emergency_time": 1.0, "policy": "guarded"}, "simulation": {"t_end": 21.0, "dt": 0.014905527025757972, "record_every": 1}}"#;
+
+/// A small safety level (k = 0.104, dt = 0.017): detected at l ≈ 0.6 of a band it crossed in a
+/// step, follower 0 was inside by the end of its two-step transition in (min l = −0.074).
+const E_SMALL_K: &str = r#"{"name": "stress-1079", "leader": {"path": {"kind": "line", "start": [0.0, 0.0], "velocity": [1.3204985929404391, -0.2965119452818882]}}, "followers": [{"offset": [-5.018010005271821, 1.099406611489334], "initial_state": [-4.357235613610264, -3.248402327788538, -0.6639052611640452, 1.015549071749028]}], "controller": {"gamma": 0.86237538400731, "c0": 0.9704777668815343}, "obstacles": [{"center": [61.50676870151769, -13.94706560549805], "a": 2.803304673617498, "b": 0.8526676869287614, "phi": -1.3315255130091865, "omega": -0.3913168761887077}], "avoidance": {"safety_level": 0.10381546166461808, "transition_in": 1.0, "transition_out": 2.0, "max_revolutions": 2.0, "lookahead": 4.235816854551216, "emergency_time": 1.0, "policy": "guarded"}, "simulation": {"t_end": 55.0, "dt": 0.016843397655939618, "record_every": 1}}"#;
 
 /// Runs a scenario file with its own settings; every recorded array must be finite.
 fn run_finite(text: &str) -> tvset::sim::SimResult {
@@ -76,6 +92,18 @@ fn a_blocked_leader_does_not_leave_at_speed() {
         assert!(min >= -1e-6, "min l = {min}");
         let peak = r.leader.chunks(6).map(|k| k[2].hypot(k[3])).fold(0.0, f64::max);
         assert!(peak < 10.0, "leader reference peak speed {peak}");
+    }
+}
+
+/// Where the next step would cross more than half the safety band, detection happens a step
+/// early, outside the band, and the transition in has room to work: all three stay out of
+/// every ellipse.
+#[test]
+fn a_band_crossed_in_a_step_is_detected_a_step_early() {
+    for (name, text) in [("B", B_THIN_FAST), ("C", C_THIN_LAG), ("E", E_SMALL_K)] {
+        let r = run_finite(text);
+        let min = r.metrics.min_level.iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(min >= -1e-6, "{name}: min l = {min}");
     }
 }
 

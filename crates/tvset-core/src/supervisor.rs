@@ -42,6 +42,12 @@
 //!   avoidance ellipse. An obstacle the vehicle has just left is not re-detected until the
 //!   vehicle has left its safety region, unless the ray meets the ellipse within
 //!   `emergency_time`. Up to four detected obstacles are considered, most urgent first.
+//!   Where the next step would cross more than half the band (the level at
+//!   `p + v dt + a dt²/2` below `k/2`), the region counts as reached a step early: detected
+//!   deep inside it, a vehicle on a thin ellipse at speed, or with a small `k`, was left a
+//!   two-step transition in and ended inside (min `l` = −0.12 and −0.074 in a stress search;
+//!   both stay out now). Ordinary runs, whose steps cross a small part of the band, are
+//!   unchanged.
 //! * **Transition in**: a quintic (eq 35) from the vehicle's *actual* position, velocity and
 //!   acceleration to the cycle solution that starts at its position (so a follower tracks it
 //!   with `V = 0`). The plan — the quintic and the cycle solution's approach to the ellipse
@@ -674,12 +680,21 @@ impl Supervisor {
                 return;
             }
             let e = obs.ellipse();
-            let l = match prev {
+            let mut l = match prev {
                 Some(p) => hermite_min_level(e, p, now, params.dt),
                 None => e.level(&now.pos),
             };
             if l >= k {
-                return;
+                if !guarded {
+                    return;
+                }
+                let dt = params.dt;
+                let next = now.pos + now.vel * dt + now.acc * (0.5 * dt * dt);
+                let ln = e.level(&next);
+                if ln.is_nan() || ln >= 0.5 * k {
+                    return;
+                }
+                l = ln;
             }
             if guarded {
                 if self.last_cleared == Some(j) {
