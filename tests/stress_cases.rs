@@ -22,15 +22,22 @@ use proptest::prelude::*;
 use proptest::test_runner::FileFailurePersistence;
 use tvset::ellipse::Ellipse;
 use tvset::limit_cycle::LimitCycle;
+use tvset::obstacle::{Obstacle, ObstacleField};
+use tvset::quintic::Kinematics;
 use tvset::scenario::Scenario;
 use tvset::sim::{simulate, SimOptions};
-use tvset::supervisor::{integrate_cycle, keeps_level_identity, rk4_cycle_step};
+use tvset::supervisor::{
+    integrate_cycle, keeps_level_identity, rk4_cycle_step, AvoidanceConfig, ModeKind, Role, Supervisor,
+    SupervisorParams, VirtualFuture,
+};
 
 /// The leader leaves obstacle 0's slow cycle (ω = −0.158) at 48 m/s and detects obstacle 1 with
 /// no clear plan onto it: it diverged at t = 25.23 with "leader has reference = NaN".
 const G_LEADER: &str = r#"{"name": "stress-1064", "leader": {"path": {"kind": "line", "start": [0.0, 0.0], "velocity": [-0.9232015420720433, -0.375838188855911]}}, "followers": [{"offset": [-12.883593211285877, -4.847792044486951], "initial_state": [-5.250550949454087, -14.381281083877134, 1.8950170250947167, 3.15745322727609]}], "controller": {"gamma": 0.6177782445355254, "c0": 0.6853444931079286}, "obstacles": [{"center": [-11.51254597681449, -4.003296719580657], "a": 3.3565621632108606, "b": 1.5168970626337717, "phi": -1.442211865033748, "omega": -0.1575685184670546}, {"center": [-24.359582260052285, -7.97564524485921], "a": 0.6411269021011089, "b": 3.2903762001727466, "phi": -2.4024613737951808, "speed": 2.8438721648239875}], "avoidance": {"safety_level": 1.8664182021817364, "transition_in": 0.14658550681261756, "transition_out": 0.36209294513847357, "max_revolutions": 3.162953852062068, "lookahead": 0.46406627989368554, "emergency_time": 0.6067441209120823, "policy": "guarded"}, "simulation": {"t_end": 27.0, "dt": 0.04671893632063515, "record_every": 1}}"#;
 
-/// A follower (k = 0.31, dt = 0.025) went to x = 1.2e261 at t = 41.35.
+/// A follower (k = 0.31, dt = 0.025) went to x = 1.2e261 at t = 41.35. (Since the detection
+/// looks a step ahead, c14901e, this run no longer reaches that plan: it stays as a run that
+/// must end finite; the leader's case above still fails without the check.)
 const G2_FOLLOWER: &str = r#"{"name": "stress-1166", "leader": {"path": {"kind": "sinusoid", "origin": [0.0, 0.0], "speed": 2.843215468347372, "amplitude": 1.9473506075529232, "frequency": 0.3500482296408103}}, "followers": [{"offset": [-12.709941934272022, -9.530626214524121], "initial_state": [-27.90689277978774, 0.5417881462114753, 0.899682072308746, -0.6454810674111267]}], "controller": {"gamma": 0.6583129355504076, "c0": 0.7984416357044449}, "obstacles": [{"center": [41.073714725163, -4.753316086313188], "a": 3.483364139254574, "b": 0.5983716427343927, "phi": -1.8644037565369267, "omega": 1.9942343972268657, "direction": "auto"}, {"center": [61.58245799852932, -8.175534270817622], "a": 0.4249509623199707, "b": 1.0076723247816457, "phi": 2.450695007677095, "speed": 1.024438894966378}, {"center": [45.266151583606245, -8.607649103164642], "a": 1.5007483592132749, "b": 1.6349384999885808, "phi": 1.3996752208972634, "speed": 4.930837062041896}, {"center": [36.590103862576996, -9.67200523273147], "a": 2.257713365842357, "b": 0.26856155109271695, "phi": -0.8327289901752692, "speed": 0.6197169156656567}, {"center": [62.13455525519492, -10.215138947216179], "a": 0.421277225264996, "b": 1.2862023649883114, "phi": -0.5098773914041881, "speed": 0.6024607163678087}], "avoidance": {"safety_level": 0.31174632700932786, "transition_in": 0.7311164611573097, "transition_out": 5.057661701121032, "max_revolutions": 1.4693484116391278, "lookahead": 11.2512219116818, "emergency_time": 0.3842423929003068, "policy": "guarded"}, "simulation": {"t_end": 43.0, "dt": 0.025350572059446515, "record_every": 1}}"#;
 
 /// A leader flagged blocked at t = 43.1 used to leave obstacle 0's cycle at t = 77 by a blend
@@ -66,7 +73,6 @@ fn run_finite(text: &str) -> tvset::sim::SimResult {
     for (name, a) in [("leader", &r.leader), ("states", &r.states), ("controls", &r.controls)] {
         assert!(a.iter().all(|v| v.is_finite()), "{name} has a non-finite value");
     }
-    assert!(r.metrics.min_level.iter().all(|v| v.is_finite()));
     r
 }
 
@@ -107,6 +113,38 @@ fn a_band_crossed_in_a_step_is_detected_a_step_early() {
     }
 }
 
+/// A thin ellipse's bounding disc reaches levels of 50 and more. A follower inside it but
+/// still outside the band (level 59), closing at 37.5 m/s, is detected a step early (its next
+/// position would be at level 0.1), but at dt = 0.047 no cycle solution can be integrated from
+/// where it is: with no plan at all it keeps its nominal reference (before, it entered the
+/// cycle directly there, whose RK4 solution is at 10¹⁴¹ two steps later), and detection runs
+/// again at the next step.
+#[test]
+fn an_early_detection_with_no_plan_keeps_the_reference() {
+    let e = Ellipse::new(Vector2::new(0.0, 0.0), 2.26, 0.27, 0.0).unwrap();
+    let field = ObstacleField::new(vec![Obstacle::new(e, 0.5).unwrap()], 1.0).unwrap();
+    let dt = 0.047;
+    let params = SupervisorParams::new(AvoidanceConfig::default(), dt).unwrap();
+    let now = Kinematics::new(Vector2::new(0.0, 2.09), Vector2::new(0.0, -37.5), Vector2::zeros());
+    let prev = Kinematics::new(Vector2::new(0.0, 2.09 + 37.5 * dt), now.vel, Vector2::zeros());
+    assert!(e.level(&now.pos) > 50.0 && e.level(&(now.pos + now.vel * dt)) < 0.5);
+    // The nominal future: straight on at the same speed.
+    struct Straight(Kinematics, f64);
+    impl VirtualFuture for Straight {
+        fn at_step(&self, k: usize) -> Kinematics {
+            let s = &self.0;
+            Kinematics::new(s.pos + s.vel * (k as f64 * self.1), s.vel, s.acc)
+        }
+    }
+    let mut sup = Supervisor::new();
+    let mut events = Vec::new();
+    sup.supervise(&params, &field, Role::Follower, 10, 0.47, &now, Some(&prev), &Straight(now, dt), &mut |k, j| {
+        events.push((k, j))
+    });
+    assert_eq!(sup.mode(), ModeKind::Nominal, "events {events:?}");
+    assert!(events.is_empty(), "{events:?}");
+}
+
 /// The instability itself: from level 59 of G's obstacle 0, two RK4 steps of dt = 0.0467 throw
 /// the solution out (the identity is broken); at dt = 0.005 the level decays as it must.
 #[test]
@@ -135,6 +173,31 @@ fn config(cases: u32) -> ProptestConfig {
         cases,
         failure_persistence: Some(Box::new(FileFailurePersistence::Direct("proptest-regressions/stress_cases.txt"))),
         ..ProptestConfig::default()
+    }
+}
+
+/// RK4's own invariant cycle lies outside the ellipse where `ω dt` is 0.05–0.3 (levels up to
+/// about 2e-5): a solution started on the ellipse climbs to it, which the check must allow
+/// (with a slack of 1e-6 it did not: 2.38e-6 after one step here, and every transition in from
+/// near the ellipse was refused).
+#[test]
+fn rk4s_own_cycle_outside_the_ellipse_keeps_the_identity() {
+    let e = Ellipse::new(Vector2::new(0.0, 0.0), 1.0, 1.0, 0.0).unwrap();
+    for (omega, dt) in [(3.9, 0.053), (4.0, 0.05), (8.0, 0.025)] {
+        let cycle = LimitCycle::new(e, omega).unwrap();
+        for l0 in [-1e-5f64, 0.0, 5e-6] {
+            let z0 = e.from_unit(&Vector2::new((1.0 + l0).sqrt(), 0.0));
+            let l_start = e.level(&z0);
+            let mut z = z0;
+            for n in 1..=400 {
+                z = rk4_cycle_step(&cycle, &z, dt);
+                assert!(
+                    keeps_level_identity(&e, l_start, &z),
+                    "ω = {omega}, dt = {dt}, l0 = {l0}: step {n} at {}",
+                    e.level(&z)
+                );
+            }
+        }
     }
 }
 

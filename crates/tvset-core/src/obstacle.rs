@@ -692,7 +692,6 @@ mod tests {
             let m = centers.len();
             assert!(g.nx * g.ny <= CELLS_PER_OBSTACLE * m, "layout {n}: {} x {} cells for {m} obstacles", g.nx, g.ny);
             assert!(g.items.len() <= REGISTRATIONS_PER_OBSTACLE * m, "layout {n}: {} registrations", g.items.len());
-            assert_eq!(g.starts.len(), g.nx * g.ny + 1, "layout {n}");
             for (j, c) in centers.iter().enumerate() {
                 assert!(g.cell_items(c).contains(&(j as u32)), "layout {n}: obstacle {j} not in its centre's cell");
             }

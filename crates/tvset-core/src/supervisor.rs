@@ -803,6 +803,16 @@ impl Supervisor {
                     self.end_step = step + plan.steps as u64;
                     Some(j)
                 }
+                None if guarded && field.get(found[0].0).ellipse().level(&now.pos) >= k => {
+                    // Detected a step early (the vehicle is still outside the band) with no
+                    // plan at all: its cycle solutions cannot be integrated from where it is
+                    // ([`keeps_level_identity`]: a thin ellipse's bounding disc reaches levels
+                    // of 50 and more, where RK4's step of eq 16 is unstable at a large `dt`).
+                    // Entering the cycle directly there would diverge; keep the current
+                    // reference, and detection runs again at the next step, as it would have
+                    // without the early rule.
+                    None
+                }
                 None => {
                     // Non-finite data cannot be planned; fall back on the cycle itself.
                     let j = found[0].0;
@@ -1106,13 +1116,13 @@ impl Supervisor {
             }
             // The handover: where the blend enters another obstacle's safety region, detection
             // should find a gentle clear plan onto that obstacle's cycle (module docs, **Exit**).
-            let gentle = handover.is_none_or(|(m, at)| {
-                self.gentle_handover(params, field, t + verified as f64 * dt, &at, m, verified, virt)
-            });
             let calm = 2.0 * now.vel.norm().max(virt.at_step(n).vel.norm()) + 1.0;
             if over && peak > calm {
                 continue;
             }
+            let gentle = handover.is_none_or(|(m, at)| {
+                self.gentle_handover(params, field, t + verified as f64 * dt, &at, m, verified, virt)
+            });
             if peak <= calm && gentle {
                 return Some(ExitPlan::Blend(n, verified));
             }
@@ -1292,15 +1302,17 @@ pub fn settles_alone(field: &ObstacleField, j: usize, cycle: &LimitCycle, z: &Ve
 
 /// Whether `z`, reached by RK4 steps of the cycle ODE from a point at level `l0`, is where the
 /// exact solution could be: along it `l̇ = −2 l (l + 1)` ([`crate::limit_cycle`]), so `l` moves
-/// monotonically from `l0` toward 0 and never exceeds `max(l0, 0)` (checked with `10⁻⁶`
-/// relative slack for RK4's error). Far outside the ellipse the field is stiff: along `x̃` its
+/// monotonically from `l0` toward 0 and never exceeds `max(l0, 0)` (checked with `10⁻³`
+/// relative slack for RK4's error: where `ω dt` is 0.05–0.3, RK4's own invariant cycle lies
+/// outside the ellipse, at levels up to about `2·10⁻⁵`, and a solution started on the ellipse
+/// climbs to it). Far outside the ellipse the field is stiff: along `x̃` its
 /// Jacobian `J = H − l I − x̃ ∇lᵀ` has `x̃·∇l = 2(l + 1)`, an eigenvalue near `−(3l + 2)`, and
 /// RK4's step is unstable once `dt·(3l + 2)` leaves RK4's stability interval (about 2.8). The
 /// integrated level then grows instead of decaying (from `l0 ≈ 59` at `dt = 0.047`, the
 /// solution was at 10¹⁶ after two steps), which this rejects.
 pub fn keeps_level_identity(ellipse: &Ellipse, l0: f64, z: &Vector2<f64>) -> bool {
     let l = ellipse.level(z);
-    l <= l0.max(0.0) + 1e-6 * (1.0 + l0.abs())
+    l <= l0.max(0.0) + 1e-3 * (1.0 + l0.abs())
 }
 
 /// RK4 integration of the cycle ODE from `z0` over `n` steps of `dt` (the same scheme and
