@@ -625,7 +625,7 @@ impl Supervisor {
             // them), whatever the direction of each stint.
             self.angle += d.abs();
             self.last_angle = a;
-            if !self.blocked && self.angle.abs() >= TAU * params.cfg.max_revolutions {
+            if !self.blocked && self.past_max_revolutions(params) {
                 self.blocked = true;
                 emit(EventKind::Blocked, j);
             }
@@ -804,8 +804,9 @@ impl Supervisor {
                     Some(j)
                 }
                 None if guarded && field.get(found[0].0).ellipse().level(&now.pos) >= k => {
-                    // Detected a step early (the vehicle is still outside the band) with no
-                    // plan at all: its cycle solutions cannot be integrated from where it is
+                    // No plan at all while the vehicle is still outside the most urgent
+                    // obstacle's band at the step's end (detected a step early, or by a dip of
+                    // the step's interpolant): its cycle solutions cannot be integrated from where it is
                     // ([`keeps_level_identity`]: a thin ellipse's bounding disc reaches levels
                     // of 50 and more, where RK4's step of eq 16 is unstable at a large `dt`).
                     // Entering the cycle directly there would diverge; keep the current
@@ -814,7 +815,9 @@ impl Supervisor {
                     None
                 }
                 None => {
-                    // Non-finite data cannot be planned; fall back on the cycle itself.
+                    // Non-finite data, or (inside the band) no cycle solution that RK4
+                    // integrates stably from here: nothing can be planned; fall back on the
+                    // cycle itself.
                     let j = found[0].0;
                     let reversed = field.get(j).is_auto() && self.side_for(params, step, field, j, &now.pos, virt);
                     self.enter_cycle_directly(field, now, j, reversed, guarded);
@@ -901,6 +904,14 @@ impl Supervisor {
         }
     }
 
+    /// Whether the turns on this encounter's cycle have reached `max_revolutions` (the
+    /// liveness rule's bound: the vehicle is flagged blocked there, and from then on leaves only
+    /// by a calm blend).
+    #[inline]
+    fn past_max_revolutions(&self, params: &SupervisorParams) -> bool {
+        self.angle.abs() >= TAU * params.cfg.max_revolutions
+    }
+
     /// Plans the transition onto obstacle `j`'s cycle: the quintic from the vehicle's state to
     /// the cycle solution through its position, `T_in` long or (guarded, when that one would
     /// enter an ellipse) `T_in/2, T_in/4, …` down to two steps; the plan's clearance covers the
@@ -927,12 +938,14 @@ impl Supervisor {
         let l_start = cycle.ellipse().level(&now.pos);
         loop {
             let z_end = integrate_cycle(cycle, now.pos, dt, n);
-            let (f, a) = cycle.velocity_and_acceleration(&z_end);
-            let end = Kinematics::new(z_end, f, a);
             // (Guarded) a cycle solution that RK4 does not integrate stably at this `dt` is no
             // plan at all: its checks would judge positions that run off to infinity.
             let stable = !guarded || keeps_level_identity(cycle.ellipse(), l_start, &z_end);
-            if let (true, Ok(q)) = (stable, Quintic::new(t, t + n as f64 * dt, now, &end)) {
+            let quintic = stable.then(|| {
+                let (f, a) = cycle.velocity_and_acceleration(&z_end);
+                Quintic::new(t, t + n as f64 * dt, now, &Kinematics::new(z_end, f, a))
+            });
+            if let Some(Ok(q)) = quintic {
                 if !guarded {
                     return Some(InPlan { clear: 0.0, quintic: q, z_end, steps: n, reversed });
                 }
@@ -1058,7 +1071,7 @@ impl Supervisor {
         // catches up with it (at tens or hundreds of m/s after a block of tens of seconds)
         // carries a leader's followers through safety bands in a step. A flagged vehicle keeps
         // circulating safely instead (safety before liveness).
-        let over = self.angle.abs() >= TAU * params.cfg.max_revolutions;
+        let over = self.past_max_revolutions(params);
         let mut slowest: Option<(f64, bool, usize, usize)> = None;
         let mut first_calm: Option<(usize, usize)> = None;
         for n in [out, 2 * out, 3 * out, (out / 2).max(1)] {
