@@ -1,5 +1,7 @@
 //! The paper's scenario end to end:
-//! `cargo run --release -p tvset-core --example paper [-- paper|guarded [REPEATS [RECORD_EVERY]]]`.
+//! `cargo run --release -p tvset-core --example paper [-- paper|guarded|nominal [REPEATS [RECORD_EVERY]]]`
+//! (`nominal`: the preset with its obstacles removed, the formation alone: the work of
+//! `benches/bench_python.py`'s nominal numpy baseline).
 //!
 //! Prints the event log and the metrics of the `paper` preset over t ∈ [0, 80] at dt = 0.01
 //! (recording every `RECORD_EVERY` steps, default 1; 0 records nothing, the metrics and events
@@ -16,13 +18,18 @@ use tvset_core::sim::{simulate, SimOptions};
 use tvset_core::supervisor::Policy;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let policy = match std::env::args().nth(1) {
-        Some(p) => Policy::parse(&p)?,
-        None => Policy::Guarded,
+    let mode = std::env::args().nth(1);
+    let nominal = mode.as_deref() == Some("nominal");
+    let policy = match mode {
+        Some(p) if !nominal => Policy::parse(&p)?,
+        _ => Policy::Guarded,
     };
     let repeats: usize = std::env::args().nth(2).map(|s| s.parse()).transpose()?.unwrap_or(1).max(1);
     let record_every: usize = std::env::args().nth(3).map(|s| s.parse()).transpose()?.unwrap_or(1);
-    let scenario = Scenario::paper();
+    let mut scenario = Scenario::paper();
+    if nominal {
+        scenario.obstacles.clear();
+    }
     let opts = SimOptions { t_end: 80.0, dt: 0.01, record_every, policy: Some(policy), ..Default::default() };
     let (mut freed, mut alive) = (std::time::Duration::MAX, std::time::Duration::MAX);
     let mut r = simulate(&scenario, &opts)?;

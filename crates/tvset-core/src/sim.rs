@@ -395,7 +395,13 @@ impl Leader {
         let prev = (m > 0).then(|| ring[if idx == 0 { len - 1 } else { idx - 1 }].stages[0]);
         let step = &mut ring[idx];
         step.n_events = 0;
-        {
+        // A quiescent supervisor whose detection query would visit no obstacle does nothing
+        // ([`Supervisor::is_quiescent`]): skip it, as for an idle follower. (Its query is the
+        // broad phase at `now` with the last step's length, which `step_is_clear` over that
+        // step answers from one cell; with no last step the length is 0.)
+        let idle = sup.is_quiescent()
+            && (field.is_empty() || prev.as_ref().is_some_and(|p| field.step_is_clear(&p.pos, &now.pos)));
+        if !idle {
             let fut = PathFuture { path, t, dt };
             let mut emit = |k: EventKind, j: usize| {
                 if (step.n_events as usize) < step.events.len() {
@@ -1380,7 +1386,7 @@ fn step_pack(
         // Every lane: the results go in with one pass over the pack (they are there already
         // after an in-place step).
         if !in_place {
-            out.copy_live_into(pack, W);
+            out.copy_live_into(pack, live);
         }
         pack.busy = 0;
         pack.slow = 0;
