@@ -3,11 +3,17 @@
 
     python benches/bench_python.py [--quick]
 
-(a) The paper preset, t in [0, 80] at dt = 0.01 (8,000 RK4 steps of 2 followers):
-    ``tvset.simulate`` (leader, followers, avoidance supervisor, recording every step) against
-    a scalar per-step Python/numpy implementation of the *nominal* formation controller (eq 11
-    with eqs 30-33) and RK4 -- no obstacles and no supervisor, so the baseline does strictly
-    less work than tvset (its cost model is the controller and the integrator).
+(a) The paper preset, t in [0, 80] at dt = 0.01 (8,000 RK4 steps of 2 followers), three ways:
+    (a1) the same work on both sides, the literal paper policy: ``tvset.simulate(paper,
+         policy="paper")`` against ``tests/python/paper_policy_reference.py``, the independent
+         scalar implementation of leader, followers and supervisor in plain Python floats that
+         the test suite checks tvset against (the two agree bit for bit, asserted here);
+    (a2) the same work on both sides, the formation alone: tvset on the preset with its
+         obstacles removed against a scalar per-step Python/numpy implementation of the
+         nominal formation controller (eq 11 with eqs 30-33) and RK4, small numpy arrays per
+         vehicle (final states asserted equal bit for bit);
+    (a3) ``tvset.simulate(paper)`` with the default (guarded) supervisor against that nominal
+         numpy implementation, which does strictly less work (no obstacles, no supervisor).
 (b) ``FormationController.control`` on 1,000,000 rows against the vectorized numpy expression
     of eq 11 (the generic form of tests/python/numpy_reference.py).
     Measured twice: with the default thread pool (batches from 65,536 rows are spread over
@@ -36,6 +42,9 @@ import time
 import numpy as np
 
 import tvset
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests", "python"))
+import paper_policy_reference  # noqa: E402  (the reference implementation of the test suite)
 
 GAMMA, C0 = 0.2, 0.2
 P_MAT = np.array([[1, 0, 1, 0], [0, 1, 0, 1], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)  # eq 31
@@ -250,9 +259,26 @@ def main() -> None:
 
     # (a)
     paper = tvset.Scenario.paper()
-    t_tv = best_of(lambda: tvset.simulate(paper, t_end=80.0, dt=0.01, record_every=1), rep * 4)
+    d = paper.to_dict()
+    d["obstacles"] = []
+    formation = tvset.Scenario.from_dict(d)
+    # (a1) the paper policy, the same work in plain Python (results identical bit for bit)
+    literal = tvset.simulate(paper, t_end=80.0, dt=0.01, policy="paper", record_every=1)
+    ref = paper_policy_reference.simulate_paper_policy(paper.to_dict(), t_end=80.0, dt=0.01)
+    assert paper_policy_reference.first_difference(ref, literal) is None, "tvset and the reference disagree"
+    t_tv = best_of(lambda: tvset.simulate(paper, t_end=80.0, dt=0.01, policy="paper", record_every=1), rep * 4)
+    t_py = best_of(lambda: paper_policy_reference.simulate_paper_policy(paper.to_dict(), t_end=80.0, dt=0.01), 1)
+    row("(a1) paper preset, policy paper, same work (plain Python)", 1000, t_py, t_tv)
+    # (a2) the formation alone, the same work in numpy (final states identical bit for bit)
+    x_np = np.array(numpy_paper_nominal())
+    x_tv = np.asarray(tvset.simulate(formation, t_end=80.0, dt=0.01, record_every=1).states)[-1]
+    assert np.array_equal(x_np, x_tv), "tvset and numpy formations disagree"
+    t_tv = best_of(lambda: tvset.simulate(formation, t_end=80.0, dt=0.01, record_every=1), rep * 4)
     t_np = best_of(numpy_paper_nominal, 1)
-    row("(a) paper preset, 8,000 steps (numpy: nominal only)", 1000, t_np, t_tv)
+    row("(a2) paper formation, no obstacles, same work (numpy)", 1000, t_np, t_tv)
+    # (a3) the default supervisor against the nominal numpy baseline
+    t_tv = best_of(lambda: tvset.simulate(paper, t_end=80.0, dt=0.01, record_every=1), rep * 4)
+    row("(a3) paper preset, guarded (numpy: nominal only, less work)", 1000, t_np, t_tv)
 
     # (b), with the default pool here and on one thread in a subprocess
     bench_control(rep)
