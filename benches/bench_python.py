@@ -239,10 +239,10 @@ def bench_many(rep: int) -> None:
 
 
 # --------------------------------------------------------------------------- main
-def row(name, target, numpy_s, tvset_s, unit="s"):
+def row(name, target, numpy_s, tvset_s, unit="s", base="numpy"):
     ratio = numpy_s / tvset_s
     ok = "meets" if ratio >= target else "MISSES"
-    print(f"{name:<58} numpy {numpy_s:10.4g} {unit}  tvset {tvset_s:10.4g} {unit}  "
+    print(f"{name:<58} {base} {numpy_s:10.4g} {unit}  tvset {tvset_s:10.4g} {unit}  "
           f"ratio {ratio:8.1f}x  (target >= {target}x: {ok})")
 
 
@@ -268,7 +268,7 @@ def main() -> None:
     assert paper_policy_reference.first_difference(ref, literal) is None, "tvset and the reference disagree"
     t_tv = best_of(lambda: tvset.simulate(paper, t_end=80.0, dt=0.01, policy="paper", record_every=1), rep * 4)
     t_py = best_of(lambda: paper_policy_reference.simulate_paper_policy(paper.to_dict(), t_end=80.0, dt=0.01), 1)
-    row("(a1) paper preset, policy paper, same work (plain Python)", 1000, t_py, t_tv)
+    row("(a1) paper preset, policy paper, same work", 1000, t_py, t_tv, base="Python")
     # (a2) the formation alone, the same work in numpy (final states identical bit for bit)
     x_np = np.array(numpy_paper_nominal())
     x_tv = np.asarray(tvset.simulate(formation, t_end=80.0, dt=0.01, record_every=1).states)[-1]
