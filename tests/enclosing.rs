@@ -24,15 +24,23 @@ fn v(x: f64, y: f64) -> Vector2<f64> {
 
 /// Lower and upper bounds on the optimal enclosing area, from Titterington's algorithm.
 fn titterington_bounds(pts: &[Vector2<f64>], target: f64, cap: usize) -> (f64, f64) {
-    // Normalise by the bounding box (area scales by s²).
-    let (mut lo, mut hi) = (pts[0], pts[0]);
+    // Normalise affinely (area scales by the determinant): about the mean, rotated to the
+    // principal axes and each axis scaled to unit RMS spread, so that the lifted moment matrix
+    // is well conditioned even for a sliver far from the origin (with only a bounding-box
+    // scaling, a thin triangle at (58, −14) got a "lower bound" 5e-11 above its exact optimum).
+    let n = pts.len() as f64;
+    let mean = pts.iter().fold(Vector2::zeros(), |s, p| s + p) / n;
+    let mut c = Matrix2::zeros();
     for p in pts {
-        lo = lo.inf(p);
-        hi = hi.sup(p);
+        c += (p - mean) * (p - mean).transpose() / n;
     }
-    let mid = 0.5 * (lo + hi);
-    let s = 0.5 * (hi - lo).max();
-    let q: Vec<Vector3<f64>> = pts.iter().map(|p| Vector3::new((p.x - mid.x) / s, (p.y - mid.y) / s, 1.0)).collect();
+    let theta = 0.5 * (2.0 * c[(0, 1)]).atan2(c[(0, 0)] - c[(1, 1)]);
+    let r = rot(-theta);
+    let rotated: Vec<Vector2<f64>> = pts.iter().map(|p| r * (p - mean)).collect();
+    let spread = |k: usize| (rotated.iter().map(|p| p[k] * p[k]).sum::<f64>() / n).sqrt();
+    let (sx, sy) = (spread(0), spread(1));
+    let q: Vec<Vector3<f64>> = rotated.iter().map(|p| Vector3::new(p.x / sx, p.y / sy, 1.0)).collect();
+    let scale = sx * sy;
     let n = q.len();
     let mut u = vec![1.0 / n as f64; n];
     let (mut best_lo, mut best_hi) = (0.0f64, f64::INFINITY);
@@ -56,7 +64,7 @@ fn titterington_bounds(pts: &[Vector2<f64>], target: f64, cap: usize) -> (f64, f
         let t: f64 = u.iter().sum();
         u.iter_mut().for_each(|w| *w /= t);
     }
-    (best_lo * s * s, best_hi * s * s)
+    (best_lo * scale, best_hi * scale)
 }
 
 /// Twice the largest triangle area over hull-ish triples, relative to the squared extent: a
@@ -281,6 +289,60 @@ proptest! {
         let q = r * Matrix2::new(2.0 / (w * w), 0.0, 0.0, 2.0 / (h * h)) * r.transpose();
         prop_assert!((e.shape_matrix() - q).norm() <= 1e-10 * q.norm());
     }
+}
+
+/// Two separate disks whose seed boundary samples all lie inside the first round's fit, taken
+/// at the loose early tolerance (1e-3): no contact to add, and that loose fit was returned
+/// (gap 7.2e-4, `converged: false`; found by `circles_are_contained`). It must be tightened to
+/// the requested tolerance instead.
+#[test]
+fn a_loose_first_round_that_contains_everything_is_tightened() {
+    let circles = [
+        Circle::new(v(6.173430543693689, -8.344173665904677), 0.35907765414170423),
+        Circle::new(v(6.2101948142265915, -5.752963658760315), 1.5793459757806394),
+    ];
+    let shapes: Vec<Shape> = circles.iter().map(|c| Shape::Circle(*c)).collect();
+    let fit = fit_shapes(&shapes, 0.0, &FitOptions::default()).unwrap();
+    assert!(fit.converged && fit.gap <= TOL + 1e-12 && fit.gap >= -1e-12, "{fit:?}");
+    // Contained, and not above an ellipse known to contain the disks: the fit of the
+    // circumscribed 720-gons around them (contained in it, checked), whose area is within
+    // 1/cos²(π/720) − 1 ≈ 1.9e-5 (and its own gap) of the disks' optimum; the loose fit was
+    // 7.2e-4 above it. Below, Titterington's lower bound for points on the circles.
+    let n = 720;
+    let (mut on, mut around) = (Vec::new(), Vec::new());
+    for c in &circles {
+        for i in 0..n {
+            let t = TAU * (i as f64 + 0.5) / n as f64;
+            let u = v(t.cos(), t.sin());
+            let x = c.center + c.radius * u;
+            assert!(fit.ellipse.level(&x) <= 1e-9, "{x:?} outside {fit:?}");
+            on.push(x);
+            around.push(c.center + (c.radius / (PI / n as f64).cos()) * u);
+        }
+    }
+    let outer = fit_points(&around, &FitOptions::default()).unwrap().ellipse;
+    assert!(around.iter().all(|p| outer.level(p) <= 1e-12));
+    let (lo, _) = titterington_bounds(&on, 1e-3, 2_000);
+    let area = fit.ellipse.area();
+    assert!(lo * (1.0 - 1e-12) <= area && area <= outer.area() * (1.0 + 1e-9), "{lo} <= {area} <= {}", outer.area());
+}
+
+/// A triangle's minimum-area enclosing ellipse has area `4π/(3√3)` times the triangle's (the
+/// Steiner circumellipse): a thin one far from the origin, where the independent bound of
+/// `titterington_bounds` once came out 5e-11 above this optimum.
+#[test]
+fn a_thin_triangle_gives_its_steiner_ellipse() {
+    let pts = [
+        v(58.622659277383065, -14.175358092471692),
+        v(19.585676981176476, 29.557577197014393),
+        v(10.669323379935683, 39.649927412761734),
+    ];
+    let (a, b) = (pts[1] - pts[0], pts[2] - pts[0]);
+    let steiner = 4.0 * PI / (3.0 * 3f64.sqrt()) * 0.5 * (a.x * b.y - a.y * b.x).abs();
+    let area = fit_points(&pts, &FitOptions::default()).unwrap().ellipse.area();
+    assert!((area / steiner - 1.0).abs() <= TOL, "{area} vs {steiner}");
+    let (lo, hi) = titterington_bounds(&pts, 1e-7, 200_000);
+    assert!(lo <= steiner * (1.0 + 1e-12) && steiner <= hi * (1.0 + 1e-12), "{lo} <= {steiner} <= {hi}");
 }
 
 #[test]

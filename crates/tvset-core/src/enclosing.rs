@@ -1238,7 +1238,12 @@ fn fit_union(points: &[Vector2<f64>], ellipses: &[Ellipse], opts: &FitOptions) -
         if hull.len() < 3 {
             break;
         }
-        let budget = opts.max_iterations.saturating_sub(iterations).max(1);
+        // At most half of what is left per round (or all of it below `ROUND_MIN_ITERATIONS`): a
+        // round whose fit stalls short of its tolerance (clustered contact samples: the barrier
+        // phase's floor can sit near 5e-8) must not take the whole budget, so that later rounds
+        // still add contacts and lower the largest violation, which the certified gap carries.
+        let left = opts.max_iterations.saturating_sub(iterations);
+        let budget = left.min(ROUND_MIN_ITERATIONS).max(left / 2).max(1);
         // Early rounds need no more accuracy than the violation they are about to fix.
         let round_tol = inner_tol.max(1e-2 * prev_worst).min(1e-3);
         let Ok(fit) = mvee(&hull, round_tol, budget) else { break };
@@ -1272,7 +1277,12 @@ fn fit_union(points: &[Vector2<f64>], ellipses: &[Ellipse], opts: &FitOptions) -
             converged = true;
             break;
         }
-        if !fit.converged || iterations >= opts.max_iterations || added == 0 {
+        // A stalled round (its fit short of its tolerance) still locates the contacts: go on
+        // while it added some. With nothing added the next round sees the same hull: that helps
+        // only when this round's tolerance was looser than the final one (every shape already
+        // inside the early, loose fit: that fit must still be tightened, not returned).
+        let tighter = fit.converged && round_tol > inner_tol;
+        if iterations >= opts.max_iterations || (added == 0 && !tighter) {
             break;
         }
     }
@@ -1282,6 +1292,10 @@ fn fit_union(points: &[Vector2<f64>], ellipses: &[Ellipse], opts: &FitOptions) -
     let e = scale_to_contain(e, |e| max_shape_level(e, points, &shapes))?;
     Ok(EnclosingFit { ellipse: e, gap: e.area() / lower - 1.0, iterations, converged })
 }
+
+/// The fewest iterations a round of [`fit_union`] may take while the bound lasts (its cap is
+/// half of what is left of [`FitOptions::max_iterations`]).
+const ROUND_MIN_ITERATIONS: usize = 500;
 
 /// A new contact estimate this close (radians) to a sample of its shape is not added.
 const DUPLICATE_ANGLE: f64 = 1e-9;
