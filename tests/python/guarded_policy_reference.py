@@ -48,13 +48,10 @@ Rust source operation by operation.
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys
-import time
 
-import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
@@ -70,9 +67,11 @@ from paper_policy_reference import (  # noqa: E402
     LimitCycle,
     Quintic,
     control,
-    first_difference,
     hermite_min_level,
     leader_path,
+    _get,
+    _reference_ok,
+    recording,
     round_half_away,
 )
 
@@ -781,10 +780,6 @@ class GuardedSupervisor:
 
 
 # --------------------------------------------------------------------------- the simulation
-def _reference_ok(k):
-    return all(abs(v) <= DIVERGENCE_LIMIT for v in k)  # (False for NaN)
-
-
 def _plan_leader(path, P, field, n_plan):
     """The leader's reference at steps 0..n_plan-1: (stages, events, mode, obstacle) per step.
     tvset plans it ``horizon`` steps ahead of the followers (sim.rs `Leader::generate`)."""
@@ -818,11 +813,6 @@ def _plan_leader(path, P, field, n_plan):
         prev = stages[0]
         plan.append((stages, [(t, "leader", kind, j) for kind, j in events], sup.kind, sup.mode_obstacle()))
     return plan
-
-
-def _get(d, key, defaults):
-    v = d.get(key)
-    return defaults[key] if v is None else v
 
 
 def simulate_guarded_policy(scenario=None, t_end=None, dt=None):
@@ -923,56 +913,8 @@ def simulate_guarded_policy(scenario=None, t_end=None, dt=None):
         mode_rows.append(modes_now)
         obstacle_rows.append(obstacles_now)
 
-    states = np.array(state_rows, dtype=np.float64).reshape(n_steps + 1, q, 4)
-    return dict(
-        t=np.arange(n_steps + 1) * dt,
-        states=states,
-        controls=np.array(control_rows, dtype=np.float64).reshape(n_steps + 1, q, 2),
-        leader=np.array(leader_rows, dtype=np.float64).reshape(n_steps + 1, 6),
-        modes=np.array(mode_rows, dtype=np.uint8),
-        mode_obstacles=np.array(obstacle_rows, dtype=np.int32),
-        final_states=states[-1].copy(),
-        events=events,
-    )
-
-
-# --------------------------------------------------------------------------- cross-check
-def check(t_end, dt):
-    import tvset
-
-    t0 = time.perf_counter()
-    ours = simulate_guarded_policy(PAPER_SCENARIO, t_end, dt)
-    t_python = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    ref = tvset.simulate(tvset.Scenario.paper(), t_end=t_end, dt=dt, policy="guarded", record_every=1)
-    t_tvset = time.perf_counter() - t0
-    print(f"reference (scalar Python, guarded policy): {t_python:.3f} s    tvset.simulate: {t_tvset * 1e3:.2f} ms"
-          f"    ratio {t_python / t_tvset:.0f}x")
-    ds = np.abs(ours["states"] - ref.states)
-    dl = np.abs(ours["leader"] - ref.leader)
-    print(f"max |state difference|, followers over {len(ref.t)} records: {ds.max():.3e}"
-          f"   (bit-identical entries: {np.mean(ds == 0.0) * 100:.2f} %)")
-    print(f"max |leader reference difference|:                {dl.max():.3e}")
-    print(f"events: {len(ours['events'])} (reference) vs {len(ref.events)} (tvset)")
-    diff = first_difference(ours, ref)
-    print("bit for bit: " + ("identical (t, states, controls, leader, modes, mode_obstacles, events)"
-                             if diff is None else "DIFFERENT: " + diff))
-    return diff is None
-
-
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--check", action="store_true", help="compare with tvset.simulate(policy='guarded')")
-    ap.add_argument("--t-end", type=float, default=80.0)
-    ap.add_argument("--dt", type=float, default=0.01)
-    args = ap.parse_args()
-    if args.check:
-        raise SystemExit(0 if check(args.t_end, args.dt) else 1)
-    t0 = time.perf_counter()
-    r = simulate_guarded_policy(PAPER_SCENARIO, args.t_end, args.dt)
-    print(f"one run: {time.perf_counter() - t0:.3f} s, {len(r['events'])} events, "
-          f"final states {r['final_states'].tolist()}")
+    return recording(n_steps, dt, q, state_rows, control_rows, leader_rows, mode_rows, obstacle_rows, events)
 
 
 if __name__ == "__main__":
-    main()
+    ppr.main(simulate_guarded_policy, "guarded", __doc__)

@@ -720,6 +720,12 @@ def simulate_paper_policy(scenario=None, t_end=None, dt=None):
         mode_rows.append(modes_now)
         obstacle_rows.append(obstacles_now)
 
+    return recording(n_steps, dt, q, state_rows, control_rows, leader_rows, mode_rows, obstacle_rows, events)
+
+
+def recording(n_steps, dt, q, state_rows, control_rows, leader_rows, mode_rows, obstacle_rows, events):
+    """The per-step rows of a run as the dict of arrays that both references return (the layout
+    of ``tvset.SimResult``: see :func:`simulate_paper_policy`)."""
     states = np.array(state_rows, dtype=np.float64).reshape(n_steps + 1, q, 4)
     return dict(
         t=np.arange(n_steps + 1) * dt,  # (n·dt: the same products as tvset's)
@@ -777,16 +783,20 @@ def first_difference(ours, result):
     return "; ".join(msgs) or None
 
 
-def check(t_end, dt):
+def check(t_end, dt, simulate=None, policy="paper"):
+    """Times one run of the reference (``simulate``, default :func:`simulate_paper_policy`) and
+    of ``tvset.simulate(..., policy=policy)`` on the paper preset, prints how they differ, and
+    returns whether they agree bit for bit."""
     import tvset
 
+    simulate = simulate or simulate_paper_policy
     t0 = time.perf_counter()
-    ours = simulate_paper_policy(PAPER_SCENARIO, t_end, dt)
+    ours = simulate(PAPER_SCENARIO, t_end, dt)
     t_python = time.perf_counter() - t0
     t0 = time.perf_counter()
-    ref = tvset.simulate(tvset.Scenario.paper(), t_end=t_end, dt=dt, policy="paper", record_every=1)
+    ref = tvset.simulate(tvset.Scenario.paper(), t_end=t_end, dt=dt, policy=policy, record_every=1)
     t_tvset = time.perf_counter() - t0
-    print(f"reference (scalar Python, paper policy): {t_python:.3f} s    tvset.simulate: {t_tvset * 1e3:.2f} ms"
+    print(f"reference (scalar Python, {policy} policy): {t_python:.3f} s    tvset.simulate: {t_tvset * 1e3:.2f} ms"
           f"    ratio {t_python / t_tvset:.0f}x")
     ds = np.abs(ours["states"] - ref.states)
     dl = np.abs(ours["leader"] - ref.leader)
@@ -800,16 +810,18 @@ def check(t_end, dt):
     return diff is None
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--check", action="store_true", help="compare with tvset.simulate(policy='paper')")
+def main(simulate=None, policy="paper", doc=None):
+    """The command line of a reference: one timed run, or ``--check`` against tvset."""
+    simulate = simulate or simulate_paper_policy
+    ap = argparse.ArgumentParser(description=(doc or __doc__).split("\n")[0])
+    ap.add_argument("--check", action="store_true", help=f"compare with tvset.simulate(policy='{policy}')")
     ap.add_argument("--t-end", type=float, default=80.0)
     ap.add_argument("--dt", type=float, default=0.01)
     args = ap.parse_args()
     if args.check:
-        raise SystemExit(0 if check(args.t_end, args.dt) else 1)
+        raise SystemExit(0 if check(args.t_end, args.dt, simulate, policy) else 1)
     t0 = time.perf_counter()
-    r = simulate_paper_policy(PAPER_SCENARIO, args.t_end, args.dt)
+    r = simulate(PAPER_SCENARIO, args.t_end, args.dt)
     print(f"one run: {time.perf_counter() - t0:.3f} s, {len(r['events'])} events, "
           f"final states {r['final_states'].tolist()}")
 
