@@ -57,28 +57,22 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import paper_policy_reference as ppr  # noqa: E402
 from paper_policy_reference import (  # noqa: E402
-    DIVERGENCE_LIMIT,
     NOMINAL,
     ON_CYCLE,
-    PAPER_SCENARIO,
     TRANSITION_IN,
     TRANSITION_OUT,
     Ellipse,
     LimitCycle,
     Quintic,
-    control,
     hermite_min_level,
-    leader_path,
-    _get,
     _reference_ok,
-    recording,
+    read_run,
     round_half_away,
+    run_followers,
 )
 
-_CONTROLLER_DEFAULTS = {"gamma": 0.2, "c0": 0.2}
 _AVOIDANCE_DEFAULTS = {"safety_level": 1.0, "transition_in": 1.0, "transition_out": 2.0,
                        "max_revolutions": 2.0, "lookahead": 6.0, "emergency_time": 1.0}
-_SIMULATION_DEFAULTS = {"t_end": 80.0, "dt": 0.01}
 
 PLAN_TOLERANCE = 1e-7  # supervisor.rs
 MAX_RETURNS = 2
@@ -824,96 +818,18 @@ def simulate_guarded_policy(scenario=None, t_end=None, dt=None):
     Raises ``NotImplementedError`` for a waypoints path, ``FloatingPointError`` where tvset
     reports a divergence, ``ValueError`` for a malformed dict (tvset's full validation is not
     replicated)."""
-    sc = PAPER_SCENARIO if scenario is None else scenario
-    sim = sc.get("simulation") or {}
-    t_end = float(_get(sim, "t_end", _SIMULATION_DEFAULTS) if t_end is None else t_end)
-    dt = float(_get(sim, "dt", _SIMULATION_DEFAULTS) if dt is None else dt)
-    if not (dt > 0.0 and math.isfinite(dt) and t_end >= 0.0 and math.isfinite(t_end)):
-        raise ValueError(f"need dt > 0 and t_end >= 0, finite (dt = {dt}, t_end = {t_end})")
-    n_steps = round_half_away(t_end / dt)
-
-    path = leader_path(sc["leader"]["path"])
-    followers = sc["followers"]
-    if not followers:
-        raise ValueError("at least one follower")
-    offsets = [(float(f["offset"][0]), float(f["offset"][1])) for f in followers]
-    xs = [tuple(float(v) for v in f["initial_state"]) for f in followers]
-    ctrl = sc.get("controller") or {}
-    gamma, c0 = float(_get(ctrl, "gamma", _CONTROLLER_DEFAULTS)), float(_get(ctrl, "c0", _CONTROLLER_DEFAULTS))
-    if not (0.0 < gamma <= 1.0 and c0 > 0.0):
-        raise ValueError(f"need gamma in (0, 1] and c0 > 0 (gamma = {gamma}, c0 = {c0})")
-    half_gamma = 0.5 * gamma
+    sc, dt, n_steps, path, offsets, xs, half_gamma, c0 = read_run(scenario, t_end, dt)
     P = Params(sc.get("avoidance") or {}, dt)
     field = Field([parse_obstacle(o) for o in sc.get("obstacles") or []], P.k)
 
     plan = _plan_leader(path, P, field, n_steps + P.horizon_steps + 1)
-
-    h2, c6 = 0.5 * dt, dt / 6.0
-    q = len(offsets)
-    sups = [GuardedSupervisor() for _ in range(q)]
-    prevs = [None] * q
-    s0 = plan[0][0][0]
-    accs = []
-    for x, (ox, oy) in zip(xs, offsets):
-        if not all(math.isfinite(v) and abs(v) <= DIVERGENCE_LIMIT for v in x):
-            raise FloatingPointError(f"initial state {x} beyond the divergence limit")
-        accs.append(control(x, (s0[0] + ox, s0[1] + oy) + s0[2:], half_gamma, c0))
-
-    events = []
-    state_rows, control_rows, mode_rows, obstacle_rows, leader_rows = [], [], [], [], []
-    for n in range(n_steps + 1):
-        t = n * dt
-        final = n == n_steps
-        lstages, levents, lmode, lobstacle = plan[n]
-        events.extend(levents)
-        leader_rows.append(lstages[0])
-        modes_now, obstacles_now = [lmode], [lobstacle]
-        for i in range(q):
-            ox, oy = offsets[i]
-            x1 = xs[i]
-            sup = sups[i]
-
-            def formation_target(k, ox=ox, oy=oy):  # eq 28 at RK4 stage k
-                s = lstages[k]
-                return (s[0] + ox, s[1] + oy, s[2], s[3], s[4], s[5])
-
-            def emit(kind, j, t=t, i=i, mine=[]):  # (at most four events per follower and step)
-                if len(mine) < 4:
-                    mine.append(None)
-                    events.append((t, i, kind, j))
-
-            now = (x1[0], x1[1], x1[2], x1[3], accs[i][0], accs[i][1])
-            sup.supervise(P, field, n, t, now, prevs[i], FormationFuture(plan, n, ox, oy), emit)
-            refs, z_next = sup.reference_stages(field, t, dt, formation_target)
-            u1 = control(x1, refs[0], half_gamma, c0)
-            state_rows.append(x1)
-            control_rows.append(u1)
-            modes_now.append(sup.kind)
-            obstacles_now.append(sup.mode_obstacle())
-            if final:
-                continue
-            k1 = (x1[2], x1[3], u1[0], u1[1])
-            x2 = tuple(x1[m] + h2 * k1[m] for m in range(4))
-            u2 = control(x2, refs[1], half_gamma, c0)
-            k2 = (x2[2], x2[3], u2[0], u2[1])
-            x3 = tuple(x1[m] + h2 * k2[m] for m in range(4))
-            u3 = control(x3, refs[2], half_gamma, c0)
-            k3 = (x3[2], x3[3], u3[0], u3[1])
-            x4 = tuple(x1[m] + dt * k3[m] for m in range(4))
-            u4 = control(x4, refs[3], half_gamma, c0)
-            k4 = (x4[2], x4[3], u4[0], u4[1])
-            x_new = tuple(x1[m] + c6 * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m]) for m in range(4))
-            if not all(abs(v) <= DIVERGENCE_LIMIT for v in x_new + u1 + u2 + u3 + u4):
-                raise FloatingPointError(f"follower {i} diverged in the step from t = {t}: {x_new}")
-            xs[i] = x_new
-            if z_next is not None:
-                sup.z = z_next
-            prevs[i] = (x1[0], x1[1], x1[2], x1[3], u1[0], u1[1])
-            accs[i] = u4
-        mode_rows.append(modes_now)
-        obstacle_rows.append(obstacles_now)
-
-    return recording(n_steps, dt, q, state_rows, control_rows, leader_rows, mode_rows, obstacle_rows, events)
+    return run_followers(
+        plan, n_steps, dt, offsets, xs, half_gamma, c0,
+        new_supervisor=GuardedSupervisor,
+        supervise=lambda sup, n, t, now, prev, ox, oy, target, emit: sup.supervise(
+            P, field, n, t, now, prev, FormationFuture(plan, n, ox, oy), emit),
+        reference_stages=lambda sup, t, target: sup.reference_stages(field, t, dt, target),
+    )
 
 
 if __name__ == "__main__":

@@ -623,6 +623,33 @@ def simulate_paper_policy(scenario=None, t_end=None, dt=None):
     here), ``ValueError`` for a malformed dict (tvset's full validation is not replicated:
     overlapping obstacles or a vehicle starting inside one are not rejected here).
     """
+    sc, dt, n_steps, path, offsets, xs, half_gamma, c0 = read_run(scenario, t_end, dt)
+    ellipses, cycles = [], []
+    for o in sc.get("obstacles") or []:
+        e = Ellipse(o["center"][0], o["center"][1], o["a"], o["b"], float(o.get("phi") or 0.0))
+        ellipses.append(e)
+        cycles.append(LimitCycle(e, obstacle_omega(o, e)))
+    av = sc.get("avoidance") or {}
+    ctx = Context(ellipses, cycles, dt,
+                  float(_get(av, "safety_level", _AVOIDANCE_DEFAULTS)),
+                  float(_get(av, "transition_in", _AVOIDANCE_DEFAULTS)),
+                  float(_get(av, "transition_out", _AVOIDANCE_DEFAULTS)),
+                  float(_get(av, "max_revolutions", _AVOIDANCE_DEFAULTS)))
+
+    plan = _plan_leader(path, ctx, n_steps)
+    return run_followers(
+        plan, n_steps, dt, offsets, xs, half_gamma, c0,
+        new_supervisor=lambda: Supervisor(leader=False),
+        supervise=lambda sup, n, t, now, prev, ox, oy, target, emit: sup.supervise(ctx, n, t, now, prev, target, emit),
+        reference_stages=lambda sup, t, target: sup.reference_stages(ctx, t, target),
+    )
+
+
+def read_run(scenario, t_end, dt):
+    """What both references read of a scenario dict (default the paper preset) besides the
+    obstacles and the supervisor's settings: ``(scenario, dt, n_steps, leader path, offsets,
+    initial states, γ/2, c0)``, with ``t_end`` and ``dt`` defaulting to its ``simulation``
+    section, else 80 and 0.01, and ``n_steps = round(t_end / dt)`` rounded as Rust rounds."""
     sc = PAPER_SCENARIO if scenario is None else scenario
     sim = sc.get("simulation") or {}
     t_end = float(_get(sim, "t_end", _SIMULATION_DEFAULTS) if t_end is None else t_end)
@@ -641,24 +668,19 @@ def simulate_paper_policy(scenario=None, t_end=None, dt=None):
     gamma, c0 = float(_get(ctrl, "gamma", _CONTROLLER_DEFAULTS)), float(_get(ctrl, "c0", _CONTROLLER_DEFAULTS))
     if not (0.0 < gamma <= 1.0 and c0 > 0.0):
         raise ValueError(f"need gamma in (0, 1] and c0 > 0 (gamma = {gamma}, c0 = {c0})")
-    half_gamma = 0.5 * gamma
-    ellipses, cycles = [], []
-    for o in sc.get("obstacles") or []:
-        e = Ellipse(o["center"][0], o["center"][1], o["a"], o["b"], float(o.get("phi") or 0.0))
-        ellipses.append(e)
-        cycles.append(LimitCycle(e, obstacle_omega(o, e)))
-    av = sc.get("avoidance") or {}
-    ctx = Context(ellipses, cycles, dt,
-                  float(_get(av, "safety_level", _AVOIDANCE_DEFAULTS)),
-                  float(_get(av, "transition_in", _AVOIDANCE_DEFAULTS)),
-                  float(_get(av, "transition_out", _AVOIDANCE_DEFAULTS)),
-                  float(_get(av, "max_revolutions", _AVOIDANCE_DEFAULTS)))
+    return sc, dt, n_steps, path, offsets, xs, 0.5 * gamma, c0
 
-    plan = _plan_leader(path, ctx, n_steps)
 
+def run_followers(plan, n_steps, dt, offsets, xs, half_gamma, c0, new_supervisor, supervise, reference_stages):
+    """The followers' run against the leader's planned reference ``plan`` (per step: its four
+    RK4 stages, events, mode and obstacle), as sim.rs steps them under either policy: at each
+    step the supervisor (``supervise(sup, n, t, now, prev, ox, oy, formation_target, emit)``,
+    at most four events per follower and step, as tvset keeps), the reference's stages
+    (``reference_stages(sup, t, formation_target)``), the record, then RK4 of eq 11. Returns
+    :func:`recording`'s dict."""
     h2, c6 = 0.5 * dt, dt / 6.0
     q = len(offsets)
-    sups = [Supervisor(leader=False) for _ in range(q)]
+    sups = [new_supervisor() for _ in range(q)]
     prevs = [None] * q
     # initial accelerations: the control the formation target asks for at t = 0
     s0 = plan[0][0][0]
@@ -686,12 +708,14 @@ def simulate_paper_policy(scenario=None, t_end=None, dt=None):
                 s = lstages[k]
                 return (s[0] + ox, s[1] + oy, s[2], s[3], s[4], s[5])
 
-            def emit(kind, j, t=t, i=i):
-                events.append((t, i, kind, j))
+            def emit(kind, j, t=t, i=i, mine=[]):  # (at most four events per follower and step)
+                if len(mine) < 4:
+                    mine.append(None)
+                    events.append((t, i, kind, j))
 
             now = (x1[0], x1[1], x1[2], x1[3], accs[i][0], accs[i][1])
-            sup.supervise(ctx, n, t, now, prevs[i], formation_target, emit)
-            refs, z_next = sup.reference_stages(ctx, t, formation_target)
+            supervise(sup, n, t, now, prevs[i], ox, oy, formation_target, emit)
+            refs, z_next = reference_stages(sup, t, formation_target)
             u1 = control(x1, refs[0], half_gamma, c0)
             state_rows.append(x1)
             control_rows.append(u1)

@@ -10,7 +10,7 @@ the leader's reference, modes and mode obstacles (compared by their bits), and t
 
 from __future__ import annotations
 
-from hypothesis import HealthCheck, Phase, assume, given, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 import guarded_policy_reference as gpr
@@ -18,7 +18,7 @@ import paper_policy_reference as ppr
 import pytest
 import tvset
 from strategies import reals
-from test_paper_policy_reference import perturbed_paper_scenarios
+from test_paper_policy_reference import agree_or_both_diverge, perturbed_paper_scenarios
 
 
 def assert_identical(ours, theirs, what: str):
@@ -169,22 +169,25 @@ PAPER_VARIANTS = [
 ]
 
 
-@pytest.mark.parametrize("case", STRESS_CASES, ids=[f"harsh-{c[0]}" for c in STRESS_CASES])
-def test_stress_case_bit_for_bit(case):
-    _, t_end, dt, d = case
+def assert_case_identical(d, t_end, dt, what: str):
+    """The scenario dict ``d`` (valid, and not diverging) through tvset (guarded, its default)
+    and the reference: identical bit for bit."""
     s = tvset.Scenario.from_dict(d)
     theirs = tvset.simulate(s, t_end=t_end, dt=dt, record_every=1)
     ours = gpr.simulate_guarded_policy(s.to_dict(), t_end=t_end, dt=dt)
-    assert_identical(ours, theirs, f"stress case {case[0]}")
+    assert_identical(ours, theirs, what)
+
+
+@pytest.mark.parametrize("case", STRESS_CASES, ids=[f"harsh-{c[0]}" for c in STRESS_CASES])
+def test_stress_case_bit_for_bit(case):
+    _, t_end, dt, d = case
+    assert_case_identical(d, t_end, dt, f"stress case {case[0]}")
 
 
 @pytest.mark.parametrize("variant", PAPER_VARIANTS, ids=[str(v) for v in PAPER_VARIANTS])
 def test_paper_variant_bit_for_bit(variant):
     t_end, dt, d = paper_variant(*variant)
-    s = tvset.Scenario.from_dict(d)
-    theirs = tvset.simulate(s, t_end=t_end, dt=dt, record_every=1)
-    ours = gpr.simulate_guarded_policy(s.to_dict(), t_end=t_end, dt=dt)
-    assert_identical(ours, theirs, f"paper variant {variant}")
+    assert_case_identical(d, t_end, dt, f"paper variant {variant}")
 
 
 # --------------------------------------------------------------------------- perturbed scenarios
@@ -217,16 +220,4 @@ def test_perturbed_scenarios_bit_for_bit(case):
     the reference and tvset agree bit for bit on every recorded array and on the event log, or
     both report a divergence. Overlapping avoidance ellipses (tvset rejects them) are skipped."""
     d, t_end, dt = case
-    try:
-        s = tvset.Scenario.from_dict(d)
-    except tvset.ScenarioError as err:
-        assert "overlap" in str(err), err
-        assume(False)
-    try:
-        theirs = tvset.simulate(s, t_end=t_end, dt=dt, record_every=1)
-    except tvset.SimulationError:
-        with pytest.raises(FloatingPointError):
-            gpr.simulate_guarded_policy(s.to_dict(), t_end=t_end, dt=dt)
-        return
-    ours = gpr.simulate_guarded_policy(s.to_dict(), t_end=t_end, dt=dt)
-    assert_identical(ours, theirs, f"t_end = {t_end!r}, dt = {dt!r}, scenario {s.to_dict()!r}")
+    agree_or_both_diverge(gpr.simulate_guarded_policy, "guarded", d, t_end, dt)

@@ -177,16 +177,25 @@ def test_perturbed_paper_scenarios_bit_for_bit(case):
     its retry of shorter transitions when a quintic's coefficients are not finite (it raises
     ``FloatingPointError`` there); neither is reached here."""
     d, t_end, dt = case
+    agree_or_both_diverge(ppr.simulate_paper_policy, "paper", d, t_end, dt)
+
+
+def agree_or_both_diverge(reference, policy, d, t_end, dt):
+    """The body of the perturbed-scenario properties: ``reference`` (a reference's simulate)
+    and ``tvset.simulate(..., policy=policy)`` on the scenario dict ``d`` agree bit for bit,
+    or both report a divergence. A scenario tvset rejects for overlapping avoidance ellipses
+    is skipped (``assume``); any other rejection fails (the strategies move every start out of
+    the ellipses)."""
     try:
         s = tvset.Scenario.from_dict(d)
     except tvset.ScenarioError as err:
-        assert "overlap" in str(err), err  # the strategy moves every start out of the ellipses
+        assert "overlap" in str(err), err
         assume(False)
     try:
-        theirs = tvset.simulate(s, t_end=t_end, dt=dt, policy="paper", record_every=1)
+        theirs = tvset.simulate(s, t_end=t_end, dt=dt, policy=policy, record_every=1)
     except tvset.SimulationError:
         with pytest.raises(FloatingPointError):
-            ppr.simulate_paper_policy(s.to_dict(), t_end=t_end, dt=dt)
+            reference(s.to_dict(), t_end=t_end, dt=dt)
         return
-    ours = ppr.simulate_paper_policy(s.to_dict(), t_end=t_end, dt=dt)
+    ours = reference(s.to_dict(), t_end=t_end, dt=dt)
     assert_identical(ours, theirs, f"t_end = {t_end!r}, dt = {dt!r}, scenario {s.to_dict()!r}")
