@@ -1,6 +1,6 @@
-//! `Simulation::step` performs no heap allocation, sequentially and with parallel stepping
-//! (SPEC §8: a counting global allocator counts every thread, rayon's workers included), over
-//! runs that pass through every mode.
+//! `Simulation::step` and `Onboard::control` perform no heap allocation, sequentially and
+//! with parallel stepping (SPEC §8: a counting global allocator counts every thread, rayon's
+//! workers included), over runs that pass through every mode.
 //!
 //! A plain `main` (`harness = false` in Cargo.toml): the counter is global, and libtest's own
 //! threads allocate concurrently with a test.
@@ -8,6 +8,7 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
+use tvset::onboard::{Hold, Onboard, OnboardOptions};
 use tvset::scenario::Scenario;
 use tvset::sim::{SimOptions, Simulation};
 use tvset::supervisor::{ModeKind, Policy};
@@ -130,5 +131,34 @@ fn main() {
         }
     });
     assert_eq!(n, 0, "{n} allocations in 800 parallel step() calls from outside the pool");
+    // `Onboard::control` in a zero-order-hold loop on the paper preset and a grid of 400
+    // followers, both policies and both holds, through every mode.
+    for (s, t_end) in [(&paper, 80.0), (&grid, 8.0)] {
+        for policy in [Policy::Guarded, Policy::Paper] {
+            for hold in [Hold::Mean, Hold::Sample] {
+                let model = s.model().unwrap();
+                let dt = 0.01;
+                let mut ctrl = Onboard::new(&model, &OnboardOptions { dt, policy: Some(policy), hold }).unwrap();
+                let mut x = model.initial_states.clone();
+                let mut u = vec![nalgebra::Vector2::zeros(); x.len()];
+                let mut seen = [false; 4];
+                ALLOCATIONS.store(0, Ordering::SeqCst);
+                COUNTING.store(true, Ordering::SeqCst);
+                for _ in 0..(t_end / dt) as usize {
+                    ctrl.control(&x, None, &mut u).unwrap();
+                    for (i, (xi, ui)) in x.iter_mut().zip(&u).enumerate() {
+                        seen[ctrl.follower_mode(i) as usize] = true;
+                        let (p, v) = (xi.fixed_rows::<2>(0).into_owned(), xi.fixed_rows::<2>(2).into_owned());
+                        let (p, v) = (p + v * dt + 0.5 * ui * dt * dt, v + ui * dt);
+                        *xi = nalgebra::Vector4::new(p.x, p.y, v.x, v.y);
+                    }
+                }
+                COUNTING.store(false, Ordering::SeqCst);
+                let n = ALLOCATIONS.load(Ordering::SeqCst);
+                assert_eq!(n, 0, "Onboard::control, {policy:?}, {hold:?}: {n} allocations");
+                assert!(seen[ModeKind::OnCycle as usize], "Onboard, {policy:?}, {hold:?}: some follower circles");
+            }
+        }
+    }
     eprintln!("step_allocations: ok");
 }

@@ -13,6 +13,7 @@
 //!   of eqs 27–33.
 //! * [`path`]: the leader's nominal path.
 //! * [`sim`]: the simulator; [`batch`]: many scenarios on all cores.
+//! * [`onboard`]: the same supervised controller for real vehicles, fed measured states.
 //!
 //! ```
 //! use nalgebra::{Vector2, Vector4};
@@ -46,6 +47,7 @@ pub mod kinematics;
 pub mod lanes;
 pub mod limit_cycle;
 pub mod obstacle;
+pub mod onboard;
 pub mod path;
 pub mod quintic;
 pub mod scenario;

@@ -59,7 +59,7 @@ pub const DIVERGENCE_LIMIT: f64 = 1e100;
 /// The first component of a follower's state that is not finite or exceeds
 /// [`DIVERGENCE_LIMIT`], named as a divergence names it, with its value.
 #[inline]
-fn state_divergence(x: &Vector4<f64>) -> Option<(&'static str, f64)> {
+pub(crate) fn state_divergence(x: &Vector4<f64>) -> Option<(&'static str, f64)> {
     const NAMES: [&str; 4] = ["state[0] (x)", "state[1] (y)", "state[2] (vx)", "state[3] (vy)"];
     x.iter().position(|v| !v.is_finite() || v.abs() > DIVERGENCE_LIMIT).map(|k| (NAMES[k], x[k]))
 }
@@ -285,12 +285,12 @@ pub struct SimResult {
 
 /// The leader's kinematics at the four RK4 stages of one step, with its mode and events.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct LeaderStep {
-    stages: [Kinematics; 4],
-    mode: ModeKind,
-    obstacle: i32,
-    events: [(EventKind, usize); 3],
-    n_events: u8,
+pub(crate) struct LeaderStep {
+    pub(crate) stages: [Kinematics; 4],
+    pub(crate) mode: ModeKind,
+    pub(crate) obstacle: i32,
+    pub(crate) events: [(EventKind, usize); 3],
+    pub(crate) n_events: u8,
     /// The leader's mode switches up to this step, and whether it has been reported blocked:
     /// its metrics as of this step (the supervisor itself is planned ahead, past the end).
     switches: u32,
@@ -326,10 +326,10 @@ impl VirtualFuture for PathFuture<'_> {
 }
 
 /// A follower's formation target read from the leader's ring buffer.
-struct FormationFuture<'a> {
-    ring: &'a [LeaderStep],
-    base: u64,
-    offset: Vector2<f64>,
+pub(crate) struct FormationFuture<'a> {
+    pub(crate) ring: &'a [LeaderStep],
+    pub(crate) base: u64,
+    pub(crate) offset: Vector2<f64>,
 }
 
 impl VirtualFuture for FormationFuture<'_> {
@@ -340,12 +340,13 @@ impl VirtualFuture for FormationFuture<'_> {
     }
 }
 
+/// The virtual leader: its reference planned ahead into a ring of steps.
 #[derive(Debug, Clone)]
-struct Leader {
+pub(crate) struct Leader {
     path: LeaderPath,
     sup: Supervisor,
-    ring: Vec<LeaderStep>,
-    next: u64,
+    pub(crate) ring: Vec<LeaderStep>,
+    pub(crate) next: u64,
     /// The last path sample taken at a step's end `t + dt`, with its time: the sample at the
     /// start of the next step whenever `(m + 1)·dt` is the same `f64` as `m·dt + dt` (the same
     /// argument, so the same result bit for bit).
@@ -353,6 +354,22 @@ struct Leader {
 }
 
 impl Leader {
+    /// A leader on `path` with a ring of `ring_len` steps, planned through step `horizon`
+    /// (the first `horizon + 1` steps).
+    pub(crate) fn new(
+        path: LeaderPath,
+        ring_len: usize,
+        params: &SupervisorParams,
+        field: &ObstacleField,
+    ) -> Result<Self> {
+        let mut leader =
+            Leader { path, sup: Supervisor::new(), ring: vec![LeaderStep::default(); ring_len], next: 0, end: None };
+        for _ in 0..=params.horizon_steps {
+            leader.generate(params, field)?;
+        }
+        Ok(leader)
+    }
+
     /// The reference's kinematics at `t`; `nominal_now()` is the path at `t` (called at most
     /// once, and only when the reference needs it).
     fn kinematics_now(&self, t: f64, field: &ObstacleField, nominal_now: impl FnOnce() -> Kinematics) -> Kinematics {
@@ -371,7 +388,7 @@ impl Leader {
     }
 
     /// Plans step `self.next` into the ring.
-    fn generate(&mut self, params: &SupervisorParams, field: &ObstacleField) -> Result<()> {
+    pub(crate) fn generate(&mut self, params: &SupervisorParams, field: &ObstacleField) -> Result<()> {
         let m = self.next;
         let dt = params.dt;
         let t = m as f64 * dt;
@@ -629,7 +646,7 @@ impl Block<'_> {
 }
 
 #[inline]
-fn reference_terms(kin: &Kinematics) -> (Vector4<f64>, Vector4<f64>, Vector2<f64>) {
+pub(crate) fn reference_terms(kin: &Kinematics) -> (Vector4<f64>, Vector4<f64>, Vector2<f64>) {
     (
         Vector4::new(kin.pos.x, kin.pos.y, kin.vel.x, kin.vel.y),
         Vector4::new(kin.vel.x, kin.vel.y, kin.acc.x, kin.acc.y),
@@ -639,7 +656,7 @@ fn reference_terms(kin: &Kinematics) -> (Vector4<f64>, Vector4<f64>, Vector2<f64
 
 /// The control of eq 11 for state `x` tracking the reference kinematics `kin`.
 #[inline(always)]
-fn control_for(ctrl: &FormationController, x: &Vector4<f64>, kin: &Kinematics) -> Vector2<f64> {
+pub(crate) fn control_for(ctrl: &FormationController, x: &Vector4<f64>, kin: &Kinematics) -> Vector2<f64> {
     let (p, pd, ue) = reference_terms(kin);
     ctrl.control(x, &p, &pd, &ue)
 }
@@ -1479,7 +1496,7 @@ fn record_pack(pack: &mut Pack, cold: &mut [Cold], cx: &StepContext<'_>, rec: &m
 /// `t + dt/2`, `t + dt/2`, `t + dt`), and the reference's ODE state after the step when it has
 /// one. `nominal(k)` gives the nominal reference at stage `k`.
 #[inline]
-fn reference_stages(
+pub(crate) fn reference_stages(
     reference: &Reference,
     t: f64,
     dt: f64,
@@ -1550,11 +1567,11 @@ impl RecordingSize {
 
 /// Whether the leader's reference `k` is finite and within [`DIVERGENCE_LIMIT`].
 #[inline]
-fn reference_ok(k: &Kinematics) -> bool {
+pub(crate) fn reference_ok(k: &Kinematics) -> bool {
     k.pos.iter().chain(k.vel.iter()).chain(k.acc.iter()).all(|v| v.abs() <= DIVERGENCE_LIMIT)
 }
 
-fn diverged(t: f64, vehicle: VehicleId, quantity: &str, k: &Kinematics) -> Error {
+pub(crate) fn diverged(t: f64, vehicle: VehicleId, quantity: &str, k: &Kinematics) -> Error {
     let value = k
         .pos
         .iter()
@@ -1659,16 +1676,7 @@ impl Simulation {
         // `horizon + 2` slots for step-by-step stepping (steps `n − 1` to `n + horizon`), and
         // [`BLOCK_STEPS`] more for a block planned `horizon` past its last step.
         let ring_len = params.horizon_steps + 2 + BLOCK_STEPS as usize;
-        let mut leader = Leader {
-            path: model.path.clone(),
-            sup: Supervisor::new(),
-            ring: vec![LeaderStep::default(); ring_len],
-            next: 0,
-            end: None,
-        };
-        for _ in 0..=params.horizon_steps {
-            leader.generate(&params, &field)?;
-        }
+        let leader = Leader::new(model.path.clone(), ring_len, &params, &field)?;
         let mut packs = vec![Pack::default(); q.div_ceil(W)];
         for (i, (off, x)) in model.offsets.iter().zip(&model.initial_states).enumerate() {
             let lane = Lane { offset: *off, x: *x, acc: Vector2::zeros(), peak_sq: 0.0, energy: 0.0 };
@@ -1824,6 +1832,13 @@ impl Simulation {
     /// Follower `i`'s current state.
     pub fn state(&self, i: usize) -> Vector4<f64> {
         self.packs[i / W].lane(i % W).x
+    }
+    /// Follower `i`'s acceleration estimate at the current time: the control of the last
+    /// step's fourth RK4 stage (at its end), or at `t = 0` the control its nominal target asks
+    /// for. The supervisor's detection reads it ([`crate::onboard::Onboard::control`] takes the
+    /// same estimate from a vehicle).
+    pub fn acceleration(&self, i: usize) -> Vector2<f64> {
+        self.packs[i / W].lane(i % W).acc
     }
     /// Follower `i`'s current mode.
     pub fn follower_mode(&self, i: usize) -> ModeKind {
@@ -2161,7 +2176,7 @@ impl Simulation {
 }
 
 /// Appends the leader's events of step `ls` (at time `t`) to the log.
-fn push_leader_events(events: &mut Vec<Event>, ls: &LeaderStep, t: f64) {
+pub(crate) fn push_leader_events(events: &mut Vec<Event>, ls: &LeaderStep, t: f64) {
     for &(kind, j) in &ls.events[..ls.n_events as usize] {
         events.push(Event { t, vehicle: VehicleId::Leader, kind, obstacle: j });
     }
