@@ -26,6 +26,8 @@ arrays are accepted and converted to float64. ``docs/bad_inputs.md`` (section "P
   ``.npz`` files. :func:`simulate_many` runs many scenarios on all cores (a list of results,
   or with ``stack=True`` one :class:`BatchResult` of stacked arrays; ``progress=True`` for a
   progress line on stderr).
+* :class:`Onboard` -- the same supervised controller for real vehicles: fed measured states
+  once per control period, it returns the controls to hold (``Onboard(s).control(states)``).
 * :func:`instruction_set` -- the SIMD instruction set the simulator's vector loop runs on
   (chosen at run time; results are the same bit for bit on every one).
 * :mod:`tvset.plot` -- the paper's figures and an animation (needs ``pip install tvset[plot]``).
@@ -75,6 +77,7 @@ from ._tvset import (
     Ellipse,
     FormationController,
     LimitCycle,
+    Onboard,
     Quintic,
     Scenario,
     __version__,
@@ -88,6 +91,7 @@ __all__ = [
     "Quintic",
     "FormationController",
     "Scenario",
+    "Onboard",
     "simulate",
     "simulate_many",
     "instruction_set",

@@ -38,6 +38,8 @@ FC = tvset.FormationController(0.2, 0.2)
 SC = tvset.Scenario.paper()
 PTS = np.array([[0.0, 0.0], [1.0, -2.0], [3.5, 1.0], [-4.0, 2.5], [10.0, -7.0]])
 RES = tvset.simulate(SC, t_end=0.5, record_every=10)
+OB = tvset.Onboard(SC)
+OB.control(SC.initial_states)
 
 
 def _saved(tmp: str) -> str:
@@ -161,6 +163,14 @@ BAD: Dict[str, List[Bad]] = {
         Bad("bytes", b"paper", TypeError),
         Bad("unknown", "bogus", IPE),
     ],
+    "hold?": [
+        Bad("int", 1, TypeError),
+        Bad("bytes", b"mean", TypeError),
+        Bad("unknown", "zoh", IPE),
+    ],
+    # Onboard.control on the paper preset's two followers: exactly (2, 4) and (2, 2).
+    "states": _array_bads((2, 4), batch=False),
+    "accelerations?": [b for b in _array_bads((2, 2), batch=False) if b.label != "None"],
     "pair_levels?": [
         Bad("int", 1, TypeError),
         Bad("bytes", b"all", TypeError),
@@ -358,6 +368,37 @@ SPEC: Dict[str, Entry] = {
             "parallel": "bool",
             "pair_levels": "pair_levels?",
         },
+    ),
+    # -- Onboard (a fresh controller per call: a call moves it on by a period)
+    "Onboard": Entry(
+        tvset.Onboard,
+        {"scenario": SC, "dt": 0.01, "policy": "paper", "hold": "sample"},
+        {"scenario": "scenario", "dt": "real?", "policy": "policy?", "hold": "hold?"},
+    ),
+    "Onboard.control": Entry(
+        lambda **kw: tvset.Onboard(SC).control(**kw),
+        {"states": SC.initial_states, "accelerations": np.array([[0.5, -1.0], [2.0, 0.25]])},
+        {"states": "states", "accelerations": "accelerations?"},
+        ("states", "accelerations"),
+    ),
+    **_props(
+        "Onboard",
+        OB,
+        [
+            "n_followers",
+            "dt",
+            "ticks",
+            "t",
+            "policy",
+            "hold",
+            "events",
+            "modes",
+            "mode_obstacles",
+            "leader",
+            "targets",
+            "switches",
+            "blocked",
+        ],
     ),
     "instruction_set": Entry(tvset.instruction_set),
     "simulate_many": Entry(

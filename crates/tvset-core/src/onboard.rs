@@ -397,6 +397,16 @@ impl Onboard {
         self.n as f64 * self.params.dt
     }
 
+    /// The policy the supervisors follow.
+    pub fn policy(&self) -> Policy {
+        self.params.cfg.policy
+    }
+
+    /// What [`Onboard::control`] returns ([`OnboardOptions::hold`]).
+    pub fn hold(&self) -> Hold {
+        self.hold
+    }
+
     /// The supervisor's parameters (the configuration with `dt`'s step counts).
     pub fn params(&self) -> &SupervisorParams {
         &self.params

@@ -8,6 +8,7 @@ mod arrays;
 mod control;
 mod errors;
 mod geometry;
+mod onboard;
 mod sim;
 mod trajectory;
 
@@ -23,6 +24,7 @@ fn _tvset(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<geometry::LimitCycle>()?;
     m.add_class::<trajectory::Quintic>()?;
     m.add_class::<control::FormationController>()?;
+    m.add_class::<onboard::Onboard>()?;
     sim::register(m)?;
     m.add_function(wrap_pyfunction!(instruction_set, m)?)?;
     Ok(())

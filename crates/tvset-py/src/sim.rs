@@ -18,7 +18,7 @@ use tvset_core::batch::{simulate_many_with, BatchHooks};
 use tvset_core::path::Path as _;
 use tvset_core::scenario::Scenario as CoreScenario;
 use tvset_core::sim::{simulate as core_simulate, PairLevels, SimOptions, SimResult};
-use tvset_core::supervisor::{EventKind, ModeKind, Policy};
+use tvset_core::supervisor::{Event, EventKind, ModeKind, Policy};
 use tvset_core::{Error, VehicleId};
 
 use crate::arrays::{
@@ -121,7 +121,7 @@ const EVENTS: [EventKind; 5] =
 #[pyclass(frozen, eq, module = "tvset", name = "Scenario")]
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
-    inner: CoreScenario,
+    pub(crate) inner: CoreScenario,
 }
 
 #[pymethods]
@@ -610,7 +610,7 @@ fn invalid(name: &str, value: impl std::fmt::Display, expected: &str) -> PyErr {
 
 /// An optional name argument (`None` or absent: `None`): the `str`, or a `TypeError` naming
 /// `name` and saying `what` it must be.
-fn opt_name(obj: Option<&Bound<'_, PyAny>>, name: &str, what: &str) -> PyResult<Option<String>> {
+pub(crate) fn opt_name(obj: Option<&Bound<'_, PyAny>>, name: &str, what: &str) -> PyResult<Option<String>> {
     match obj {
         Some(p) if !p.is_none() => {
             let text = p.cast::<PyString>().map_err(|_| not_a(p, name, what))?;
@@ -713,9 +713,8 @@ fn check_record_memory(py: Python<'_>, options: &SimOptions, q: usize, what: &st
 /// The leader's look-ahead ring holds `max(lookahead, transition_out) / dt` steps of about
 /// 250 bytes each, allocated (and filled) before the first step: a tiny `dt` (1e-9) would ask
 /// for terabytes and abort the process, or (1e-300) loop for ever. Refused here, naming `dt`.
-fn check_horizon_memory(py: Python<'_>, sc: &CoreScenario, options: &SimOptions) -> PyResult<()> {
+pub(crate) fn check_horizon_memory(py: Python<'_>, sc: &CoreScenario, dt: f64) -> PyResult<()> {
     const BYTES_PER_STEP: f64 = 256.0;
-    let dt = options.dt;
     let a = &sc.avoidance;
     let longest = a.lookahead.max(a.transition_out).max(a.transition_in);
     if !(dt.is_finite() && dt > 0.0 && longest.is_finite()) {
@@ -732,7 +731,7 @@ fn check_horizon_memory(py: Python<'_>, sc: &CoreScenario, options: &SimOptions)
     )
 }
 
-fn scenario_arg<'a, 'py>(obj: &'a Bound<'py, PyAny>, name: &str) -> PyResult<&'a Bound<'py, Scenario>> {
+pub(crate) fn scenario_arg<'a, 'py>(obj: &'a Bound<'py, PyAny>, name: &str) -> PyResult<&'a Bound<'py, Scenario>> {
     obj.cast::<Scenario>()
         .map_err(|_| PyTypeError::new_err(format!("{name} must be a tvset.Scenario, got {}", type_name(obj))))
 }
@@ -778,7 +777,7 @@ pub fn simulate_arrays<'py>(
     let args = RunArgs::extract(t_end, dt, policy, record_every, parallel, pair_levels)?;
     let sc = &scenario.get().inner;
     let options = args.options(sc);
-    check_horizon_memory(py, sc, &options)?;
+    check_horizon_memory(py, sc, options.dt)?;
     check_record_memory(py, &options, sc.followers.len(), "")?;
     let res = core(py.detach(|| core_simulate(sc, &options)))?;
     result_dict(py, res)
@@ -848,7 +847,7 @@ pub fn simulate_many_arrays<'py>(
     // Scenarios sharing their options run as one batch; the memory of every result counts.
     let options: Vec<SimOptions> = list.iter().map(|s| args.options(s)).collect();
     for (i, (s, o)) in list.iter().zip(&options).enumerate() {
-        check_horizon_memory(py, s, o)
+        check_horizon_memory(py, s, o.dt)
             .map_err(|e| PyErr::from_type(e.get_type(py), format!("scenarios[{i}]: {}", e.value(py))))?;
     }
     let total: u128 = list.iter().zip(&options).filter_map(|(s, o)| record_bytes(o, s.followers.len())).sum();
@@ -971,11 +970,11 @@ fn run_polled<T: Send>(
     })
 }
 
-fn result_dict(py: Python<'_>, r: SimResult) -> PyResult<Bound<'_, PyDict>> {
-    let (n, q, m) = (r.t.len(), r.q, r.m);
-    let d = PyDict::new(py);
+/// Events as a list of dicts with keys ``t``, ``vehicle`` (``"leader"`` or the follower's
+/// index), ``kind`` and ``obstacle`` (`SimResult.events`, `Onboard.events`).
+pub(crate) fn event_dicts<'py>(py: Python<'py>, list: &[Event]) -> PyResult<Bound<'py, PyList>> {
     let events = PyList::empty(py);
-    for e in &r.events {
+    for e in list {
         let ev = PyDict::new(py);
         ev.set_item(intern!(py, "t"), e.t)?;
         match e.vehicle {
@@ -986,6 +985,13 @@ fn result_dict(py: Python<'_>, r: SimResult) -> PyResult<Bound<'_, PyDict>> {
         ev.set_item(intern!(py, "obstacle"), e.obstacle)?;
         events.append(ev)?;
     }
+    Ok(events)
+}
+
+fn result_dict(py: Python<'_>, r: SimResult) -> PyResult<Bound<'_, PyDict>> {
+    let (n, q, m) = (r.t.len(), r.q, r.m);
+    let d = PyDict::new(py);
+    let events = event_dicts(py, &r.events)?;
     d.set_item("q", q)?;
     d.set_item("m", m)?;
     d.set_item("dt", r.dt)?;
