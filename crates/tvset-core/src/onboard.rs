@@ -335,8 +335,16 @@ impl Onboard {
                     count += 1;
                 }
             };
-            let fut = FormationFuture { ring, base: n, offset };
-            f.sup.supervise(params, field, Role::Follower, n, t, &now, f.prev.as_ref(), &fut, &mut emit);
+            // A quiescent supervisor whose detection query would visit no obstacle does nothing
+            // ([`Supervisor::is_quiescent`]; its query is the broad phase at `now` with the last
+            // period's length, which `step_is_clear` over that period answers from one cell):
+            // skipped, as the simulator skips an idle follower's.
+            let idle =
+                f.sup.is_quiescent() && (field.is_empty() || f.prev.is_some_and(|p| field.step_is_clear(&p.pos, &pos)));
+            if !idle {
+                let fut = FormationFuture { ring, base: n, offset };
+                f.sup.supervise(params, field, Role::Follower, n, t, &now, f.prev.as_ref(), &fut, &mut emit);
+            }
             for &(kind, obstacle) in &emitted[..count] {
                 events.push(Event { t, vehicle: VehicleId::Follower(i), kind, obstacle });
             }
