@@ -26,6 +26,12 @@
     every step): the list of ``SimResult`` against ``stack=True`` (one ``BatchResult``), and
     the list stacked by hand with ``numpy.stack`` -- the cost of the stacked form.
 
+(e) ``tvset.Onboard.control`` called once per period from Python, fed the 8,000 measured states
+    of a loop it closed on zero-order-hold double integrators (the plant is not timed): the paper
+    formation without obstacles (``hold="sample"``) against eq 11 at the formation targets with
+    small numpy arrays on the same states (controls asserted equal to 1e-12), and the preset
+    with its obstacles under both holds.
+
 Each figure is the best of a few repetitions (the machine may be shared). Ratios > 1 mean tvset
 is faster.
 """
@@ -238,12 +244,64 @@ def bench_many(rep: int) -> None:
           f"list + numpy.stack of the states alone {t_hand * 1e3:.1f} ms")
 
 
+# --------------------------------------------------------------------------- (e) onboard
+def zoh_states(scenario: tvset.Scenario, calls: int, hold: str, dt: float = 0.01) -> np.ndarray:
+    """The measured states of a control loop closed by ``tvset.Onboard`` on exact
+    zero-order-hold double integrators: (calls, q, 4), the state at each call."""
+    c = tvset.Onboard(scenario, dt=dt, hold=hold)
+    x = np.array(scenario.initial_states, dtype=float)
+    out = np.empty((calls,) + x.shape)
+    for k in range(calls):
+        out[k] = x
+        u = c.control(x)
+        x[:, :2] += x[:, 2:] * dt + 0.5 * u * dt * dt
+        x[:, 2:] += u * dt
+    return out
+
+
+def numpy_onboard_nominal(offsets, xs, dt: float = 0.01) -> np.ndarray:
+    """Eq 11 at each follower's formation target around the paper's leader, one call per
+    measured state of ``xs``: the controls, (calls, q, 2)."""
+    out = np.empty(xs.shape[:2] + (2,))
+    for k, x in enumerate(xs):
+        pos, vel, acc = paper_leader(k * dt)
+        pd = np.concatenate([vel, acc])
+        for i, off in enumerate(offsets):
+            out[k, i] = control_scalar(x[i], np.concatenate([pos + off, vel]), pd, acc)
+    return out
+
+
+def tvset_onboard(scenario: tvset.Scenario, xs: np.ndarray, hold: str) -> np.ndarray:
+    """``tvset.Onboard.control`` fed the measured states ``xs``, one call each."""
+    c = tvset.Onboard(scenario, hold=hold)
+    out = np.empty(xs.shape[:2] + (2,))
+    for k, x in enumerate(xs):
+        out[k] = c.control(x)
+    return out
+
+
+def bench_onboard(rep: int, formation: tvset.Scenario, paper: tvset.Scenario) -> None:
+    calls = 8000
+    offsets = list(paper.offsets)
+    xs = zoh_states(formation, calls, "sample")
+    u_np = numpy_onboard_nominal(offsets, xs)
+    assert np.allclose(u_np, tvset_onboard(formation, xs, "sample"), rtol=1e-12, atol=1e-12), "controls disagree"
+    t_np = best_of(lambda: numpy_onboard_nominal(offsets, xs), 1)
+    t_tv = best_of(lambda: tvset_onboard(formation, xs, "sample"), rep)
+    row("(e) Onboard.control, 8,000 calls, no obstacles, same work", 1, t_np, t_tv, target_text="—")
+    for hold in ("sample", "mean"):
+        xp = zoh_states(paper, calls, hold)
+        t = best_of(lambda: tvset_onboard(paper, xp, hold), rep)
+        print(f"    the paper preset, guarded supervisor, hold={hold!r}: {t / calls * 1e6:.2f} us per call from Python")
+
+
 # --------------------------------------------------------------------------- main
-def row(name, target, numpy_s, tvset_s, unit="s", base="numpy"):
+def row(name, target, numpy_s, tvset_s, unit="s", base="numpy", target_text=None):
     ratio = numpy_s / tvset_s
     ok = "meets" if ratio >= target else "MISSES"
+    goal = f"target >= {target}x: {ok}" if target_text is None else f"target {target_text}"
     print(f"{name:<58} {base} {numpy_s:10.4g} {unit}  tvset {tvset_s:10.4g} {unit}  "
-          f"ratio {ratio:8.1f}x  (target >= {target}x: {ok})")
+          f"ratio {ratio:8.1f}x  ({goal})")
 
 
 def main() -> None:
@@ -310,6 +368,9 @@ def main() -> None:
 
     # (d)
     bench_many(rep)
+
+    # (e)
+    bench_onboard(rep, formation, paper)
 
 
 if __name__ == "__main__":

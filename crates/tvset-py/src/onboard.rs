@@ -7,9 +7,10 @@ use pyo3::prelude::*;
 use pyo3::types::PyList;
 use tvset_core::onboard::{Hold, Onboard as CoreOnboard, OnboardOptions};
 use tvset_core::supervisor::Policy;
+use tvset_core::Error;
 
-use crate::arrays::{bool_array, f64_array, fmt_shape, opt_real, typed_array, F64Array};
-use crate::errors::core;
+use crate::arrays::{bool_array, f64_array, fmt_shape, opt_real, typed_array, F64View};
+use crate::errors::{core, PyTvsetError};
 use crate::sim::{check_horizon_memory, event_dicts, opt_name, scenario_arg};
 
 /// The supervised formation controller for real vehicles: the simulator's switching rules
@@ -74,17 +75,31 @@ pub struct Onboard {
     out: Vec<Vector2<f64>>,
 }
 
-/// `obj` as `q` rows of `K` finite values, a `ValueError` naming `name` for another shape.
-fn rows<const K: usize>(obj: &Bound<'_, PyAny>, name: &'static str, q: usize) -> PyResult<Vec<f64>> {
-    let arr = F64Array::extract(obj, name)?;
-    if arr.shape != [q, K] {
+/// Reads `obj` as `q` rows of `K` finite values into `dst` (a C-contiguous float64 array is
+/// read in place); a `ValueError` naming `name` for another shape, an
+/// `InvalidParameterError` naming the entry (`states[1, 2]`) for a non-finite value.
+fn read_rows<const K: usize>(
+    obj: &Bound<'_, PyAny>,
+    name: &'static str,
+    q: usize,
+    mut dst: impl FnMut(usize, &[f64]),
+) -> PyResult<()> {
+    let view = F64View::extract(obj, name)?;
+    if view.shape != [q, K] {
         return Err(PyValueError::new_err(format!(
             "{name} must have shape ({q}, {K}) (one row per follower), got {}",
-            fmt_shape(&arr.shape)
+            fmt_shape(&view.shape)
         )));
     }
-    arr.check_finite()?;
-    Ok(arr.data)
+    let data = view.as_slice()?;
+    if let Some(flat) = data.iter().position(|v| !v.is_finite()) {
+        let name = format!("{name}[{}, {}]", flat / K, flat % K);
+        return Err(PyTvsetError(Error::NonFinite { name, value: data[flat] }).into());
+    }
+    for (i, row) in data.chunks_exact(K).enumerate() {
+        dst(i, row);
+    }
+    Ok(())
 }
 
 #[pymethods]
@@ -151,16 +166,12 @@ impl Onboard {
         accelerations: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let q = self.inner.n_followers();
-        let x = rows::<4>(states, "states", q)?;
-        for (dst, src) in self.states.iter_mut().zip(x.chunks_exact(4)) {
-            *dst = Vector4::from_column_slice(src);
-        }
+        let xs = &mut self.states;
+        read_rows::<4>(states, "states", q, |i, row| xs[i] = Vector4::from_column_slice(row))?;
         let given = match accelerations {
             Some(a) if !a.is_none() => {
-                let a = rows::<2>(a, "accelerations", q)?;
-                for (dst, src) in self.accelerations.iter_mut().zip(a.chunks_exact(2)) {
-                    *dst = Vector2::from_column_slice(src);
-                }
+                let acc = &mut self.accelerations;
+                read_rows::<2>(a, "accelerations", q, |i, row| acc[i] = Vector2::from_column_slice(row))?;
                 true
             }
             _ => false,
