@@ -280,9 +280,13 @@ proptest! {
         let e = enclosing_rectangles(&[rect], &FitOptions::default()).unwrap();
         let e2 = enclosing_ellipse(&rect.corners(), &FitOptions::default()).unwrap();
         prop_assert_eq!(e, e2);
-        prop_assert!((e.area() / (PI * w * h / 2.0) - 1.0).abs() < 1e-12, "{} vs {}", e.area(), PI * w * h / 2.0);
+        // The corners carry rounding errors of ε·(|c| + w + h), relative ε·(|c| + w + h)/min(w, h)
+        // to the short axis: a thin rectangle far from the origin (h/w = 3e-4 at |c| = 90) has
+        // its area right only to 1.3e-12.
+        let tol = 1e-12f64.max(16.0 * f64::EPSILON * (cx.abs() + cy.abs() + w + h) / w.min(h));
+        prop_assert!((e.area() / (PI * w * h / 2.0) - 1.0).abs() < tol, "{} vs {}", e.area(), PI * w * h / 2.0);
         let (big, small) = (w.max(h) / 2f64.sqrt(), w.min(h) / 2f64.sqrt());
-        prop_assert!((e.a() / big - 1.0).abs() < 1e-12 && (e.b() / small - 1.0).abs() < 1e-12, "{e:?}");
+        prop_assert!((e.a() / big - 1.0).abs() < tol && (e.b() / small - 1.0).abs() < tol, "{e:?}");
         prop_assert!((e.center() - v(cx, cy)).norm() < 1e-12 * (1.0 + cx.abs() + cy.abs()));
         // The axes are the rectangle's: the shape matrix is R diag(2/w², 2/h²) Rᵀ.
         let r = rot(angle);

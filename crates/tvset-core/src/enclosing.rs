@@ -566,7 +566,7 @@ fn fit_point_set(name: &str, points: &[Vector2<f64>], opts: &FitOptions) -> Resu
             return Ok(EnclosingFit { ellipse: e, gap: f64::INFINITY, iterations: 0, converged: false });
         }
     };
-    let e = ellipse_from_cov(&fit.center, &fit.cov, fit.det_cov)?;
+    let e = ellipse_from_cov(&fit.center, &fit.cov, fit.sqrt_det_cov)?;
     let e = scale_to_contain(e, |e| max_point_level(e, points))?;
     let gap = e.area() / fit.lower_area - 1.0;
     Ok(EnclosingFit { ellipse: e, gap, iterations: fit.iterations, converged: fit.converged })
@@ -658,8 +658,9 @@ struct Mvee {
     center: Vector2<f64>,
     /// `M` with the ellipse `{(x − c)ᵀ M⁻¹ (x − c) ≤ 1}` containing the points.
     cov: Matrix2<f64>,
-    /// `det M`, computed from its factors.
-    det_cov: f64,
+    /// `√det M`, computed from its factors (`det M` itself overflows where the product of
+    /// the points' spreads along their principal axes exceeds about 1e154).
+    sqrt_det_cov: f64,
     /// The lower bound `L(u)` on the area of every enclosing ellipse.
     lower_area: f64,
     iterations: usize,
@@ -760,7 +761,7 @@ fn mvee(pts: &[Vector2<f64>], tol: f64, max_iter: usize) -> std::result::Result<
     Ok(Mvee {
         center: mean + t_inv * phase.center,
         cov: t_inv * phase.cov * t_inv.transpose(),
-        det_cov: det_t_inv * det_t_inv * phase.det_cov,
+        sqrt_det_cov: det_t_inv * phase.det_cov.sqrt(),
         lower_area: phase.lower_area * det_t_inv,
         iterations: phase.steps,
         converged: phase.converged,
@@ -1093,13 +1094,14 @@ fn weighted_moments(q: &[Vector2<f64>], u: &[f64]) -> (Vector2<f64>, Matrix2<f64
 }
 
 /// The ellipse `{(x − c)ᵀ M⁻¹ (x − c) ≤ 1}`: closed-form 2×2 eigen-decomposition of `M`, the
-/// small eigenvalue as `det M / λ_max` (no cancellation).
-fn ellipse_from_cov(center: &Vector2<f64>, m: &Matrix2<f64>, det: f64) -> Result<Ellipse> {
+/// small semi-axis as `√det M / √λ_max` (no cancellation, and no overflow of `det M`: the
+/// caller gives `√det M`).
+fn ellipse_from_cov(center: &Vector2<f64>, m: &Matrix2<f64>, sqrt_det: f64) -> Result<Ellipse> {
     let (p, r, q) = (m[(0, 0)], 0.5 * (m[(0, 1)] + m[(1, 0)]), m[(1, 1)]);
     let big = 0.5 * (p + q + (p - q).hypot(2.0 * r));
-    let small = det / big;
+    let a = big.sqrt();
     let phi = 0.5 * (2.0 * r).atan2(p - q);
-    Ellipse::new(*center, big.sqrt(), small.sqrt(), phi)
+    Ellipse::new(*center, a, sqrt_det / a, phi)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1248,7 +1250,7 @@ fn fit_union(points: &[Vector2<f64>], ellipses: &[Ellipse], opts: &FitOptions) -
         let round_tol = inner_tol.max(1e-2 * prev_worst).min(1e-3);
         let Ok(fit) = mvee(&hull, round_tol, budget) else { break };
         iterations += fit.iterations;
-        let e = ellipse_from_cov(&fit.center, &fit.cov, fit.det_cov)?;
+        let e = ellipse_from_cov(&fit.center, &fit.cov, fit.sqrt_det_cov)?;
         let inner_gap = e.area() / fit.lower_area;
         let mut worst = max_point_level(&e, points);
         let mut added = 0;
