@@ -260,3 +260,53 @@ fn before_the_first_call_it_reports_the_start() {
     assert_eq!(c.leader(), model.path.sample(0.0));
     assert!(c.events().is_empty());
 }
+
+/// Measured states that jump (a sensor glitch, a vehicle moved by hand): every call returns
+/// finite controls or a named error, never a panic or a NaN; under the guarded policy no run
+/// diverges; a divergence (the paper policy's cycle entered far outside its ellipse: RK4 of
+/// eq 16 is unstable there, SPEC §6) names the follower's reference, and every later call
+/// returns the same error.
+#[test]
+fn jumping_measurements_give_finite_controls_or_a_named_error() {
+    let mut rng = common::Rng::new(7);
+    let mut diverged = 0;
+    for seed in 1..=20u64 {
+        let g = common::random_scenario(seed);
+        let model = g.scenario.model().unwrap();
+        for policy in [Policy::Guarded, Policy::Paper] {
+            for hold in [Hold::Mean, Hold::Sample] {
+                let mut c = Onboard::new(&model, &OnboardOptions { dt: g.dt, policy: Some(policy), hold }).unwrap();
+                let q = model.offsets.len();
+                let mut u = vec![Vector2::zeros(); q];
+                let mut x = model.initial_states.clone();
+                for n in 0..2500 {
+                    if n > 0 && rng.unit() < 0.02 {
+                        let i = rng.int(0, q - 1);
+                        x[i] = Vector4::new(
+                            rng.range(-30.0, 60.0),
+                            rng.range(-30.0, 30.0),
+                            rng.range(-10.0, 10.0),
+                            rng.range(-10.0, 10.0),
+                        );
+                    }
+                    match c.control(&x, None, &mut u) {
+                        Ok(()) => {
+                            assert!(u.iter().all(|v| v.iter().all(|c| c.abs() <= 1e100)), "seed {seed}, call {n}")
+                        }
+                        Err(e) => {
+                            assert_eq!(policy, Policy::Paper, "seed {seed}, {hold:?}, call {n}: {e}");
+                            let named = matches!(&e, Error::Diverged { vehicle: VehicleId::Follower(_), quantity, .. } if quantity == "reference" || quantity == "control");
+                            assert!(named, "seed {seed}, call {n}: {e}");
+                            assert_eq!(c.control(&x, None, &mut u).unwrap_err(), e, "the error is returned again");
+                            diverged += 1;
+                            break;
+                        }
+                    }
+                    x = x.iter().zip(&u).map(|(xi, ui)| zoh_step(xi, ui, g.dt)).collect();
+                }
+            }
+        }
+    }
+    // (Seeded: two of the 40 paper-policy runs diverge, so the error path is exercised.)
+    assert!(diverged > 0, "no paper-policy run diverged: the error path went unchecked");
+}

@@ -228,9 +228,10 @@ impl Onboard {
     /// `accelerations[i][k]`) when a value is beyond `1e100` in magnitude;
     /// [`Error::NonFinite`] naming the same for NaN or infinite values;
     /// [`Error::StartsInsideObstacle`] at the first call, for a follower measured inside (or
-    /// on) an avoidance ellipse. After the checks: [`Error::Diverged`] when the leader's
-    /// reference stops being finite, or a control is not finite (the controller is then left
-    /// as it stopped, and every later call returns the same error).
+    /// on) an avoidance ellipse. After the checks: [`Error::Diverged`] when the leader's or a
+    /// follower's reference leaves the finite range, or a control is not finite (beyond
+    /// `1e100` in magnitude, [`DIVERGENCE_LIMIT`], for both); the controller is then left as it
+    /// stopped, and every later call returns the same error.
     pub fn control(
         &mut self,
         states: &[Vector4<f64>],
@@ -349,6 +350,12 @@ impl Onboard {
                 events.push(Event { t, vehicle: VehicleId::Follower(i), kind, obstacle });
             }
             let (kins, z_next) = reference_stages(&f.sup.reference(field), t, dt, nominal);
+            // A reference that left the finite range (the paper policy's cycle entered far
+            // outside its ellipse at a large `dt`: RK4 of eq 16 is unstable there, SPEC §6) is
+            // reported as such, before the vehicle it drives does.
+            if !reference_ok(&kins[0]) {
+                return Err(diverged(t, VehicleId::Follower(i), "reference", &kins[0]));
+            }
             let u1 = control_for(controller, &x, &kins[0]);
             let u = match hold {
                 Hold::Sample => u1,
@@ -366,7 +373,9 @@ impl Onboard {
                     (u1 + 2.0 * u2 + 2.0 * u3 + u4) / 6.0
                 }
             };
-            if let Some(&v) = u.iter().find(|v| !v.is_finite()) {
+            // (Beyond `1e100`, as the simulator's divergence limit on states: the next call's
+            // measured state would be refused as beyond it.)
+            if let Some(&v) = u.iter().find(|v| v.is_nan() || v.abs() > DIVERGENCE_LIMIT) {
                 return Err(Error::Diverged {
                     t,
                     vehicle: VehicleId::Follower(i),
