@@ -157,7 +157,9 @@ impl Onboard {
     /// ScenarioError
     ///     At the first call, for a follower measured inside an avoidance ellipse.
     /// SimulationError
-    ///     When a control is not finite; every later call raises it again.
+    ///     When a follower's reference or control leaves the finite range (beyond 1e100: the
+    ///     paper policy's cycle entered far outside its ellipse), naming the follower; every
+    ///     later call raises it again.
     #[pyo3(signature = (states, accelerations = None))]
     fn control<'py>(
         &mut self,
