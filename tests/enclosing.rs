@@ -153,7 +153,11 @@ proptest! {
         let moved: Vec<_> = pts.iter().map(|p| r * p + t).collect();
         let e0 = enclosing_ellipse(&pts, &opts).unwrap();
         let e1 = enclosing_ellipse(&moved, &opts).unwrap();
-        prop_assert!((e1.area() / e0.area() - 1.0).abs() < 1e-11, "{} vs {}", e1.area(), e0.area());
+        // Moving the points rounds them to ε·|c|, relative ε·|c|/b to the short axis: a triangle
+        // 1e-5 thick moved 388 away changes its optimum by 5e-10, and the fit's centre, rounded
+        // as well, costs about as much again (the fit's own certified gap says 1.2e-9).
+        let area_tol = 1e-11f64.max(16.0 * f64::EPSILON * (e0.center().norm() + e1.center().norm()) / e0.b());
+        prop_assert!((e1.area() / e0.area() - 1.0).abs() < area_tol, "{} vs {}", e1.area(), e0.area());
         let size = e0.bounding_radius();
         let dc = (e1.center() - (r * e0.center() + t)).norm();
         prop_assert!(dc <= 1e-5 * size, "centre moved by {dc} (size {size})");
@@ -283,10 +287,12 @@ proptest! {
         // The corners carry rounding errors of ε·(|c| + w + h), relative ε·(|c| + w + h)/min(w, h)
         // to the short axis: a thin rectangle far from the origin (h/w = 3e-4 at |c| = 90) has
         // its area right only to 1.3e-12.
-        let tol = 1e-12f64.max(16.0 * f64::EPSILON * (cx.abs() + cy.abs() + w + h) / w.min(h));
+        let rounding = 16.0 * f64::EPSILON * (cx.abs() + cy.abs() + w + h);
+        let tol = 1e-12f64.max(rounding / w.min(h));
+        let tol_long = 1e-12f64.max(rounding / w.max(h));
         prop_assert!((e.area() / (PI * w * h / 2.0) - 1.0).abs() < tol, "{} vs {}", e.area(), PI * w * h / 2.0);
         let (big, small) = (w.max(h) / 2f64.sqrt(), w.min(h) / 2f64.sqrt());
-        prop_assert!((e.a() / big - 1.0).abs() < tol && (e.b() / small - 1.0).abs() < tol, "{e:?}");
+        prop_assert!((e.a() / big - 1.0).abs() < tol_long && (e.b() / small - 1.0).abs() < tol, "{e:?}");
         prop_assert!((e.center() - v(cx, cy)).norm() < 1e-12 * (1.0 + cx.abs() + cy.abs()));
         // The axes are the rectangle's: the shape matrix is R diag(2/w², 2/h²) Rᵀ.
         let r = rot(angle);

@@ -327,3 +327,32 @@ fn zero_step_run_from_a_huge_state_is_an_error_not_a_nan() {
         "{err:?}"
     );
 }
+
+/// Point sets a stress probe found (none of them drawn by the property above): nearly collinear
+/// triangles a few ulps across at 1e10 (they panicked, index `usize::MAX` in the Todd–Yildirim
+/// step, or gave NaN semi-axes), one at 1e154, and one below the range of semi-axes (an error
+/// about the internal `a`). Each gives a finite fit holding the points, or an error naming
+/// `points`.
+#[test]
+fn nearly_collinear_and_tiny_sets_are_fitted_or_named() {
+    let sets: [[(f64, f64); 3]; 5] = [
+        [(1e10, 0.0), (1e10, 6.661338147750939e-16), (9999999999.999994, 6.661338147750939e-6)],
+        [(1e10, 0.0), (1e10, 2.2204460492503133e-21), (9999999999.999998, 2.220446049250313e-6)],
+        [(1e10, 0.0), (1e10, 6.6613381477509394e-21), (9999999999.999994, 6.661338147750939e-6)],
+        [(1e154, 0.0), (1e154, 1.0000000000000001e125), (9.99999999999999e153, 1.0000000000000003e139)],
+        [(0.0, 0.0), (1e-155, 0.0), (0.0, 1e-155)],
+    ];
+    let opts = FitOptions { max_iterations: 2000, ..FitOptions::default() };
+    for set in sets {
+        let pts: Vec<Vector2<f64>> = set.iter().map(|&(x, y)| Vector2::new(x, y)).collect();
+        match enclosing_ellipse(&pts, &opts) {
+            Ok(e) => {
+                assert!(e.a().is_finite() && e.b().is_finite() && e.center().iter().all(|v| v.is_finite()), "{set:?}");
+                for p in &pts {
+                    assert!(e.level(p) <= 1e-9, "{set:?}: point {p} outside the fit: l = {}", e.level(p));
+                }
+            }
+            Err(err) => assert!(err.to_string().contains("points"), "{set:?}: {err}"),
+        }
+    }
+}

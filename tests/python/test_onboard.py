@@ -158,7 +158,7 @@ def test_bad_input_is_rejected_by_name_before_anything_changes():
     with pytest.raises(tvset.InvalidParameterError, match=r"states\[1, 2\]"):
         c.control(bad)
     bad[1, 2] = 1e101
-    with pytest.raises(tvset.InvalidParameterError, match=r"states\[1\]\[2\]"):
+    with pytest.raises(tvset.InvalidParameterError, match=r"states\[1, 2\]` = 1e101"):
         c.control(bad)
     with pytest.raises(tvset.InvalidParameterError, match=r"accelerations\[0, 1\]"):
         c.control(x, [[0.0, np.inf], [0.0, 0.0]])
@@ -182,3 +182,16 @@ def test_bad_input_is_rejected_by_name_before_anything_changes():
         tvset.Onboard(s, dt=1e-12)  # the look-ahead ring would not fit in memory
     with pytest.raises(TypeError, match="scenario must be a tvset.Scenario"):
         tvset.Onboard({"followers": []})
+
+
+def test_a_divergence_is_raised_again_by_every_later_call():
+    s = tvset.Scenario.paper()
+    c = tvset.Onboard(s)
+    x = np.array([[9e99, 9e99, 9e99, 9e99], [-1.0, -10.0, 3.0, -2.0]])
+    with pytest.raises(tvset.SimulationError, match="follower 0 has control") as first:
+        c.control(x)
+    # Whatever the next call's arguments, good or bad, the same error.
+    for again in (s.initial_states, np.zeros(3), x):
+        with pytest.raises(tvset.SimulationError) as err:
+            c.control(again)
+        assert str(err.value) == str(first.value)

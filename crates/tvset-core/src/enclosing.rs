@@ -566,8 +566,17 @@ fn fit_point_set(name: &str, points: &[Vector2<f64>], opts: &FitOptions) -> Resu
             return Ok(EnclosingFit { ellipse: e, gap: f64::INFINITY, iterations: 0, converged: false });
         }
     };
-    let e = ellipse_from_cov(&fit.center, &fit.cov, fit.sqrt_det_cov)?;
-    let e = scale_to_contain(e, |e| max_point_level(e, points))?;
+    // An ellipse outside `Ellipse`'s range (semi-axes of about 1e-154 to 1e154: points spread
+    // over less, or more) is an error about the points, not about an internal semi-axis.
+    let unrepresentable = |e: Error| {
+        Error::invalid(
+            name,
+            format!("{} points whose enclosing ellipse is not representable ({e})", points.len()),
+            "points spread over about 1e-150 to 1e150",
+        )
+    };
+    let e = ellipse_from_cov(&fit.center, &fit.cov, fit.sqrt_det_cov).map_err(unrepresentable)?;
+    let e = scale_to_contain(e, |e| max_point_level(e, points)).map_err(unrepresentable)?;
     let gap = e.area() / fit.lower_area - 1.0;
     Ok(EnclosingFit { ellipse: e, gap, iterations: fit.iterations, converged: fit.converged })
 }
@@ -671,8 +680,14 @@ struct Mvee {
 fn mvee(pts: &[Vector2<f64>], tol: f64, max_iter: usize) -> std::result::Result<Mvee, Degenerate> {
     let n = pts.len();
     let inv_n = 1.0 / n as f64;
-    let mean = pts.iter().fold(Vector2::zeros(), |s, p| s + p) * inv_n;
-    let mut q: Vec<Vector2<f64>> = pts.iter().map(|p| p - mean).collect();
+    // The mean about the first point: differences of nearby coordinates are exact (Sterbenz),
+    // so a small set far from the origin (a few ulps across at 1e10) keeps its shape, where
+    // the rounding of a plain mean would add a spurious spread across a thin set and let a
+    // numerically collinear one through the collinearity test below.
+    let p0 = pts[0];
+    let mean_d = pts.iter().fold(Vector2::zeros(), |s, p| s + (p - p0)) * inv_n;
+    let mean = p0 + mean_d;
+    let mut q: Vec<Vector2<f64>> = pts.iter().map(|p| (p - p0) - mean_d).collect();
     // Affine normalisation q = T (p − mean): twice, rotate to the principal axes and scale each
     // axis to unit RMS spread. `t_inv = T⁻¹`, `det_t_inv = det T⁻¹ > 0` from its factors.
     let mut t_inv = Matrix2::identity();
@@ -731,6 +746,9 @@ fn mvee(pts: &[Vector2<f64>], tol: f64, max_iter: usize) -> std::result::Result<
 
     let mut delta = vec![0.0; n];
     let mut phase = todd_yildirim(&q, &mut u, &mut delta, tol, max_iter.min(TY_FIRST_STEPS));
+    if phase.det_cov.is_nan() {
+        return Err(Degenerate::Collinear(0.0));
+    }
     if !phase.converged && phase.steps < max_iter {
         if let Some((b, w)) = barrier_newton(&q, &phase, tol, max_iter - phase.steps) {
             let steps = phase.steps + b.steps;
@@ -757,6 +775,11 @@ fn mvee(pts: &[Vector2<f64>], tol: f64, max_iter: usize) -> std::result::Result<
             }
             phase.steps = steps;
         }
+    }
+    // A numerically singular normalised set (what rounding leaves of a collinear one) has no
+    // positive `det M`: collinear, not a NaN ellipse.
+    if !(phase.det_cov > 0.0 && phase.det_cov.is_finite()) {
+        return Err(Degenerate::Collinear(0.0));
     }
     Ok(Mvee {
         center: mean + t_inv * phase.center,
@@ -794,6 +817,12 @@ fn todd_yildirim(q: &[Vector2<f64>], u: &mut [f64], delta: &mut [f64], tol: f64,
     loop {
         let (c, sigma) = weighted_moments(q, u);
         let det = sigma.determinant();
+        if !(det > 0.0 && det.is_finite()) {
+            // Singular moments (a numerically collinear set): no step is defined; the caller
+            // sees `det_cov` NaN and reports the set as collinear.
+            let nan = f64::NAN;
+            return Phase { center: c, cov: sigma, det_cov: nan, lower_area: nan, gap: nan, steps, converged: false };
+        }
         let inv = Matrix2::new(sigma[(1, 1)], -sigma[(0, 1)], -sigma[(1, 0)], sigma[(0, 0)]) / det;
         let (mut j, mut k) = (0, usize::MAX);
         for (i, v) in q.iter().enumerate() {

@@ -25,7 +25,7 @@
 //!   paper preset at `dt = 0.02` a follower dips to level −0.013, inside its avoidance ellipse
 //!   (at `dt = 0.01` it stays out). Fed the states and acceleration estimates of a
 //!   [`Simulation`](crate::sim::Simulation), it returns that simulation's recorded controls,
-//!   modes and events bit for bit (`tests/onboard.rs`).
+//!   modes and events bit for bit until either reports a divergence (`tests/onboard.rs`).
 //!
 //! The acceleration in the supervisor's kinematics (its parabola test and step interpolants)
 //! is the vehicle's own estimate when given, else the control of the previous call (what a
@@ -143,8 +143,9 @@ struct Follower {
 /// The supervised formation controller of a [`Model`] for vehicles whose states are measured:
 /// see the [module documentation](self).
 ///
-/// No heap allocation after [`Onboard::new`] (the event list of a call is sized for it).
-#[derive(Debug, Clone)]
+/// No heap allocation after [`Onboard::new`] (the event list of a call is sized for it, in a
+/// clone as well).
+#[derive(Debug)]
 pub struct Onboard {
     params: SupervisorParams,
     controller: FormationController,
@@ -157,6 +158,25 @@ pub struct Onboard {
     /// The error that stopped a call part-way (the controller's state is then inconsistent:
     /// every later call returns it again).
     failed: Option<Error>,
+}
+
+impl Clone for Onboard {
+    fn clone(&self) -> Self {
+        // (A derived clone of `events` would keep its length, not the capacity a call needs.)
+        let mut events = Vec::with_capacity(self.events.capacity());
+        events.extend_from_slice(&self.events);
+        Onboard {
+            params: self.params,
+            controller: self.controller,
+            field: self.field.clone(),
+            leader: self.leader.clone(),
+            followers: self.followers.clone(),
+            hold: self.hold,
+            n: self.n,
+            events,
+            failed: self.failed.clone(),
+        }
+    }
 }
 
 impl Onboard {
@@ -191,6 +211,14 @@ impl Onboard {
         }
         if let Some((j, level)) = field.lowest_level(&start.pos).first_inside {
             return Err(Error::StartsInsideObstacle { vehicle: VehicleId::Leader, obstacle: j, level });
+        }
+        // A formation target beyond the divergence limit (a huge offset), as the simulator
+        // refuses it.
+        for (i, off) in model.offsets.iter().enumerate() {
+            let target = Kinematics { pos: start.pos + off, ..start };
+            if !reference_ok(&target) {
+                return Err(diverged(0.0, VehicleId::Follower(i), "reference", &target));
+            }
         }
         // Steps `n − 1` (the last step's start) to `n + horizon`.
         let leader = Leader::new(model.path.clone(), params.horizon_steps + 2, &params, &field)?;
@@ -392,6 +420,11 @@ impl Onboard {
         }
         self.n += 1;
         Ok(())
+    }
+
+    /// The error that stopped a call part-way, which every later call returns, if any.
+    pub fn error(&self) -> Option<&Error> {
+        self.failed.as_ref()
     }
 
     /// The number of followers.

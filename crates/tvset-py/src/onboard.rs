@@ -38,9 +38,9 @@ use crate::sim::{check_horizon_memory, event_dicts, opt_name, scenario_arg};
 ///     along the model's RK4 prediction from the measured state, ``(u1 + 2 u2 + 2 u3 + u4)/6``;
 ///     held constant it gives a double integrator the simulator's velocity change, and its
 ///     position to O(dt³), so the vehicle tracks its reference as a simulated one does (on the
-///     paper preset under an exact zero-order hold no follower comes within 2e-6 of crossing
-///     an ellipse at ``dt = 0.02``). ``"sample"``: eq 11 at the measured state (``u1``, the
-///     control :func:`tvset.simulate` records); held, it lags a short transition's quintic (on
+///     paper preset under an exact zero-order hold no follower crosses an ellipse by more than
+///     2e-6 in level at ``dt = 0.02``, measured; the tests check 50·dt³). ``"sample"``: eq 11
+///     at the measured state (``u1``, the control :func:`tvset.simulate` records); held, it lags a short transition's quintic (on
 ///     the same preset at ``dt = 0.02`` a follower dips to level -0.013, inside its ellipse).
 ///
 /// Raises
@@ -92,9 +92,14 @@ fn read_rows<const K: usize>(
         )));
     }
     let data = view.as_slice()?;
-    if let Some(flat) = data.iter().position(|v| !v.is_finite()) {
-        let name = format!("{name}[{}, {}]", flat / K, flat % K);
-        return Err(PyTvsetError(Error::NonFinite { name, value: data[flat] }).into());
+    if let Some(flat) = data.iter().position(|v| v.is_nan() || v.abs() > tvset_core::sim::DIVERGENCE_LIMIT) {
+        let (name, value) = (format!("{name}[{}, {}]", flat / K, flat % K), data[flat]);
+        let e = if value.is_finite() {
+            Error::invalid(name, value, "a magnitude of at most 1e100")
+        } else {
+            Error::NonFinite { name, value }
+        };
+        return Err(PyTvsetError(e).into());
     }
     for (i, row) in data.chunks_exact(K).enumerate() {
         dst(i, row);
@@ -167,6 +172,10 @@ impl Onboard {
         states: &Bound<'py, PyAny>,
         accelerations: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
+        // A controller stopped by a divergence says so first, whatever the arguments.
+        if let Some(e) = self.inner.error() {
+            return Err(PyTvsetError(e.clone()).into());
+        }
         let q = self.inner.n_followers();
         let xs = &mut self.states;
         read_rows::<4>(states, "states", q, |i, row| xs[i] = Vector4::from_column_slice(row))?;
