@@ -119,6 +119,15 @@ fn fed_random_scenarios_it_returns_the_simulations_controls_modes_and_events() {
     assert!(with_events as u64 >= n, "{with_events} of {} runs had events", 2 * n);
 }
 
+#[test]
+fn fed_a_grid_of_several_packs_it_returns_the_simulations_controls_modes_and_events() {
+    // 100 followers (five packs of the simulator's vector step) among 10 obstacles, which the
+    // rows behind meet as the formation moves: idle lanes on the vector path beside busy ones.
+    let model = Scenario::grid(100, 10).model().unwrap();
+    let events = replay(&model, 12.0, 0.01, None).unwrap();
+    assert!(events > 0, "no follower met an obstacle");
+}
+
 /// The lowest level of `ellipse` along the zero-order-hold parabola `p + v τ + u τ²/2`,
 /// `τ ∈ [0, dt]`, sampled at 33 points (an independent check of the safety margin).
 fn parabola_min_level(e: &tvset::ellipse::Ellipse, x: &Vector4<f64>, u: &Vector2<f64>, dt: f64) -> f64 {
