@@ -140,13 +140,6 @@ fn parabola_min_level(e: &tvset::ellipse::Ellipse, x: &Vector4<f64>, u: &Vector2
         .fold(f64::INFINITY, f64::min)
 }
 
-/// One period of the exact zero-order-hold double integrator.
-fn zoh_step(x: &Vector4<f64>, u: &Vector2<f64>, dt: f64) -> Vector4<f64> {
-    let (p, v) = (Vector2::new(x[0], x[1]), Vector2::new(x[2], x[3]));
-    let (p, v) = (p + v * dt + 0.5 * u * dt * dt, v + u * dt);
-    Vector4::new(p.x, p.y, v.x, v.y)
-}
-
 /// Closes the loop on exact zero-order-hold double integrators from the model's initial
 /// states for `t_end`; returns the lowest level any follower reached (every period's parabola,
 /// every obstacle) and the largest final distance from a follower to its reference.
@@ -162,7 +155,7 @@ fn closed_loop(model: &Model, t_end: f64, dt: f64, hold: Hold) -> (f64, f64, usi
             for o in model.obstacles.obstacles() {
                 lowest = lowest.min(parabola_min_level(o.ellipse(), xi, ui, dt));
             }
-            *xi = zoh_step(xi, ui, dt);
+            *xi = common::zoh_step(xi, ui, dt);
         }
     }
     ctrl.control(&x, None, &mut u).unwrap();
@@ -249,7 +242,7 @@ fn bad_input_is_rejected_by_name_before_anything_changes() {
         c.control(&xs, None, &mut u).unwrap();
         d.control(&xs, None, &mut v).unwrap();
         assert_eq!(u, v);
-        xs = xs.iter().zip(&u).map(|(xi, ui)| zoh_step(xi, ui, 0.01)).collect();
+        xs = xs.iter().zip(&u).map(|(xi, ui)| common::zoh_step(xi, ui, 0.01)).collect();
     }
     assert_eq!(c.follower_mode(0), d.follower_mode(0));
     let with_dt = |dt| Onboard::new(&model, &OnboardOptions { dt, ..Default::default() });
@@ -311,7 +304,7 @@ fn jumping_measurements_give_finite_controls_or_a_named_error() {
                             break;
                         }
                     }
-                    x = x.iter().zip(&u).map(|(xi, ui)| zoh_step(xi, ui, g.dt)).collect();
+                    x = x.iter().zip(&u).map(|(xi, ui)| common::zoh_step(xi, ui, g.dt)).collect();
                 }
             }
         }

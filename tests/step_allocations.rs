@@ -5,6 +5,8 @@
 //! A plain `main` (`harness = false` in Cargo.toml): the counter is global, and libtest's own
 //! threads allocate concurrently with a test.
 
+mod common;
+
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
@@ -148,9 +150,7 @@ fn main() {
                     ctrl.control(&x, None, &mut u).unwrap();
                     for (i, (xi, ui)) in x.iter_mut().zip(&u).enumerate() {
                         seen[ctrl.follower_mode(i) as usize] = true;
-                        let (p, v) = (xi.fixed_rows::<2>(0).into_owned(), xi.fixed_rows::<2>(2).into_owned());
-                        let (p, v) = (p + v * dt + 0.5 * ui * dt * dt, v + ui * dt);
-                        *xi = nalgebra::Vector4::new(p.x, p.y, v.x, v.y);
+                        *xi = common::zoh_step(xi, ui, dt);
                     }
                 }
                 COUNTING.store(false, Ordering::SeqCst);

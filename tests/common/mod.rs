@@ -155,3 +155,10 @@ pub fn random_scenario(seed: u64) -> Generated {
     scenario.simulation = SimulationSpec { t_end, dt, record_every: 1 };
     Generated { scenario, dt, t_end, t_last_obstacle: t_last }
 }
+
+/// One period of the exact zero-order-hold double integrator.
+pub fn zoh_step(x: &nalgebra::Vector4<f64>, u: &nalgebra::Vector2<f64>, dt: f64) -> nalgebra::Vector4<f64> {
+    let (p, v) = (nalgebra::Vector2::new(x[0], x[1]), nalgebra::Vector2::new(x[2], x[3]));
+    let (p, v) = (p + v * dt + 0.5 * u * dt * dt, v + u * dt);
+    nalgebra::Vector4::new(p.x, p.y, v.x, v.y)
+}

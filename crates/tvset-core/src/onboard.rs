@@ -67,8 +67,8 @@ use crate::kinematics::Kinematics;
 use crate::obstacle::ObstacleField;
 use crate::path::Path;
 use crate::sim::{
-    control_for, diverged, push_leader_events, reference_ok, reference_stages, FormationFuture, Leader, Model,
-    DIVERGENCE_LIMIT,
+    control_for, diverged, push_leader_events, reference_ok, reference_stages, rk4_stages, supervision_is_idle,
+    FormationFuture, Leader, Model, DIVERGENCE_LIMIT,
 };
 use crate::supervisor::{Event, EventKind, ModeKind, Policy, Role, Supervisor, SupervisorParams};
 
@@ -345,10 +345,7 @@ impl Onboard {
         for (i, f) in followers.iter_mut().enumerate() {
             let x = states[i];
             let offset = f.offset;
-            let nominal = |k: usize| {
-                let st = ls.stages[k];
-                Kinematics { pos: st.pos + offset, ..st }
-            };
+            let nominal = |k: usize| ls.target(k, offset);
             let (pos, vel) = (Vector2::new(x[0], x[1]), Vector2::new(x[2], x[3]));
             let acc = match (accelerations, f.prev) {
                 (Some(a), _) => a[i],
@@ -364,13 +361,8 @@ impl Onboard {
                     count += 1;
                 }
             };
-            // A quiescent supervisor whose detection query would visit no obstacle does nothing
-            // ([`Supervisor::is_quiescent`]; its query is the broad phase at `now` with the last
-            // period's length, which `step_is_clear` over that period answers from one cell):
-            // skipped, as the simulator skips an idle follower's.
-            let idle =
-                f.sup.is_quiescent() && (field.is_empty() || f.prev.is_some_and(|p| field.step_is_clear(&p.pos, &pos)));
-            if !idle {
+            // Skipped where it can do nothing, as the simulator skips an idle follower's.
+            if !supervision_is_idle(&f.sup, field, f.prev.as_ref(), &pos) {
                 let fut = FormationFuture { ring, base: n, offset };
                 f.sup.supervise(params, field, Role::Follower, n, t, &now, f.prev.as_ref(), &fut, &mut emit);
             }
@@ -384,20 +376,12 @@ impl Onboard {
             if !reference_ok(&kins[0]) {
                 return Err(diverged(t, VehicleId::Follower(i), "reference", &kins[0]));
             }
-            let u1 = control_for(controller, &x, &kins[0]);
             let u = match hold {
-                Hold::Sample => u1,
+                Hold::Sample => control_for(controller, &x, &kins[0]),
                 Hold::Mean => {
-                    // The simulator's RK4 step from `x` (as `Lane::integrate`), its stage
-                    // controls weighted as RK4 weights its velocity change.
-                    let h2 = 0.5 * dt;
-                    let deriv = |x: &Vector4<f64>, u: &Vector2<f64>| Vector4::new(x[2], x[3], u.x, u.y);
-                    let x2 = x + h2 * deriv(&x, &u1);
-                    let u2 = control_for(controller, &x2, &kins[1]);
-                    let x3 = x + h2 * deriv(&x2, &u2);
-                    let u3 = control_for(controller, &x3, &kins[2]);
-                    let x4 = x + dt * deriv(&x3, &u3);
-                    let u4 = control_for(controller, &x4, &kins[3]);
+                    // The simulator's RK4 step from `x`, its stage controls weighted as RK4
+                    // weights its velocity change.
+                    let ([u1, u2, u3, u4], _) = rk4_stages(controller, &x, &kins, dt);
                     (u1 + 2.0 * u2 + 2.0 * u3 + u4) / 6.0
                 }
             };

@@ -59,7 +59,7 @@ pub const DIVERGENCE_LIMIT: f64 = 1e100;
 /// The first component of a follower's state that is not finite or exceeds
 /// [`DIVERGENCE_LIMIT`], named as a divergence names it, with its value.
 #[inline]
-pub(crate) fn state_divergence(x: &Vector4<f64>) -> Option<(&'static str, f64)> {
+fn state_divergence(x: &Vector4<f64>) -> Option<(&'static str, f64)> {
     const NAMES: [&str; 4] = ["state[0] (x)", "state[1] (y)", "state[2] (vx)", "state[3] (vy)"];
     x.iter().position(|v| !v.is_finite() || v.abs() > DIVERGENCE_LIMIT).map(|k| (NAMES[k], x[k]))
 }
@@ -297,6 +297,16 @@ pub(crate) struct LeaderStep {
     blocked: bool,
 }
 
+impl LeaderStep {
+    /// The formation target of eq 28 at RK4 stage `k` of this step: the leader's stage
+    /// kinematics with the follower's `offset` added to the position.
+    #[inline]
+    pub(crate) fn target(&self, k: usize, offset: Vector2<f64>) -> Kinematics {
+        let st = self.stages[k];
+        Kinematics { pos: st.pos + offset, ..st }
+    }
+}
+
 impl Default for LeaderStep {
     fn default() -> Self {
         LeaderStep {
@@ -335,8 +345,7 @@ pub(crate) struct FormationFuture<'a> {
 impl VirtualFuture for FormationFuture<'_> {
     #[inline]
     fn at_step(&self, k: usize) -> Kinematics {
-        let s = self.ring[((self.base + k as u64) % self.ring.len() as u64) as usize].stages[0];
-        Kinematics { pos: s.pos + self.offset, ..s }
+        self.ring[((self.base + k as u64) % self.ring.len() as u64) as usize].target(0, self.offset)
     }
 }
 
@@ -412,13 +421,8 @@ impl Leader {
         let prev = (m > 0).then(|| ring[if idx == 0 { len - 1 } else { idx - 1 }].stages[0]);
         let step = &mut ring[idx];
         step.n_events = 0;
-        // A quiescent supervisor whose detection query would visit no obstacle does nothing
-        // ([`Supervisor::is_quiescent`]): skip it, as for an idle follower. (Its query is the
-        // broad phase at `now` with the last step's length, which `step_is_clear` over that
-        // step answers from one cell; with no last step the length is 0.)
-        let idle = sup.is_quiescent()
-            && (field.is_empty() || prev.as_ref().is_some_and(|p| field.step_is_clear(&p.pos, &now.pos)));
-        if !idle {
+        // Skipped where it can do nothing, as for an idle follower.
+        if !supervision_is_idle(sup, field, prev.as_ref(), &now.pos) {
             let fut = PathFuture { path, t, dt };
             let mut emit = |k: EventKind, j: usize| {
                 if (step.n_events as usize) < step.events.len() {
@@ -646,7 +650,7 @@ impl Block<'_> {
 }
 
 #[inline]
-pub(crate) fn reference_terms(kin: &Kinematics) -> (Vector4<f64>, Vector4<f64>, Vector2<f64>) {
+fn reference_terms(kin: &Kinematics) -> (Vector4<f64>, Vector4<f64>, Vector2<f64>) {
     (
         Vector4::new(kin.pos.x, kin.pos.y, kin.vel.x, kin.vel.y),
         Vector4::new(kin.vel.x, kin.vel.y, kin.acc.x, kin.acc.y),
@@ -667,12 +671,52 @@ fn deriv(x: &Vector4<f64>, u: &Vector2<f64>) -> Vector4<f64> {
     Vector4::new(x[2], x[3], u.x, u.y)
 }
 
+/// The four stage controls of one classical RK4 step of the double integrator from `x1`
+/// under eq 11 tracking the stage references `kins` ([`reference_stages`]), and the stage
+/// slopes `k = [ẋ, ẏ, u]`: the simulator's step ([`Lane::integrate`]) and the onboard
+/// controller's mean hold ([`crate::onboard::Hold::Mean`]).
+#[inline(always)]
+pub(crate) fn rk4_stages(
+    ctrl: &FormationController,
+    x1: &Vector4<f64>,
+    kins: &[Kinematics; 4],
+    dt: f64,
+) -> ([Vector2<f64>; 4], [Vector4<f64>; 4]) {
+    let h2 = 0.5 * dt;
+    let u1 = control_for(ctrl, x1, &kins[0]);
+    let k1 = deriv(x1, &u1);
+    let x2 = x1 + h2 * k1;
+    let u2 = control_for(ctrl, &x2, &kins[1]);
+    let k2 = deriv(&x2, &u2);
+    let x3 = x1 + h2 * k2;
+    let u3 = control_for(ctrl, &x3, &kins[2]);
+    let k3 = deriv(&x3, &u3);
+    let x4 = x1 + dt * k3;
+    let u4 = control_for(ctrl, &x4, &kins[3]);
+    let k4 = deriv(&x4, &u4);
+    ([u1, u2, u3, u4], [k1, k2, k3, k4])
+}
+
+/// Whether [`Supervisor::supervise`] can do nothing for a vehicle at `pos` whose kinematics
+/// one step earlier were `prev`, so that a caller may skip it: the supervisor is quiescent
+/// ([`Supervisor::is_quiescent`]) and its detection query (the broad phase at `pos` with the
+/// last step's length, which [`ObstacleField::step_is_clear`] over that step answers from one
+/// cell) would visit no obstacle. With no last step only an empty field qualifies.
+#[inline]
+pub(crate) fn supervision_is_idle(
+    sup: &Supervisor,
+    field: &ObstacleField,
+    prev: Option<&Kinematics>,
+    pos: &Vector2<f64>,
+) -> bool {
+    sup.is_quiescent() && (field.is_empty() || prev.is_some_and(|p| field.step_is_clear(&p.pos, pos)))
+}
+
 impl Lane {
     /// The formation target (eq 28) at RK4 stage `k` of the current step.
     #[inline]
     fn nominal(&self, ls: &LeaderStep, k: usize) -> Kinematics {
-        let st = ls.stages[k];
-        Kinematics { pos: st.pos + self.offset, ..st }
+        ls.target(k, self.offset)
     }
 
     /// Runs the switching rules at the start of the step.
@@ -742,28 +786,16 @@ impl Lane {
         min_row: &mut [f64],
     ) -> bool {
         let dt = cx.params.dt;
-        let h2 = 0.5 * dt;
         let ls = cx.ls;
         let reference = c.sup.reference(cx.field);
         let (kins, z_next) = reference_stages(&reference, cx.t, dt, |s| self.nominal(ls, s));
-        let ctrl = cx.controller;
         let x1 = self.x;
-        let u1 = control_for(ctrl, &x1, &kins[0]);
-        let k1 = deriv(&x1, &u1);
-        let x2 = x1 + h2 * k1;
-        let u2 = control_for(ctrl, &x2, &kins[1]);
-        let k2 = deriv(&x2, &u2);
-        let x3 = x1 + h2 * k2;
-        let u3 = control_for(ctrl, &x3, &kins[2]);
-        let k3 = deriv(&x3, &u3);
-        let x4 = x1 + dt * k3;
-        let u4 = control_for(ctrl, &x4, &kins[3]);
-        let k4 = deriv(&x4, &u4);
+        let (us, [k1, k2, k3, k4]) = rk4_stages(cx.controller, &x1, &kins, dt);
         let x_new = x1 + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
         if let Some(r) = rec {
-            r.write(c.sup.mode(), c.sup.obstacle(), &x1, &u1, &self.nominal(ls, 0));
+            r.write(c.sup.mode(), c.sup.obstacle(), &x1, &us[0], &self.nominal(ls, 0));
         }
-        self.complete(c, cx, &x1, &[u1, u2, u3, u4], x_new, z_next, min_row)
+        self.complete(c, cx, &x1, &us, x_new, z_next, min_row)
     }
 
     /// The rest of [`Lane::step`] for a follower the supervisor left on its nominal target
