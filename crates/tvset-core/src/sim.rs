@@ -1931,7 +1931,7 @@ impl Simulation {
         let ls = &self.leader.ring[li];
         // Leader bookkeeping: events, metrics, recording.
         push_leader_events(&mut self.result.events, ls, t);
-        if integrate {
+        if integrate && !self.field.is_empty() {
             let next = self.leader.ring[next_li].stages[0];
             let a = ls.stages[0];
             let len = (next.pos - a.pos).norm();
