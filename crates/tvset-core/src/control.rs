@@ -565,19 +565,18 @@ impl FormationController {
         (u, exact)
     }
 
-    /// [`FormationController::control_lanes`] for one lane: the same operations on scalars,
-    /// with no branch, for loops over lanes that the compiler vectorizes (each iteration a
-    /// lane, each `if` a select): the AVX2 and AVX-512 paths ([`crate::lanes`]). The result is
-    /// the same bit for bit as [`FormationController::control`]'s wherever the flag is set.
+    /// [`FormationController::control_lanes_consistent`] for one lane: the same operations on
+    /// scalars, with no branch, for loops over lanes that the compiler vectorizes (each
+    /// iteration a lane, each `if` a select): the AVX2 and AVX-512 loop paths
+    /// ([`crate::lanes`]). For a consistent reference (the simulator's nominal targets:
+    /// `ṗ = [p_vel, u_e]`) the result is the same bit for bit as
+    /// [`FormationController::control`]'s wherever the flag is set: the terms `σ·(u_e − ṗ_vel)`
+    /// of `μ` are then `σ·(±0)` and are left out, by the argument given there.
     #[inline(always)]
-    pub(crate) fn control_lane(&self, x: [f64; 4], p: [f64; 4], pd: [f64; 4], ue: [f64; 2]) -> ([f64; 2], bool) {
+    pub(crate) fn control_lane_consistent(&self, x: [f64; 4], p: [f64; 4], ue: [f64; 2]) -> ([f64; 2], bool) {
         let e = [x[0] - p[0], x[1] - p[1], x[2] - p[2], x[3] - p[3]];
         let (v2, [gx, gy], [sx, sy]) = quadratic_parts(e, 2.0);
-        let mu = gx * (x[2] - pd[0])
-            + gy * (x[3] - pd[1])
-            + sx * (ue[0] - pd[2])
-            + sy * (ue[1] - pd[3])
-            + self.half_gamma * v2;
+        let mu = gx * (x[2] - p[2]) + gy * (x[3] - p[3]) + self.half_gamma * v2;
         let s = sx * sx + sy * sy;
         let lambda = mu * mu + s * s;
         let root = lambda.sqrt();
@@ -614,7 +613,7 @@ impl FormationController {
         let sigma = Vector2::new(sx, sy);
         // μ = V′(Aη − ṗ) + σᵀ u_e + γV, with V′ = [g_pos, σ]:
         //   = g_pos·(v − ṗ_pos) + σ·(u_e − ṗ_vel) + (γ/2)·2V, in the order of the vector
-        //   controls (`control_lanes_with`, `control_lane`).
+        //   controls (`control_lanes_with`, `control_lane_consistent`).
         let mu = gx * (state[2] - target_rate[0])
             + gy * (state[3] - target_rate[1])
             + sigma.x * (feedforward.x - target_rate[2])
@@ -1056,10 +1055,10 @@ mod tests {
                 let v = |k: usize| Vector4::new(r[k], r[k + 1], r[k + 2], r[k + 3]);
                 let u = c.control(&v(0), &v(4), &v(8), &Vector2::new(r[12], r[13]));
                 total += 1;
-                // The one-lane form (the AVX paths' loop body) flags the same rows and, where
-                // flagged, gives the same bits.
+                // The one-lane consistent form (the AVX paths' loop body) flags the same rows
+                // and, where flagged, gives the same bits (every row's reference is consistent).
                 let a = |k: usize| [r[k], r[k + 1], r[k + 2], r[k + 3]];
-                let (u1, ok1) = c.control_lane(a(0), a(4), a(8), [r[12], r[13]]);
+                let (u1, ok1) = c.control_lane_consistent(a(0), a(4), [r[12], r[13]]);
                 assert_eq!(ok1, ok >> l & 1 == 1, "{r:?}");
                 if ok >> l & 1 == 1 {
                     exact += 1;

@@ -1244,7 +1244,7 @@ fn nominal_step_avx2(
 }
 
 /// [`nominal_step`] as a loop over a pack's lanes, each iteration one follower's step in
-/// scalars ([`FormationController::control_lane`]), which the compiler vectorizes `VW` lanes
+/// scalars ([`FormationController::control_lane_consistent`]), which the compiler vectorizes `VW` lanes
 /// per register (the instruction set of the function it is inlined into: the AVX2 and AVX-512
 /// paths). The first `n` lanes are covered by one register's worth, two, or (AVX2) the whole
 /// pack, in two interleaved chains where there are two registers' worth or more.
@@ -1260,7 +1260,7 @@ fn nominal_step_loop<const VW: usize>(
     let st = ls.stages.map(|s| [s.pos.x, s.pos.y, s.vel.x, s.vel.y, s.acc.x, s.acc.y]);
     #[inline(always)]
     fn stage(ctrl: &FormationController, s: &[f64; 6], x: [f64; 4], ox: f64, oy: f64) -> ([f64; 2], bool) {
-        ctrl.control_lane(x, [s[0] + ox, s[1] + oy, s[2], s[3]], [s[2], s[3], s[4], s[5]], [s[4], s[5]])
+        ctrl.control_lane_consistent(x, [s[0] + ox, s[1] + oy, s[2], s[3]], [s[4], s[5]])
     }
     #[inline(always)]
     fn step(x: &[f64; 4], h: f64, k: &[f64; 4]) -> [f64; 4] {
