@@ -301,6 +301,66 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// `converged` means exactly that the certified gap is within the tolerance, and a fit short
+    /// of it is over only by the rounding floor of the module docs, `ε (|c| + a) / b` (bounded
+    /// by 4 times it: the centre's two roundings give up to `2√2`; measured up to 0.9): thin sets
+    /// (relative thickness 1e-7 to 1) up to 1e3 from the origin, at tolerances down to 1e-13.
+    /// Before, `converged` was the normalised fit's flag, blind to the containment factor that
+    /// the rounding of the centre adds to the gap: at tolerance 1e-13, 97 % of such sets reported
+    /// `converged: true` with gaps up to 1.9e-5 (44 % at the default 1e-9).
+    #[test]
+    fn converged_means_the_gap_is_within_the_tolerance(
+        raw in prop::collection::vec((-1.0f64..1.0, -1.0f64..1.0), 3..12), log_thickness in -7.0f64..0.0,
+        theta in -PI..PI, (tx, ty) in (-1e3f64..1e3, -1e3f64..1e3),
+        tolerance in prop::sample::select(vec![1e-13, 1e-11, 1e-9]),
+    ) {
+        let (r, thickness) = (rot(theta), 10f64.powf(log_thickness));
+        let pts: Vec<_> = raw.iter().map(|&(x, y)| r * v(x, thickness * y) + v(tx, ty)).collect();
+        prop_assume!(relative_width(&pts) > 1e-8);
+        let opts = FitOptions { tolerance, max_iterations: 100_000, ..FitOptions::default() };
+        let fit = fit_points(&pts, &opts).unwrap();
+        let e = fit.ellipse;
+        for p in &pts {
+            prop_assert!(e.level(p) <= 0.0, "level {} at {p:?}", e.level(p));
+        }
+        let floor = f64::EPSILON * (e.center().norm() + e.a()) / e.b();
+        // (Containment is as computed, so the gap can be that much below 0 too.)
+        prop_assert!(fit.gap >= -1e-12 - 4.0 * floor, "{fit:?}");
+        prop_assert_eq!(fit.converged, fit.gap <= tolerance, "{:?}", fit);
+        prop_assert!(fit.gap <= tolerance + 4.0 * floor, "gap {} above the floor {floor:e}: {fit:?}", fit.gap);
+    }
+}
+
+/// Thin triangles far from the origin at tolerance 1e-13, which reported `converged: true` with
+/// a certified gap of 1.2e-9 (about 1e-5 thick, 388 from the origin, as in the comment of
+/// `fit_is_rotation_and_translation_invariant`) and 1.9e-5 (1e-7 thick, 670 away), both found by
+/// a probe: the normalised fit had converged (gap below 1e-13), the gap of the ellipse it maps to
+/// (its centre rounded at 670) could not. Each is now `converged: false` with that gap, below
+/// the floor `ε (|c| + a) / b`.
+#[test]
+fn thin_far_triangles_below_the_rounding_floor_are_not_converged() {
+    let sets: [[(f64, f64); 3]; 2] = [
+        [(244.632528, 302.342853), (244.509271, 301.89742), (244.099104, 300.415301)],
+        [
+            (635.5471530126752, 204.4788257816351),
+            (635.2654248539959, 204.08069355991358),
+            (635.2664953229307, 204.08220631359572),
+        ],
+    ];
+    let opts = FitOptions { tolerance: 1e-13, max_iterations: 100_000, ..FitOptions::default() };
+    for set in sets {
+        let pts: Vec<_> = set.iter().map(|&(x, y)| v(x, y)).collect();
+        let fit = fit_points(&pts, &opts).unwrap();
+        let e = fit.ellipse;
+        let floor = f64::EPSILON * (e.center().norm() + e.a()) / e.b();
+        assert!(!fit.converged && fit.gap > 1e-10 && fit.gap <= floor, "{set:?}: floor {floor:e}, {fit:?}");
+        assert!(pts.iter().all(|p| e.level(p) <= 0.0), "{set:?}: {fit:?}");
+    }
+}
+
 /// Two separate disks whose seed boundary samples all lie inside the first round's fit, taken
 /// at the loose early tolerance (1e-3): no contact to add, and that loose fit was returned
 /// (gap 7.2e-4, `converged: false`; found by `circles_are_contained`). It must be tightened to

@@ -356,3 +356,83 @@ fn nearly_collinear_and_tiny_sets_are_fitted_or_named() {
         }
     }
 }
+
+/// `fit_points` on a set whose enclosing ellipse is representable (semi-axes below 1.3e154) but
+/// whose area `π a b` is not (`a b` above `f64::MAX / π ≈ 5.7e307`): `Ok` with a finite ellipse
+/// holding every point, a finite certified gap `≥ −1e-12`, and `converged` exactly when that gap
+/// is within the tolerance; or an error naming `points`.
+fn check_huge_fit(pts: &[Vector2<f64>], opts: &FitOptions) -> Result<(), TestCaseError> {
+    use tvset::enclosing::fit_points;
+    match fit_points(pts, opts) {
+        Ok(fit) => {
+            let e = fit.ellipse;
+            prop_assert!(e.a().is_finite() && e.b().is_finite() && e.center().iter().all(|v| v.is_finite()), "{fit:?}");
+            prop_assert!(fit.gap.is_finite() && fit.gap >= -1e-12, "gap {} of {fit:?}", fit.gap);
+            prop_assert_eq!(fit.converged, fit.gap <= opts.tolerance, "{:?}", fit);
+            for p in pts {
+                prop_assert!(e.level(p) <= 1e-9, "point {p} outside {fit:?}: l = {}", e.level(p));
+            }
+        }
+        Err(err) => assert_names(&err, "points")?,
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// Three to five points spread evenly (±10 % of the spacing) on an ellipse of semi-axes in
+    /// `[7.6e153, 8.4e153]` (`a b ≥ 5.78e307`: the fit's area overflows; its second moments do
+    /// not), rotated and moved, fitted to convergence or stopped after one step. Before, the gap
+    /// was `area / lower − 1` in absolute units: `∞ / ∞ − 1` (NaN, with `converged: true`) or
+    /// `∞ / finite − 1` (checked by [`check_huge_fit`]).
+    #[test]
+    fn fits_whose_area_overflows_have_a_finite_gap(
+        n in 3usize..=5, a in 7.6e153f64..8.4e153, b in 7.6e153f64..8.4e153, start in 0.0..std::f64::consts::TAU,
+        jitter in prop::collection::vec(-0.1f64..0.1, 5), phi in -3.2f64..3.2, (cx, cy) in (-1e152f64..1e152, -1e152f64..1e152),
+        max_iterations in prop::sample::select(vec![1usize, 10_000]),
+    ) {
+        let (s, c) = phi.sin_cos();
+        let pts: Vec<Vector2<f64>> = (0..n)
+            .map(|i| {
+                let t = start + std::f64::consts::TAU * (i as f64 + jitter[i]) / n as f64;
+                let (x, y) = (a * t.cos(), b * t.sin());
+                Vector2::new(cx + c * x - s * y, cy + s * x + c * y)
+            })
+            .collect();
+        check_huge_fit(&pts, &FitOptions { max_iterations, ..FitOptions::default() })?;
+    }
+}
+
+/// Found by a probe of random sets spread over 1e153 to 1.6e154: five points whose fit (semi-axes
+/// 8.7e153 and 6.7e153) had the gap NaN with `converged: true`, and ten points stopped after one
+/// step with the gap `∞`.
+#[test]
+fn huge_sets_found_by_a_probe_have_a_finite_gap() {
+    let nan: [(f64, f64); 5] = [
+        (-2.3682697030854023e153, 2.670589473384124e151),
+        (-7.72227782684743e153, 5.332346060901306e153),
+        (3.9169535000279333e151, -5.528030153453944e153),
+        (5.656629938087558e153, 3.856277035042196e153),
+        (-7.701002740712955e153, -5.392459488517512e153),
+    ];
+    let inf: [(f64, f64); 10] = [
+        (2.989463347906973e153, -5.487830985858721e153),
+        (9.098079584964482e152, 6.016231673607823e153),
+        (-4.923600106723825e153, 2.6627596483268524e153),
+        (-1.143207992890644e153, 8.962951677056903e153),
+        (2.661307299779575e152, 1.263550445532968e153),
+        (-2.3515214181181834e153, 6.868682604469999e153),
+        (3.6789641057423584e153, 4.8398573193765594e153),
+        (6.3984933719627745e153, 6.992743204966177e153),
+        (-4.670843609363139e153, 7.074556063546963e153),
+        (1.4195259873919865e153, -2.100209791003115e153),
+    ];
+    let to_points = |set: &[(f64, f64)]| set.iter().map(|&(x, y)| Vector2::new(x, y)).collect::<Vec<_>>();
+    for (set, max_iterations) in [(to_points(&nan), 10_000), (to_points(&inf), 1)] {
+        let opts = FitOptions { max_iterations, ..FitOptions::default() };
+        let fit = tvset::enclosing::fit_points(&set, &opts).unwrap();
+        assert!(fit.ellipse.area().is_infinite(), "{fit:?}");
+        check_huge_fit(&set, &opts).unwrap();
+    }
+}

@@ -51,7 +51,19 @@
 //! **Containment, exactly.** The result is finally scaled about its centre by the largest level
 //! `l` of eq 14 over the input (points, or the exact maximum over each circle or ellipse, see
 //! [`max_level`]), so that every input has computed level `l ≤ 0` (the brief's bound `1e-12` with
-//! room to spare). The reported gap includes this factor.
+//! room to spare). The reported gap includes this factor, and [`EnclosingFit::converged`] says
+//! whether that gap is within the tolerance.
+//!
+//! **Rounding floor.** The factor is `1 + l` with `l` the rounding of the result: its centre and
+//! axes are `f64`s, exact to about `ε |c|` and `ε a` (`ε = 2.2e-16`, `c` the centre, `a ≥ b` the
+//! semi-axes), which is `ε (|c| + a) / b` relative to the short semi-axis (the centre, rounded
+//! twice, can be off by `√2 ε |c|`, and the factor is twice the relative offset). The certified
+//! gap cannot go much below that floor, however tight the fit in the normalised coordinates
+//! (there its gap reaches `1e-13`); measured: 0.04 to 0.9 times the floor (a triangle about
+//! `1e-5` thick, 388 from the origin: `1.2e-9`; sets 1e-3 across, 100 from the origin:
+//! `1e-11`). A tolerance below the floor is not reached: the fit reports `converged: false`
+//! and the certified gap. (So can a fit whose normalised gap stops just under the tolerance:
+//! the factor takes it over by up to the floor.)
 //!
 //! # Circles, ellipses and margins
 //!
@@ -132,7 +144,9 @@ const MAX_ROUNDS: usize = 60;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FitOptions {
     /// Bound on the relative area gap `area / optimum − 1` (see the [module docs](self));
-    /// default `1e-9`. Must be finite and in `[1e-14, 1)`.
+    /// default `1e-9`. Must be finite and in `[1e-14, 1)`. Not reachable below the rounding
+    /// floor `ε (|c| + a) / b` of the result (centre `c`, semi-axes `a ≥ b`; module docs): a
+    /// thin set far from the origin then ends with [`EnclosingFit::converged`] `false`.
     pub tolerance: f64,
     /// Bound on the total number of Khachiyan/Todd–Yildirim steps (over all rounds of the
     /// active-set loop for circles and ellipses); default `10_000`. Must be at least 1.
@@ -173,14 +187,17 @@ impl FitOptions {
 pub struct EnclosingFit {
     /// The enclosing ellipse; every input has level `l ≤ 0` in it (as computed).
     pub ellipse: Ellipse,
-    /// Certified bound on `area / optimal area − 1` (up to rounding, about `1e-15`).
+    /// Certified bound on `area / optimal area − 1` (up to rounding: about `1e-15`, or the
+    /// rounding floor of the [module docs](self) for thin sets far from the origin); finite
+    /// even where the area itself overflows (`a b > 5.7e307`), computed as a ratio.
     /// `f64::INFINITY` for the degenerate fallback of [`FitOptions::min_half_width`], which has
     /// no optimum.
     pub gap: f64,
     /// Khachiyan/Todd–Yildirim steps taken.
     pub iterations: usize,
-    /// Whether the gap reached [`FitOptions::tolerance`] within [`FitOptions::max_iterations`]
-    /// (`false` for the degenerate fallback). The ellipse contains the input either way.
+    /// Whether the certified [`gap`](Self::gap) is at most [`FitOptions::tolerance`] (reached
+    /// within [`FitOptions::max_iterations`]; `false` for the degenerate fallback, and below the
+    /// rounding floor of the [module docs](self)). The ellipse contains the input either way.
     pub converged: bool,
 }
 
@@ -577,8 +594,10 @@ fn fit_point_set(name: &str, points: &[Vector2<f64>], opts: &FitOptions) -> Resu
     };
     let e = ellipse_from_cov(&fit.center, &fit.cov, fit.sqrt_det_cov).map_err(unrepresentable)?;
     let e = scale_to_contain(e, |e| max_point_level(e, points)).map_err(unrepresentable)?;
-    let gap = e.area() / fit.lower_area - 1.0;
-    Ok(EnclosingFit { ellipse: e, gap, iterations: fit.iterations, converged: fit.converged })
+    let gap = fit.area_ratio(&e) - 1.0;
+    // The normalised fit's own flag does not see the containment factor (the rounding floor of
+    // `FitOptions::tolerance`): the certified gap decides.
+    Ok(EnclosingFit { ellipse: e, gap, iterations: fit.iterations, converged: gap <= opts.tolerance })
 }
 
 fn thin_fallback(hull: &[Vector2<f64>], w: f64) -> Result<Ellipse> {
@@ -663,6 +682,7 @@ enum Degenerate {
     Collinear(f64),
 }
 
+#[derive(Clone, Copy)]
 struct Mvee {
     center: Vector2<f64>,
     /// `M` with the ellipse `{(x − c)ᵀ M⁻¹ (x − c) ≤ 1}` containing the points.
@@ -670,10 +690,28 @@ struct Mvee {
     /// `√det M`, computed from its factors (`det M` itself overflows where the product of
     /// the points' spreads along their principal axes exceeds about 1e154).
     sqrt_det_cov: f64,
-    /// The lower bound `L(u)` on the area of every enclosing ellipse.
+    /// The lower bound `L(u)` on the area of every enclosing ellipse in the normalised
+    /// coordinates; `L(u) · det T⁻¹` in the input's (see [`Mvee::area_ratio`]).
     lower_area: f64,
+    /// `det T⁻¹` of the normalisation.
+    det_t_inv: f64,
     iterations: usize,
     converged: bool,
+}
+
+impl Mvee {
+    /// `area(e) / (L(u) · det T⁻¹)`, the ratio whose excess over 1 is the certified gap (module
+    /// docs). Both areas exceed `f64::MAX` where `a b > f64::MAX / π ≈ 5.7e307` (semi-axes up to
+    /// 1.3e154 are representable): there both are taken `2¹⁰²⁴` times smaller first. Powers of
+    /// two scale exactly, so the ratio is the plain one, bit for bit, wherever that is finite.
+    fn area_ratio(&self, e: &Ellipse) -> f64 {
+        let (area, lower) = (e.area(), self.lower_area * self.det_t_inv);
+        if area.is_finite() && lower.is_finite() {
+            return area / lower;
+        }
+        let s = 2f64.powi(-512);
+        PI * (e.a() * s) * (e.b() * s) / (self.lower_area * (self.det_t_inv * s * s))
+    }
 }
 
 /// Khachiyan / Todd–Yildirim with drop steps and Kumar–Yildirim start on the (hull) points.
@@ -785,7 +823,8 @@ fn mvee(pts: &[Vector2<f64>], tol: f64, max_iter: usize) -> std::result::Result<
         center: mean + t_inv * phase.center,
         cov: t_inv * phase.cov * t_inv.transpose(),
         sqrt_det_cov: det_t_inv * phase.det_cov.sqrt(),
-        lower_area: phase.lower_area * det_t_inv,
+        lower_area: phase.lower_area,
+        det_t_inv,
         iterations: phase.steps,
         converged: phase.converged,
     })
@@ -1256,8 +1295,7 @@ fn fit_union(points: &[Vector2<f64>], ellipses: &[Ellipse], opts: &FitOptions) -
     let at = |(j, t): (usize, f64)| shapes[j].0 + shapes[j].1 * Vector2::new(t.cos(), t.sin());
     let inner_tol = 0.5 * opts.tolerance;
     let mut iterations = 0;
-    let mut converged = false;
-    let mut last: Option<(Ellipse, f64, f64)> = None;
+    let mut last: Option<(Ellipse, Mvee, f64)> = None;
     let mut found: Vec<f64> = Vec::new();
     let mut prev_worst = 1e-1;
     let mut cloud: Vec<Vector2<f64>> = Vec::new();
@@ -1280,7 +1318,7 @@ fn fit_union(points: &[Vector2<f64>], ellipses: &[Ellipse], opts: &FitOptions) -
         let Ok(fit) = mvee(&hull, round_tol, budget) else { break };
         iterations += fit.iterations;
         let e = ellipse_from_cov(&fit.center, &fit.cov, fit.sqrt_det_cov)?;
-        let inner_gap = e.area() / fit.lower_area;
+        let inner_gap = fit.area_ratio(&e);
         let mut worst = max_point_level(&e, points);
         let mut added = 0;
         for (j, (c, g)) in shapes.iter().enumerate() {
@@ -1301,11 +1339,10 @@ fn fit_union(points: &[Vector2<f64>], ellipses: &[Ellipse], opts: &FitOptions) -
         // Keep the best certified round (a failed last round must not spoil an earlier one).
         let certified = inner_gap * (1.0 + worst.max(0.0));
         if last.as_ref().is_none_or(|&(_, _, c)| certified < c) {
-            last = Some((e, fit.lower_area, certified));
+            last = Some((e, fit, certified));
         }
         prev_worst = worst.max(0.0);
         if inner_gap * (1.0 + worst) <= 1.0 + opts.tolerance && fit.converged {
-            converged = true;
             break;
         }
         // A stalled round (its fit short of its tolerance) still locates the contacts: go on
@@ -1317,11 +1354,12 @@ fn fit_union(points: &[Vector2<f64>], ellipses: &[Ellipse], opts: &FitOptions) -
             break;
         }
     }
-    let Some((e, lower, _)) = last else {
+    let Some((e, fit, _)) = last else {
         return Err(Error::invalid("shapes", "a degenerate set", "shapes whose union has positive area"));
     };
     let e = scale_to_contain(e, |e| max_shape_level(e, points, &shapes))?;
-    Ok(EnclosingFit { ellipse: e, gap: e.area() / lower - 1.0, iterations, converged })
+    let gap = fit.area_ratio(&e) - 1.0;
+    Ok(EnclosingFit { ellipse: e, gap, iterations, converged: gap <= opts.tolerance })
 }
 
 /// The fewest iterations a round of [`fit_union`] may take while the bound lasts (its cap is
