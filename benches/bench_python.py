@@ -11,7 +11,9 @@
     (a2) the same work on both sides, the formation alone: tvset on the preset with its
          obstacles removed against a scalar per-step Python/numpy implementation of the
          nominal formation controller (eq 11 with eqs 30-33) and RK4, small numpy arrays per
-         vehicle (final states asserted equal bit for bit);
+         vehicle (final states asserted equal bit for bit), tvset recording every step and,
+         closer to the numpy side, which keeps only the final states, recording the first and
+         the last step only (``record_every=8000``);
     (a3) ``tvset.simulate(paper)`` with the default (guarded) supervisor against that nominal
          numpy implementation, which does strictly less work (no obstacles, no supervisor).
 (b) ``FormationController.control`` on 1,000,000 rows against the vectorized numpy expression
@@ -334,6 +336,10 @@ def main() -> None:
     t_tv = best_of(lambda: tvset.simulate(formation, t_end=80.0, dt=0.01, record_every=1), rep * 4)
     t_np = best_of(numpy_paper_nominal, 1)
     row("(a2) paper formation, no obstacles, same work (numpy)", 1000, t_np, t_tv)
+    x_tv0 = np.asarray(tvset.simulate(formation, t_end=80.0, dt=0.01, record_every=8000).states)[-1]
+    assert np.array_equal(x_np, x_tv0), "tvset recording the last step and numpy disagree"
+    t_tv0 = best_of(lambda: tvset.simulate(formation, t_end=80.0, dt=0.01, record_every=8000), rep * 4)
+    row("     the same, tvset recording the first and last steps only", 1000, t_np, t_tv0)
     # (a3) the default supervisor against the nominal numpy baseline
     t_tv = best_of(lambda: tvset.simulate(paper, t_end=80.0, dt=0.01, record_every=1), rep * 4)
     row("(a3) paper preset, guarded (numpy: nominal only, less work)", 1000, t_np, t_tv)

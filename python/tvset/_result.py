@@ -482,7 +482,9 @@ def simulate(
     record_every : int, optional
         Record every ``record_every``-th step and the last (``0``: record nothing; the
         metrics are still computed over every step); default the scenario's
-        ``simulation.record_every``.
+        ``simulation.record_every``. A value of at least the number of steps
+        (``round(t_end / dt)``) records the first and the last step only: the final states
+        of a sweep at almost no cost.
     parallel : bool, optional
         Step the followers in parallel (bit-identical results).
     pair_levels : {"auto", "all", "per_vehicle"}, optional

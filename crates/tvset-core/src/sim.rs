@@ -95,7 +95,8 @@ pub struct SimOptions {
     /// drops below −1e-6).
     pub dt: f64,
     /// Record every `record_every`-th step (and the last); 0 records nothing (memory stays
-    /// `O(q)`). Default 1.
+    /// `O(q)`). Default 1. At least the number of steps records the first and the last
+    /// only: the final states of a sweep at almost no cost.
     pub record_every: usize,
     /// Step the followers in parallel (rayon), from [`PARALLEL_MIN_FOLLOWERS`] followers on
     /// and when the loop runs on a rayon thread ([`Simulation::run`] and
