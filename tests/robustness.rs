@@ -436,3 +436,26 @@ fn huge_sets_found_by_a_probe_have_a_finite_gap() {
         check_huge_fit(&set, &opts).unwrap();
     }
 }
+
+/// A scenario the fuzzer found (`fuzz/corpus/scenario_json/regress-huge-auto-ellipse-hang.json`): an `auto`
+/// obstacle with a semi-axis of 1e90, which the file format accepts. Choosing its side
+/// (`supervisor::detour_cost`) integrated its cycle solution for two revolutions, ~1e92 RK4
+/// steps: the run never ended. Now the side choice stops after `DETOUR_MAX_STEPS`, and the
+/// run (120 steps) ends, finite or with a named error. The watchdog turns a hang into a
+/// failure: the run takes milliseconds; a minute means the loop is back.
+#[test]
+fn an_enormous_auto_ellipse_does_not_stall_the_run() {
+    let text = include_str!("../fuzz/corpus/scenario_json/regress-huge-auto-ellipse-hang.json");
+    let scenario = Scenario::from_json(text).expect("the fuzzer's scenario is valid");
+    assert_eq!(scenario.obstacles[1].b, 1e90);
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let out = simulate(&scenario, &scenario.simulation.options());
+        let _ = tx.send(out.map(|r| r.states.iter().all(|v| v.is_finite())));
+    });
+    match rx.recv_timeout(std::time::Duration::from_secs(60)) {
+        Ok(Ok(finite)) => assert!(finite, "non-finite states"),
+        Ok(Err(e)) => assert!(!e.to_string().is_empty()),
+        Err(_) => panic!("the run with a semi-axis of 1e90 did not end within 60 s"),
+    }
+}

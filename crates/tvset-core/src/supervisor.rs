@@ -1229,7 +1229,9 @@ pub fn blend(c: &Kinematics, p: &Kinematics, tau: f64, duration: f64) -> Kinemat
 /// until the guarded exit's first two tests would pass (the segment from `x` to `v` clear of
 /// the ellipse, and `v`'s velocity ray over the look-ahead horizon clear of it), plus
 /// `T_out |x − v| / 2` for the transition out. Beyond the look-ahead horizon `v` is
-/// extrapolated along its last velocity. Gives up after two revolutions plus the horizon.
+/// extrapolated along its last velocity. Gives up after two revolutions plus the horizon, or
+/// after [`DETOUR_MAX_STEPS`] RK4 steps, whichever comes first (the cost so far: both sides of
+/// an obstacle are cut at the same step, so [`preferred_side`] still compares like with like).
 pub fn detour_cost<V: VirtualFuture + ?Sized>(
     params: &SupervisorParams,
     cycle: &LimitCycle,
@@ -1249,7 +1251,9 @@ pub fn detour_cost<V: VirtualFuture + ?Sized>(
             (last.pos + last.vel * ((k - horizon) as f64 * params.dt), last.vel)
         }
     };
-    let max_k = ((2.0 * cycle.period() + params.cfg.lookahead) / params.dt).ceil() as usize;
+    // (A float-to-int cast saturates: an ellipse of semi-axis 1e90 has a period of ~1e90 s.)
+    let max_k = (((2.0 * cycle.period() + params.cfg.lookahead) / params.dt).ceil() as usize)
+        .min(DETOUR_MAX_STEPS.saturating_mul(stride));
     let mut z = *p;
     let mut cost = 0.0;
     let mut k = 0;
@@ -1272,6 +1276,11 @@ pub fn detour_cost<V: VirtualFuture + ?Sized>(
         k += stride;
     }
 }
+
+/// The most RK4 steps [`detour_cost`] takes along a cycle (of the exit-check stride each):
+/// two revolutions of an ordinary obstacle take a few thousand; an enormous one (a semi-axis
+/// of 1e90, which a scenario file may hold) would take longer than the age of the universe.
+pub const DETOUR_MAX_STEPS: usize = 1 << 16;
 
 /// The side of a [`Rotation::Auto`] obstacle that a vehicle at `p` goes round (`true`:
 /// counter-clockwise): the one with the smaller [`detour_cost`], the detour that deviates less
