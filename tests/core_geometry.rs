@@ -270,6 +270,35 @@ proptest! {
         }
     }
 
+    /// `Ellipse::segment_min_level` against the same 10,001 samples: the sampled minimum lies
+    /// at or above it (up to rounding of the levels, `1e-12` relative) and at most `A Δ²/4`
+    /// above it (the quadratic's dip between two samples `Δ` apart), and a segment passes
+    /// through the interior exactly when it is negative (away from tangency, as above).
+    #[test]
+    fn segment_min_level_matches_dense_sampling(
+        e in ellipse(), r0 in 0.0..3.0f64, t0 in -4.0..4.0f64, r1 in 0.0..3.0f64, t1 in -4.0..4.0f64,
+        degenerate in prop::bool::weighted(0.05),
+    ) {
+        let p0 = point_at(&e, r0, t0);
+        let p1 = if degenerate { p0 } else { point_at(&e, r1, t1) };
+        let n = 10_000;
+        let mut min_l = f64::INFINITY;
+        for i in 0..=n {
+            let s = i as f64 / n as f64;
+            min_l = min_l.min(e.level(&(p0 + s * (p1 - p0))));
+        }
+        let m = e.segment_min_level(&p0, &p1);
+        let a = (e.to_unit(&p1) - e.to_unit(&p0)).norm_squared();
+        let delta = 1.0 / n as f64;
+        let round = 1e-12 * (1.0 + min_l.abs() + a);
+        prop_assert!(min_l >= m - round, "sampled {} below the minimum {}", min_l, m);
+        prop_assert!(min_l - m <= a * delta * delta / 4.0 + round, "sampled {} far above {}", min_l, m);
+        prop_assert_eq!(e.segment_min_level(&p1, &p0).to_bits() == m.to_bits() || (e.segment_min_level(&p1, &p0) - m).abs() <= round, true);
+        if min_l.abs() > 1e-9 + a * delta * delta / 2.0 {
+            prop_assert_eq!(m < 0.0, e.segment_hits_interior(&p0, &p1));
+        }
+    }
+
     /// A segment from a point exactly on the ellipse (axis-aligned, `φ = 0`, a dyadic semi-axis
     /// so that the end point's level is exactly 0): pointing outwards it does not pass through,
     /// pointing inwards it does; the tangent direction does not.

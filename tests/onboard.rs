@@ -435,7 +435,9 @@ fn jumping_measurements_give_finite_controls_or_a_named_error() {
                             assert_eq!(policy, Policy::Paper, "seed {seed}, {hold:?}, call {n}: {e}");
                             let named = matches!(&e, Error::Diverged { vehicle: VehicleId::Follower(_), quantity, .. } if quantity == "reference" || quantity == "control");
                             assert!(named, "seed {seed}, call {n}: {e}");
-                            assert_eq!(c.control(&x, None, &mut u).unwrap_err(), e, "the error is returned again");
+                            // (Compared as text: a divergence's value may be NaN, which is not equal to itself.)
+                            let again = c.control(&x, None, &mut u).unwrap_err();
+                            assert_eq!(format!("{again:?}"), format!("{e:?}"), "the error is returned again");
                             diverged += 1;
                             break;
                         }

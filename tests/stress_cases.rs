@@ -16,6 +16,13 @@
 //! - **A, A2** entered ellipses before a vehicle flagged blocked was limited to calm exits: the
 //!   leader left its cycle by a blend that caught up with a virtual reference tens of seconds
 //!   ahead (43 and 410 m/s), and its follower crossed safety bands within a step.
+//! - **H** (session 12's stress search) jumped through an ellipse: with `T_out` of two steps the
+//!   exit's blends include one of a single step; the leader, circling obstacle 1 while its
+//!   virtual reference ran 6 m ahead past obstacle 0, left by that blend, its reference jumping
+//!   through obstacle 0 in one step (180 m/s, level −0.986 along the chord) while the step's
+//!   cubic of `l`, built from its two slow ends, and so the metrics, said +0.02. A step whose
+//!   displacement its end velocities do not explain is now judged by its chord too
+//!   (`supervisor::hermite_min_level`), and a blend's peak speed counts each step's chord.
 
 use nalgebra::Vector2;
 use proptest::prelude::*;
@@ -62,6 +69,10 @@ const C_THIN_LAG: &str = r#"{"name": "stress-1443", "leader": {"path": {"kind": 
 /// A small safety level (k = 0.104, dt = 0.017): detected at l ≈ 0.6 of a band it crossed in a
 /// step, follower 0 was inside by the end of its two-step transition in (min l = −0.074).
 const E_SMALL_K: &str = r#"{"name": "stress-1079", "leader": {"path": {"kind": "line", "start": [0.0, 0.0], "velocity": [1.3204985929404391, -0.2965119452818882]}}, "followers": [{"offset": [-5.018010005271821, 1.099406611489334], "initial_state": [-4.357235613610264, -3.248402327788538, -0.6639052611640452, 1.015549071749028]}], "controller": {"gamma": 0.86237538400731, "c0": 0.9704777668815343}, "obstacles": [{"center": [61.50676870151769, -13.94706560549805], "a": 2.803304673617498, "b": 0.8526676869287614, "phi": -1.3315255130091865, "omega": -0.3913168761887077}], "avoidance": {"safety_level": 0.10381546166461808, "transition_in": 1.0, "transition_out": 2.0, "max_revolutions": 2.0, "lookahead": 4.235816854551216, "emergency_time": 1.0, "policy": "guarded"}, "simulation": {"t_end": 55.0, "dt": 0.016843397655939618, "record_every": 1}}"#;
+
+/// H: a line leader circling obstacle 1 while its virtual reference runs past obstacle 0;
+/// `transition_out` 0.057 at dt 0.0334 (two steps), look-ahead 0.0856.
+const H_ONE_STEP_BLEND: &str = r#"{"name": "R1-one-step-exit-blend", "leader": {"path": {"kind": "line", "start": [0.0, 0.0], "velocity": [0.0474, 0.889]}}, "followers": [{"offset": [-3.0, 0.0], "initial_state": [-3.0, 0.0, 0.0, 0.9]}], "obstacles": [{"center": [1.2153, 21.4009], "a": 2.5653, "b": 1.5325, "phi": 2.0812, "omega": 0.3844}, {"center": [1.2512, 16.7002], "a": 1.1685, "b": 0.8063, "phi": -2.4826, "omega": -0.2995}], "avoidance": {"transition_in": 1.85, "transition_out": 0.057, "lookahead": 0.0856, "emergency_time": 0.29}, "simulation": {"t_end": 40.0, "dt": 0.0334, "record_every": 1}}"#;
 
 /// Runs a scenario file with its own settings; every recorded array must be finite.
 fn run_finite(text: &str) -> tvset::sim::SimResult {
@@ -226,4 +237,47 @@ proptest! {
             prop_assert!(keeps_level_identity(&e, l_start, &z), "step {}: level {} from {}", i, e.level(&z), l_start);
         }
     }
+}
+
+/// H: no recorded step of the leader's reference or of the follower passes through an
+/// ellipse, judged independently of the library's step test: 201 samples of every step's cubic
+/// Hermite interpolant of the positions (from the recorded positions and velocities; along an
+/// orbit it follows the arc to `O(dt⁴)`, across a jump it is about the chord), and the leader's
+/// reference never moves faster than 5 m/s (its path's speed is 0.89). Before the fix its
+/// reference jumped 6 m through obstacle 0 in one step.
+#[test]
+fn a_one_step_exit_blend_does_not_jump_through_an_obstacle() {
+    let s = Scenario::from_json(H_ONE_STEP_BLEND).unwrap();
+    let r = run_finite(H_ONE_STEP_BLEND);
+    let dt = s.simulation.dt;
+    let ellipses: Vec<Ellipse> =
+        s.obstacles.iter().map(|o| Ellipse::new(o.center.into(), o.a, o.b, o.phi).unwrap()).collect();
+    // (position, velocity) per recorded step.
+    let dense_min = |a: (Vector2<f64>, Vector2<f64>), b: (Vector2<f64>, Vector2<f64>)| {
+        let mut m = f64::INFINITY;
+        for i in 0..=200 {
+            let u = i as f64 / 200.0;
+            let (u2, u3) = (u * u, u * u * u);
+            let p = (2.0 * u3 - 3.0 * u2 + 1.0) * a.0
+                + (u3 - 2.0 * u2 + u) * dt * a.1
+                + (-2.0 * u3 + 3.0 * u2) * b.0
+                + (u3 - u2) * dt * b.1;
+            for e in &ellipses {
+                m = m.min(e.level(&p));
+            }
+        }
+        m
+    };
+    let leader: Vec<_> = r.leader.chunks(6).map(|k| (Vector2::new(k[0], k[1]), Vector2::new(k[2], k[3]))).collect();
+    let follower: Vec<_> = r.states.chunks(4).map(|k| (Vector2::new(k[0], k[1]), Vector2::new(k[2], k[3]))).collect();
+    for (name, path) in [("leader", &leader), ("follower", &follower)] {
+        for (k, w) in path.windows(2).enumerate() {
+            let m = dense_min(w[0], w[1]);
+            assert!(m >= -1e-6, "{name}: step {k} (t = {:.4}) passes through an ellipse: level {m}", r.t[k]);
+        }
+    }
+    let fastest = leader.windows(2).map(|w| (w[1].0 - w[0].0).norm() / dt).fold(0.0, f64::max);
+    assert!(fastest < 5.0, "the leader's reference moved at {fastest} m/s");
+    let min = r.metrics.min_level.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(min >= -1e-6, "min l = {min}");
 }

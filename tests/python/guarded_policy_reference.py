@@ -734,9 +734,11 @@ class GuardedSupervisor:
             clear = INF
             verified = n
             handover = None
+            chord_peak = 0.0  # each step's chord speed: a lower bound of the blend's speed there
             for i in range(1, n + 1):
                 cur = sample(i)
                 ln = norm2(cur[0] - prev[0], cur[1] - prev[1])
+                chord_peak = fmax(chord_peak, ln / dt)
                 others = verified == n
                 entered = None
                 for m in field.near(prev[0], prev[1], ln):
@@ -749,7 +751,7 @@ class GuardedSupervisor:
                     verified = i
                     handover = (entered[0], cur)
                 prev = cur
-            peak = st[1]
+            peak = fmax(st[1], chord_peak)
             if clear < -PLAN_TOLERANCE or verified < min(n, P.in_steps) or (hold and verified < n):
                 continue
             vn = virt.at_step(n)

@@ -229,6 +229,19 @@ class Ellipse:
         s1, s2 = q / a, c / q
         return (s1, s2) if s1 <= s2 else (s2, s1)
 
+    def segment_min_level(self, p0, p1):
+        """Minimum of l over the closed segment p0 -> p1 (a quadratic in the segment parameter)."""
+        u0x, u0y = self.to_unit(*p0)
+        u1x, u1y = self.to_unit(*p1)
+        dx, dy = u1x - u0x, u1y - u0y
+        dd = dx * dx + dy * dy
+        if dd != dd or dd == 0.0:
+            return (u0x * u0x + u0y * u0y) - 1.0
+        s = -(u0x * dx + u0y * dy) / dd
+        s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)  # f64::clamp (NaN stays NaN)
+        px, py = u0x + s * dx, u0y + s * dy
+        return (px * px + py * py) - 1.0
+
     def segment_hits_interior(self, p0, p1):
         """SPEC §5: does the closed segment p0 -> p1 pass through {l < 0}?"""
         u0, u1 = self.to_unit(*p0), self.to_unit(*p1)
@@ -264,12 +277,24 @@ def cubic_min_on_unit(y0, d0, y1, d1):
 
 
 def hermite_min_level(e, ka, kb, dt):
-    """Minimum of l over a step from kinematics ka to kb (cubic interpolant of l, dl/dt)."""
+    """Minimum of l over a step from kinematics ka to kb (cubic interpolant of l, dl/dt); a step
+    whose displacement its end velocities do not explain (|dp - (va + vb) dt/2| above half of
+    |dp|: a reference that jumps) is judged by its chord too (SPEC §8)."""
     l0, l1 = e.level(ka[0], ka[1]), e.level(kb[0], kb[1])
     g0, g1 = e.gradient(ka[0], ka[1]), e.gradient(kb[0], kb[1])
     d0 = (g0[0] * ka[2] + g0[1] * ka[3]) * dt
     d1 = (g1[0] * kb[2] + g1[1] * kb[3]) * dt
-    return cubic_min_on_unit(l0, d0, l1, d1)
+    cubic = cubic_min_on_unit(l0, d0, l1, d1)
+    dpx, dpy = kb[0] - ka[0], kb[1] - ka[1]
+    h = 0.5 * dt
+    rx, ry = dpx - h * (ka[2] + kb[2]), dpy - h * (ka[3] + kb[3])
+    if rx * rx + ry * ry > 0.25 * (dpx * dpx + dpy * dpy):
+        seg = e.segment_min_level((ka[0], ka[1]), (kb[0], kb[1]))
+        # f64::min: a NaN argument gives the other.
+        if cubic != cubic:
+            return seg
+        return cubic if seg != seg or cubic <= seg else seg
+    return cubic
 
 
 # --------------------------------------------------------------------------- limit cycle (eqs 16-20)

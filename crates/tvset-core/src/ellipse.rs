@@ -201,6 +201,21 @@ impl Ellipse {
         Some(if s1 <= s2 { (s1, s2) } else { (s2, s1) })
     }
 
+    /// The minimum of the level `l` (eq 14) over the closed segment from `p0` to `p1`: in the
+    /// unit-circle frame `l(s) = |u0 + s d|² − 1` is a quadratic in `s`, least at
+    /// `s* = −u0·d / |d|²` clamped to `[0, 1]`. A degenerate segment gives `l(p0)`.
+    #[inline]
+    pub fn segment_min_level(&self, p0: &Vector2<f64>, p1: &Vector2<f64>) -> f64 {
+        let u0 = self.to_unit(p0);
+        let d = self.to_unit(p1) - u0;
+        let dd = d.norm_squared();
+        if dd.is_nan() || dd == 0.0 {
+            return u0.norm_squared() - 1.0;
+        }
+        let s = (-u0.dot(&d) / dd).clamp(0.0, 1.0);
+        (u0 + s * d).norm_squared() - 1.0
+    }
+
     /// Whether the closed segment from `p0` to `p1` passes through the interior `{l < 0}`
     /// (SPEC §5, the paper's "line-drawing" exit test).
     ///

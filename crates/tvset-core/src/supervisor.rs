@@ -1100,9 +1100,13 @@ impl Supervisor {
             // The obstacle whose safety region the blend enters first (the most deeply, if
             // several at once), and the blend's kinematics there: the handover to detection.
             let mut handover: Option<(usize, Kinematics)> = None;
+            let mut chord_peak = 0.0f64;
             for i in 1..=n {
                 let cur = sample(i, &mut z);
                 let len = (cur.pos - prev.pos).norm();
+                // The blend's speed within the step is at least its chord's: the samples alone
+                // would call a blend of one step that jumps metres calm (both its ends are slow).
+                chord_peak = chord_peak.max(len / dt);
                 let others = verified == n;
                 let mut entered: Option<(usize, f64)> = None;
                 field.for_each_near(&prev.pos, len, |m, obs| {
@@ -1120,6 +1124,7 @@ impl Supervisor {
                 }
                 prev = cur;
             }
+            let peak = peak.max(chord_peak);
             // Entering another obstacle's safety region right away leaves no room to plan onto
             // its cycle: the blend must run clear of the others for at least `T_in`.
             // Holding (the returns are used up): only a blend that needs no further switch before
@@ -1389,15 +1394,30 @@ pub fn ray_entry_time(e: &Ellipse, p: &Vector2<f64>, v: &Vector2<f64>) -> Option
 }
 
 /// The minimum of the level along one step, from the cubic Hermite interpolant of `l` built
-/// from `l` and `dl/dt = ∇l·v` at both ends (accurate to `O(dt⁴)`; catches a graze between
-/// two steps whose ends are both outside).
+/// from `l` and `dl/dt = ∇l·v` at both ends (accurate to `O(dt⁴)` along a smooth motion;
+/// catches a graze between two steps whose ends are both outside).
+///
+/// A step whose displacement its end velocities do not explain — `|Δp − (v_a + v_b) dt/2|`
+/// more than half of `|Δp|`, where a smooth motion leaves `O(jerk·dt³)` — is no smooth motion
+/// that such a cubic follows: a reference that jumps (an exit blend of one step onto a virtual
+/// reference that ran metres ahead while the vehicle circled) would be judged by its slow
+/// ends alone and pass through an ellipse unseen. Such a step is judged by its chord too
+/// ([`Ellipse::segment_min_level`], SPEC §8). (An ordinary step never qualifies: a motion
+/// of constant acceleration leaves no residual at all.)
 #[inline]
 pub fn hermite_min_level(e: &Ellipse, a: &Kinematics, b: &Kinematics, dt: f64) -> f64 {
     let (l0, g0) = e.level_and_gradient(&a.pos);
     let (l1, g1) = e.level_and_gradient(&b.pos);
     let d0 = g0.dot(&a.vel) * dt;
     let d1 = g1.dot(&b.vel) * dt;
-    cubic_min_on_unit(l0, d0, l1, d1)
+    let cubic = cubic_min_on_unit(l0, d0, l1, d1);
+    let dp = b.pos - a.pos;
+    let residual = dp - (0.5 * dt) * (a.vel + b.vel);
+    if residual.norm_squared() > 0.25 * dp.norm_squared() {
+        cubic.min(e.segment_min_level(&a.pos, &b.pos))
+    } else {
+        cubic
+    }
 }
 
 /// Minimum over `s ∈ [0, 1]` of the cubic Hermite polynomial with values `y0, y1` and slopes
