@@ -318,3 +318,45 @@ proptest! {
         prop_assert!(!e.segment_hits_interior(&p0, &p0));
     }
 }
+
+proptest! {
+    #![proptest_config(config(48))]
+
+    /// `LimitCycle::rk4_settles_inside` against RK4 of the ellipse's own field in absolute
+    /// coordinates (this file's `rk4`), started on the ellipse and run for `60/dt` steps (the
+    /// approach runs at rate `2(l + 1)`, at least 1 above `l = −0.5`). Where it says the
+    /// solutions settle inside, the integrated level is within `1e-6 + 1e-3|l|` of the level
+    /// it gives (below −0.5, where the approach slows toward the centre, only below −0.5 too);
+    /// where it says they do not, the integrated level stays above `−1.05e-2` (the tolerance,
+    /// `RK4_CYCLE_TOLERANCE`, and 5 % for the end of the approach) over the last
+    /// tenth of the run. `ω dt` from 0.01 to 1.5 rad per step, `dt` from 0.004 to 0.05, any
+    /// ellipse (the unit frame makes the answer independent of it).
+    #[test]
+    fn rk4_settled_level_matches_integration(
+        e in ellipse(), theta in 0.01..1.5f64, dt in 0.004..0.05f64, neg in any::<bool>(), start in -4.0..4.0f64,
+    ) {
+        let omega = if neg { -theta / dt } else { theta / dt };
+        let lc = LimitCycle::new(e, omega).unwrap();
+        let n = (60.0 / dt).ceil() as usize;
+        let mut p = point_at(&e, 1.0, start);
+        let mut low = f64::INFINITY;
+        for i in 0..n {
+            p = rk4(&lc, p, dt);
+            if i >= n - n / 10 {
+                low = low.min(level14(&e, &p));
+            }
+        }
+        let end = level14(&e, &p);
+        match lc.rk4_settles_inside(dt) {
+            Some(l) if l < -0.5 => prop_assert!(end < -0.5, "ω dt = {theta}: said {l}, ended at {end}"),
+            Some(l) => {
+                prop_assert!(l < -tvset::limit_cycle::RK4_CYCLE_TOLERANCE);
+                prop_assert!((end - l).abs() <= 1e-6 + 1e-3 * l.abs(), "ω dt = {theta}, dt = {dt}: said {l}, ended at {end}");
+            }
+            None => prop_assert!(
+                low >= -1.05 * tvset::limit_cycle::RK4_CYCLE_TOLERANCE,
+                "ω dt = {theta}, dt = {dt}: said on or outside, went down to {low}"
+            ),
+        }
+    }
+}

@@ -244,7 +244,14 @@ proptest! {
                             r.states.iter().chain(&r.controls).chain(&r.leader).all(|v| v.is_finite()),
                             "{path} = {value}: non-finite result"
                         ),
-                        Err(e) => prop_assert!(matches!(e, Error::Diverged { .. }), "{path} = {value}: {e}"),
+                        // A step size that RK4 would draw the obstacle's cycle inside with
+                        // (`ObstacleField::check_rk4_cycles`) is refused naming the rate.
+                        Err(e) => prop_assert!(
+                            matches!(e, Error::Diverged { .. })
+                                || (matches!(&e, Error::InvalidParameter { name, .. } if name == "obstacles[0].omega")
+                                    && (path == "obstacles[0].omega" || path == "simulation.dt")),
+                            "{path} = {value}: {e}"
+                        ),
                     }
                 }
             }

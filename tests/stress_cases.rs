@@ -23,6 +23,11 @@
 //!   cubic of `l`, built from its two slow ends, and so the metrics, said +0.02. A step whose
 //!   displacement its end velocities do not explain is now judged by its chord too
 //!   (`supervisor::hermite_min_level`), and a blend's peak speed counts each step's chord.
+//! - **I** (the same search, seed 3999) ended in an obstacle's centre: a 0.06 m ellipse at
+//!   13.5 m/s turns `ω dt ≈ 1.5` rad per step of dt = 0.0087, and RK4's step of eq 16 shrinks
+//!   such a turn faster than eq 16 pushes back, so the cycle solutions, and the leader on
+//!   one, spiralled into the centre (level −1). Such a step size is now refused up front,
+//!   naming the obstacle (`ObstacleField::check_rk4_cycles`).
 
 use nalgebra::Vector2;
 use proptest::prelude::*;
@@ -278,6 +283,35 @@ fn a_one_step_exit_blend_does_not_jump_through_an_obstacle() {
     }
     let fastest = leader.windows(2).map(|w| (w[1].0 - w[0].0).norm() / dt).fold(0.0, f64::max);
     assert!(fastest < 5.0, "the leader's reference moved at {fastest} m/s");
+    let min = r.metrics.min_level.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(min >= -1e-6, "min l = {min}");
+}
+
+/// I: a tiny, fast obstacle (0.058 × 0.093 m at 13.5 m/s, `ω dt ≈ 1.5` at dt = 0.0087) is
+/// refused, naming `obstacles[0].omega`, by the simulator and the onboard controller alike; at
+/// a fiftieth of the step (`ω dt ≈ 0.03`, where RK4 keeps the cycle solutions on the ellipse)
+/// the same scenario runs and stays outside.
+#[test]
+fn a_cycle_that_rk4_would_shrink_into_its_ellipse_is_refused_by_name() {
+    let text = r#"{"leader": {"path": {"kind": "line", "start": [0.0, 0.0], "velocity": [1.0, 0.0]}},
+        "followers": [{"offset": [-2.0, 0.0], "initial_state": [-2.0, 0.0, 1.0, 0.0]}],
+        "obstacles": [{"center": [10.0, 0.03], "a": 0.058, "b": 0.093, "phi": 0.0, "speed": 13.5}],
+        "simulation": {"t_end": 20.0, "dt": 0.0087}}"#;
+    let s = Scenario::from_json(text).unwrap();
+    let named = |e: &tvset::error::Error| matches!(e, tvset::error::Error::InvalidParameter { name, .. } if name == "obstacles[0].omega");
+    // (The file itself is valid: whether a step size suits it is the run's question.)
+    s.validate().unwrap();
+    let opts = s.simulation.options();
+    let e = simulate(&s, &opts).unwrap_err();
+    assert!(named(&e), "{e}");
+    assert!(e.to_string().contains("RK4"), "{e}");
+    let model = s.model().unwrap();
+    let on = tvset::onboard::OnboardOptions { dt: opts.dt, ..Default::default() };
+    let e = tvset::onboard::Onboard::new(&model, &on).unwrap_err();
+    assert!(named(&e), "{e}");
+    // A fiftieth of the step (`ω dt ≈ 0.03`): accepted, and safe.
+    let fine = SimOptions { dt: opts.dt / 50.0, record_every: 0, ..opts };
+    let r = simulate(&s, &fine).unwrap();
     let min = r.metrics.min_level.iter().copied().fold(f64::INFINITY, f64::min);
     assert!(min >= -1e-6, "min l = {min}");
 }

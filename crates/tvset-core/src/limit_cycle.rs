@@ -25,6 +25,15 @@ use nalgebra::{Matrix2, Vector2};
 use crate::ellipse::Ellipse;
 use crate::error::{finite, Error, Result};
 
+/// How far inside its ellipse RK4's steps may hold a cycle's solutions
+/// ([`LimitCycle::rk4_settles_inside`]) before a simulation refuses the step size: `1e-2` in
+/// level, where a cycle is being drawn toward the centre (`l = −1`) rather than merely held a
+/// little inside. Refused from `ω dt` = 0.38 at `dt = 0.002`, 0.45 at 0.005, 0.50 at 0.01, 0.57
+/// at 0.02, 0.68 at 0.05 and 0.73 at 0.07 (`|ω|` from 190, 89, 50, 29, 14 and 10 rad/s).
+/// Shallower levels are run, and the metrics report them: the guarded policy's guarantee
+/// (`l ≥ 0` to `1e-6`) is measured for `ω dt` up to about 0.1.
+pub const RK4_CYCLE_TOLERANCE: f64 = 1e-2;
+
 /// The field of eqs 16/20 around one ellipse, with angular rate `ω`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LimitCycle {
@@ -67,6 +76,55 @@ impl LimitCycle {
     /// The angular rate `ω` (rad/s).
     pub fn omega(&self) -> f64 {
         self.omega
+    }
+    /// Where classical RK4 steps of `dt` of this field hold its solutions, if that is inside the
+    /// ellipse by more than [`RK4_CYCLE_TOLERANCE`]: `Some(l)`, a level `l < −1e-2` at which
+    /// they settle (`−1`: drawn into the centre); `None` where they stay within the tolerance
+    /// of the ellipse or outside it.
+    ///
+    /// In the unit-circle frame of the ellipse (`x̃ = T u`, eq 17 being `u = (cos ωt, sin ωt)`)
+    /// eq 16 is `u̇ = ω J u − (|u|² − 1) u` with `J` the quarter turn, the same for every
+    /// `a, b, φ`: only `ω dt` and `dt` matter, and RK4's step commutes with rotations, so its
+    /// invariant circle has the radius `r*` where one step from `(r, 0)` returns to radius `r`.
+    /// RK4 shrinks a turn of `θ = ω dt` by about `θ⁶/144` per step while eq 16 pushes back at
+    /// rate 2, so `r*² − 1 ≈ −θ⁶/(144 dt)` once the rotation dominates: measured, −1.1e-5 at
+    /// `ω dt = 0.2`, −3.4e-4 at 0.3 and −9.5e-3 at 0.5 with `dt = 0.01`, and a collapse into
+    /// the centre from 1.2 (a stress search's 0.06 m ellipse at 13.5 m/s, `ω dt ≈ 1.5`); below
+    /// `ω dt ≈ 0.1` the circle lies outside (levels up to `2e-5`, harmless).
+    pub fn rk4_settles_inside(&self, dt: f64) -> Option<f64> {
+        let radius_after_step = |r: f64| {
+            let f = |u: Vector2<f64>| self.omega * Vector2::new(-u.y, u.x) - (u.norm_squared() - 1.0) * u;
+            let u = Vector2::new(r, 0.0);
+            let k1 = f(u);
+            let k2 = f(u + (0.5 * dt) * k1);
+            let k3 = f(u + (0.5 * dt) * k2);
+            let k4 = f(u + dt * k3);
+            (u + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)).norm()
+        };
+        let gain = |r: f64| radius_after_step(r) - r;
+        let hi = (1.0 - RK4_CYCLE_TOLERANCE).sqrt();
+        // (A non-finite step, `gain` NaN, is left to the other checks of the simulation.)
+        let g = gain(hi);
+        if g.is_nan() || g >= 0.0 {
+            return None;
+        }
+        // A step from `hi` moves inward: the solutions from the ellipse settle below it, at a
+        // root of `gain` (bisection) or, if the centre does not repel, in the centre.
+        let mut lo = 1e-6;
+        let g = gain(lo);
+        if g.is_nan() || g <= 0.0 {
+            return Some(-1.0);
+        }
+        let mut hi = hi;
+        for _ in 0..64 {
+            let mid = 0.5 * (lo + hi);
+            if gain(mid) > 0.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        Some(lo * lo - 1.0)
     }
     /// The matrix `H` of eq 20 (the motion on the cycle is `dx̃/dt = H x̃`, eq 19).
     pub fn h_matrix(&self) -> Matrix2<f64> {

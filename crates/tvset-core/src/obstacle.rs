@@ -387,6 +387,33 @@ impl ObstacleField {
         Ok(())
     }
 
+    /// Checks that classical RK4 steps of `dt` keep every obstacle's cycle solutions on its
+    /// ellipse ([`LimitCycle::rk4_settles_inside`]): a cycle turning more than 0.38–0.73 rad per
+    /// step (`dt` from 0.002 to 0.07) is drawn by RK4 deep into the ellipse
+    /// ([`crate::limit_cycle::RK4_CYCLE_TOLERANCE`]), toward its centre, and the vehicles that
+    /// go round it with it. (Both directions of an `auto` obstacle turn at the same `|ω|`.)
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `obstacles[j].omega` (the rate, given or derived from
+    /// the obstacle's `speed`), with `ω dt` and the level the solutions settle at.
+    pub fn check_rk4_cycles(&self, dt: f64) -> Result<()> {
+        for (j, o) in self.obstacles.iter().enumerate() {
+            if let Some(level) = o.cycle().rk4_settles_inside(dt) {
+                let omega = o.cycle().omega();
+                return Err(Error::invalid(
+                    format!("obstacles[{j}].omega"),
+                    omega,
+                    format!(
+                        "a rate that RK4 steps of dt = {dt} keep on the ellipse: ω·dt = {:.3} rad per step draws \
+                         its cycle solutions inside, to level {level:.3e} (use a smaller dt or a slower obstacle)",
+                        (omega * dt).abs()
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The obstacles.
     #[inline]
     pub fn obstacles(&self) -> &[Obstacle] {

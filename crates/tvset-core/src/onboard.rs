@@ -184,8 +184,9 @@ impl Onboard {
     /// The model's initial states are not used: the first call's states are.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] for `dt <= 0` (or a `dt` the supervisor rejects) or no
-    /// followers;
+    /// [`Error::InvalidParameter`] for `dt <= 0` (or a `dt` the supervisor rejects), no
+    /// followers, or an obstacle whose cycle RK4 steps of `dt` would draw inside its ellipse
+    /// (`obstacles[j].omega`, [`crate::obstacle::ObstacleField::check_rk4_cycles`]);
     /// [`Error::NonFinite`] for a non-finite offset; [`Error::StartsInsideObstacle`] when the
     /// leader's reference starts inside (or on) an avoidance ellipse; [`Error::Diverged`] when
     /// it is not finite over the look-ahead horizon.
@@ -204,6 +205,7 @@ impl Onboard {
             avoidance.policy = p;
         }
         let params = SupervisorParams::new(avoidance, dt)?;
+        model.obstacles.check_rk4_cycles(dt)?;
         let field = model.obstacles.clone();
         let start = model.path.sample(0.0);
         if !reference_ok(&start) {

@@ -448,7 +448,9 @@ impl Scenario {
     ///
     /// # Errors
     /// [`Error::Scenario`] naming the field's path, [`Error::OverlappingObstacles`],
-    /// [`Error::StartsInsideObstacle`].
+    /// [`Error::StartsInsideObstacle`]. (What depends on the step size a run is given, such as
+    /// [`crate::obstacle::ObstacleField::check_rk4_cycles`], is checked by
+    /// [`crate::sim::Simulation::new`] with that step.)
     pub fn validate(&self) -> Result<()> {
         let model = self.model()?;
         let opts = self.simulation.options();

@@ -1645,9 +1645,11 @@ impl Simulation {
     /// Builds a simulation of `model` with `options`.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] for `dt <= 0`, `t_end < 0`, no followers, or non-finite
-    /// values; [`Error::StartsInsideObstacle`] for a vehicle that starts inside (or on) an
-    /// avoidance ellipse.
+    /// [`Error::InvalidParameter`] for `dt <= 0`, `t_end < 0`, no followers, non-finite
+    /// values, or an obstacle turning so fast for this `dt` that RK4 would draw its cycle's
+    /// solutions inside its ellipse (`obstacles[j].omega`,
+    /// [`ObstacleField::check_rk4_cycles`]); [`Error::StartsInsideObstacle`] for a vehicle
+    /// that starts inside (or on) an avoidance ellipse.
     pub fn new(model: &Model, options: &SimOptions) -> Result<Self> {
         positive("dt", options.dt)?;
         crate::error::finite("t_end", options.t_end)?;
@@ -1675,6 +1677,7 @@ impl Simulation {
             avoidance.policy = p;
         }
         let params = SupervisorParams::new(avoidance, options.dt)?;
+        model.obstacles.check_rk4_cycles(options.dt)?;
         let field = model.obstacles.clone();
         for (i, (off, x)) in model.offsets.iter().zip(&model.initial_states).enumerate() {
             crate::error::finite_all(&format!("followers[{i}].offset"), off.as_slice())?;
