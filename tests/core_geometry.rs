@@ -53,6 +53,11 @@ fn h_scale(lc: &LimitCycle) -> f64 {
     lc.omega().abs() * (e.a() * e.a() + e.b() * e.b()) / (e.a() * e.b())
 }
 
+/// The least level of `n + 1` evenly spaced samples of the segment from `p0` to `p1`.
+fn sampled_min_level(e: &Ellipse, p0: &Vector2<f64>, p1: &Vector2<f64>, n: usize) -> f64 {
+    (0..=n).map(|i| e.level(&(p0 + (i as f64 / n as f64) * (p1 - p0)))).fold(f64::INFINITY, f64::min)
+}
+
 fn rk4(lc: &LimitCycle, p: Vector2<f64>, h: f64) -> Vector2<f64> {
     let k1 = lc.field(&p);
     let k2 = lc.field(&(p + 0.5 * h * k1));
@@ -246,11 +251,7 @@ proptest! {
         let p0 = point_at(&e, r0, t0);
         let p1 = if degenerate { p0 } else { point_at(&e, r1, t1) };
         let n = 10_000;
-        let mut min_l = f64::INFINITY;
-        for i in 0..=n {
-            let s = i as f64 / n as f64;
-            min_l = min_l.min(e.level(&(p0 + s * (p1 - p0))));
-        }
+        let min_l = sampled_min_level(&e, &p0, &p1, n);
         let du = e.to_unit(&p1) - e.to_unit(&p0);
         let a = du.norm_squared();
         let delta = 1.0 / n as f64;
@@ -282,18 +283,14 @@ proptest! {
         let p0 = point_at(&e, r0, t0);
         let p1 = if degenerate { p0 } else { point_at(&e, r1, t1) };
         let n = 10_000;
-        let mut min_l = f64::INFINITY;
-        for i in 0..=n {
-            let s = i as f64 / n as f64;
-            min_l = min_l.min(e.level(&(p0 + s * (p1 - p0))));
-        }
+        let min_l = sampled_min_level(&e, &p0, &p1, n);
         let m = e.segment_min_level(&p0, &p1);
         let a = (e.to_unit(&p1) - e.to_unit(&p0)).norm_squared();
         let delta = 1.0 / n as f64;
         let round = 1e-12 * (1.0 + min_l.abs() + a);
         prop_assert!(min_l >= m - round, "sampled {} below the minimum {}", min_l, m);
         prop_assert!(min_l - m <= a * delta * delta / 4.0 + round, "sampled {} far above {}", min_l, m);
-        prop_assert_eq!(e.segment_min_level(&p1, &p0).to_bits() == m.to_bits() || (e.segment_min_level(&p1, &p0) - m).abs() <= round, true);
+        prop_assert!((e.segment_min_level(&p1, &p0) - m).abs() <= round, "not symmetric");
         if min_l.abs() > 1e-9 + a * delta * delta / 2.0 {
             prop_assert_eq!(m < 0.0, e.segment_hits_interior(&p0, &p1));
         }
