@@ -74,7 +74,7 @@ fn compare_with_record(ticks: &[Tick], r: &SimResult) -> Result<usize, String> {
     for (n, tk) in ticks.iter().enumerate() {
         for (i, ui) in tk.u.iter().enumerate() {
             let rec = Vector2::new(r.controls[(n * q + i) * 2], r.controls[(n * q + i) * 2 + 1]);
-            if ui.x.to_bits() != rec.x.to_bits() || ui.y.to_bits() != rec.y.to_bits() {
+            if !same_bits(ui, &rec) {
                 return Err(format!("tick {n}, follower {i}: control {ui:?}, recorded {rec:?}"));
             }
         }

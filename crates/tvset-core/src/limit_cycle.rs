@@ -31,7 +31,8 @@ use crate::error::{finite, Error, Result};
 /// little inside. Refused from `ω dt` = 0.38 at `dt = 0.002`, 0.45 at 0.005, 0.50 at 0.01, 0.57
 /// at 0.02, 0.68 at 0.05 and 0.73 at 0.07 (`|ω|` from 190, 89, 50, 29, 14 and 10 rad/s).
 /// Shallower levels are run, and the metrics report them: the guarded policy's guarantee
-/// (`l ≥ 0` to `1e-6`) is measured for `ω dt` up to about 0.1.
+/// (`l ≥ 0` to `1e-6`) is measured by the random suite, whose `ω dt` stays below 0.02
+/// (`|ω| ≤ 1`, `dt ≤ 0.02`).
 pub const RK4_CYCLE_TOLERANCE: f64 = 1e-2;
 
 /// The field of eqs 16/20 around one ellipse, with angular rate `ω`.
@@ -89,8 +90,10 @@ impl LimitCycle {
     /// RK4 shrinks a turn of `θ = ω dt` by about `θ⁶/144` per step while eq 16 pushes back at
     /// rate 2, so `r*² − 1 ≈ −θ⁶/(144 dt)` once the rotation dominates: measured, −1.1e-5 at
     /// `ω dt = 0.2`, −3.4e-4 at 0.3 and −9.5e-3 at 0.5 with `dt = 0.01`, and a collapse into
-    /// the centre from 1.2 (a stress search's 0.06 m ellipse at 13.5 m/s, `ω dt ≈ 1.5`); below
-    /// `ω dt ≈ 0.1` the circle lies outside (levels up to `2e-5`, harmless).
+    /// the centre from 1.2 (a stress search's 0.06 m ellipse at 13.5 m/s, `ω dt ≈ 1.5`). At
+    /// `ω dt = 0.1` the circle lies within `1.4e-6` of the ellipse (outside at `dt` = 0.01 and
+    /// 0.05, inside at 0.002); at larger `dt` the radial term's error pushes it outward (+6.7e-5
+    /// at `ω dt = 0.3`, `dt = 0.05`).
     pub fn rk4_settles_inside(&self, dt: f64) -> Option<f64> {
         let radius_after_step = |r: f64| {
             let f = |u: Vector2<f64>| self.omega * Vector2::new(-u.y, u.x) - (u.norm_squared() - 1.0) * u;
@@ -102,7 +105,7 @@ impl LimitCycle {
             (u + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)).norm()
         };
         let gain = |r: f64| radius_after_step(r) - r;
-        let hi = (1.0 - RK4_CYCLE_TOLERANCE).sqrt();
+        let mut hi = (1.0 - RK4_CYCLE_TOLERANCE).sqrt();
         // (A non-finite step, `gain` NaN, is left to the other checks of the simulation.)
         let g = gain(hi);
         if g.is_nan() || g >= 0.0 {
@@ -115,7 +118,6 @@ impl LimitCycle {
         if g.is_nan() || g <= 0.0 {
             return Some(-1.0);
         }
-        let mut hi = hi;
         for _ in 0..64 {
             let mid = 0.5 * (lo + hi);
             if gain(mid) > 0.0 {
