@@ -799,21 +799,27 @@ impl Lane {
         self.complete(c, cx, &x1, &us, x_new, z_next, min_row)
     }
 
-    /// The rest of [`Lane::step`] for a follower the supervisor left on its nominal target
-    /// ([`Reference::Nominal`]) whose lane of the pack's [`nominal_step`] is exact (`out.ok`):
-    /// that step is the one [`Lane::integrate`] would compute, the same operations in the same
-    /// order, so it is taken as it is, with the recording and the closing of
-    /// [`Lane::complete`] (no cycle state; no divergence, the lane being exact).
+    /// The rest of [`Lane::step`] for a busy follower whose lane of the pack's
+    /// [`nominal_step`] is exact (`out.ok`), on its nominal target ([`Reference::Nominal`]) or
+    /// on the reference of its own that the step was given ([`LaneTargets`]): that step is the
+    /// one [`Lane::integrate`] would compute, the same operations in the same order, so it is
+    /// taken as it is, with the recording and the closing of [`Lane::complete`]: the next
+    /// cycle state `z_next` of [`reference_stages`], and no divergence, the lane being exact.
+    #[allow(clippy::too_many_arguments)]
     #[inline]
-    fn integrate_nominal(
+    fn integrate_exact(
         &mut self,
         c: &mut Cold,
         cx: &StepContext<'_>,
         out: &NominalStep,
         l: usize,
+        z_next: Option<Vector2<f64>>,
         rec: Option<RecordSlots<'_, '_>>,
         min_row: &mut [f64],
     ) -> bool {
+        if let Some(z) = z_next {
+            c.sup.set_cycle_state(z);
+        }
         let x1 = self.x;
         let u1 = Vector2::new(out.u1[0][l], out.u1[1][l]);
         let u4 = Vector2::new(out.u4[0][l], out.u4[1][l]);
@@ -913,6 +919,51 @@ fn fold_level(row: &mut [f64], j: usize, l: f64) {
     }
 }
 
+/// Each lane's own stage targets for [`nominal_step`], where some lane of the pack tracks a
+/// reference of its own (a cycle, a quintic, a blend: [`reference_stages`]) rather than its
+/// nominal formation target: the vector step then takes that lane too, its RK4 step beside
+/// the others' instead of after them, one at a time. A lane's target at stage `k` is
+/// `stages[k][0..2] + off` for the position and `stages[k][2..6]` for the velocity and the
+/// acceleration, as [`nominal_step`] forms the nominal one from the leader's stage and the
+/// formation offset (the same addition, so the same bits). A lane with a reference of its own
+/// has `off = −0`, which adds nothing to any `f64` (−0 included).
+#[derive(Debug, Clone, Copy, Default)]
+struct LaneTargets {
+    /// `[x, y, ẋ, ẏ, ẍ, ÿ]` of each RK4 stage, lane by lane.
+    stages: [[[f64; W]; 6]; 4],
+    /// The offset added to the stage's position.
+    off: [[f64; W]; 2],
+    /// A busy lane's next cycle state ([`reference_stages`]), set for every busy lane.
+    z_next: [Option<Vector2<f64>>; W],
+}
+
+impl LaneTargets {
+    /// Lane `l`'s nominal targets: the leader's stages `ls`, the formation offset `off`.
+    #[inline]
+    fn set_nominal(&mut self, l: usize, ls: &LeaderStep, off: (f64, f64)) {
+        self.set(l, &ls.stages, off);
+    }
+
+    /// Lane `l`'s targets: `kins` at the four stages, `off` added to their positions.
+    #[inline]
+    fn set(&mut self, l: usize, kins: &[Kinematics; 4], off: (f64, f64)) {
+        for (st, k) in self.stages.iter_mut().zip(kins) {
+            for (a, v) in st.iter_mut().zip([k.pos.x, k.pos.y, k.vel.x, k.vel.y, k.acc.x, k.acc.y]) {
+                a[l] = v;
+            }
+        }
+        self.off[0][l] = off.0;
+        self.off[1][l] = off.1;
+    }
+}
+
+/// [`step_pack`]'s scratch: the vector step's results and its lanes' own targets.
+#[derive(Debug, Clone, Copy, Default)]
+struct Scratch {
+    step: NominalStep,
+    targets: LaneTargets,
+}
+
 /// What [`nominal_step`] computes for each lane of a pack.
 #[derive(Debug, Clone, Copy, Default)]
 struct NominalStep {
@@ -982,6 +1033,7 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
     pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
+    targets: Option<&LaneTargets>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
@@ -998,7 +1050,7 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
     #[allow(clippy::type_complexity)]
     fn stage_all<L: LaneVector, const C: usize>(
         ctrl: &FormationController,
-        s: &[L; 6],
+        s: &[[L; 6]; C],
         x: &[[L; 4]; C],
         off: &[[L; 2]; C],
         ok: &mut [L::Mask; C],
@@ -1006,7 +1058,7 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
         let z = L::splat(0.0);
         let (mut u, mut k) = ([[z; 2]; C], [[z; 4]; C]);
         for c in 0..C {
-            let [ox, oy] = off[c];
+            let ([ox, oy], s) = (off[c], &s[c]);
             let p = [s[0] + ox, s[1] + oy, s[2], s[3]];
             let (uc, okc) = ctrl.control_lanes_consistent(x[c], p, [s[4], s[5]]);
             (u[c], ok[c]) = (uc, ok[c] & okc);
@@ -1041,9 +1093,21 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
     for g in 0..n.div_ceil(C * v).min(W / (C * v)) {
         let o = C * v * g;
         let (mut off, mut x1) = ([[z; 2]; C], [[z; 4]; C]);
+        // The stage targets of each chain: the leader's in every lane, or each lane's own.
+        let mut sg = st.map(|s| [s; C]);
         for c in 0..C {
             let oc = o + c * v;
-            off[c] = [L::load(&pack.off[0][oc..]), L::load(&pack.off[1][oc..])];
+            off[c] = match targets {
+                None => [L::load(&pack.off[0][oc..]), L::load(&pack.off[1][oc..])],
+                Some(t) => {
+                    for (sk, tk) in sg.iter_mut().zip(&t.stages) {
+                        for (s, a) in sk[c].iter_mut().zip(tk) {
+                            *s = L::load(&a[oc..]);
+                        }
+                    }
+                    [L::load(&t.off[0][oc..]), L::load(&t.off[1][oc..])]
+                }
+            };
             for (x, a) in x1[c].iter_mut().zip(&pack.x) {
                 *x = L::load(&a[oc..]);
             }
@@ -1052,7 +1116,7 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
         // The sums `k1 + 2·k2 + 2·k3 + k4` (RK4's slopes) and `|u1|² + 2·|u2|² + 2·|u3|² + |u4|²`
         // are accumulated stage by stage (the same operations in the same order), so that few
         // values stay live across the stages.
-        let (u1, k1) = stage_all(ctrl, &st[0], &x1, &off, &mut good);
+        let (u1, k1) = stage_all(ctrl, &sg[0], &x1, &off, &mut good);
         let (mut acc, mut en) = (k1, [z; C]);
         for c in 0..C {
             let oc = o + c * v;
@@ -1064,21 +1128,21 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
                 u1[c][1].store(&mut out.u1[1][oc..]);
             }
         }
-        let (u2, k2) = stage_all(ctrl, &st[1], &advance_all(&x1, h2, &k1), &off, &mut good);
+        let (u2, k2) = stage_all(ctrl, &sg[1], &advance_all(&x1, h2, &k1), &off, &mut good);
         for c in 0..C {
             for i in 0..4 {
                 acc[c][i] = acc[c][i] + two * k2[c][i];
             }
             en[c] = en[c] + two * sq(u2[c]);
         }
-        let (u3, k3) = stage_all(ctrl, &st[2], &advance_all(&x1, h2, &k2), &off, &mut good);
+        let (u3, k3) = stage_all(ctrl, &sg[2], &advance_all(&x1, h2, &k2), &off, &mut good);
         for c in 0..C {
             for i in 0..4 {
                 acc[c][i] = acc[c][i] + two * k3[c][i];
             }
             en[c] = en[c] + two * sq(u3[c]);
         }
-        let (u4, k4) = stage_all(ctrl, &st[3], &advance_all(&x1, dtv, &k3), &off, &mut good);
+        let (u4, k4) = stage_all(ctrl, &sg[3], &advance_all(&x1, dtv, &k3), &off, &mut good);
         for c in 0..C {
             let oc = o + c * v;
             let mut g = good[c];
@@ -1119,14 +1183,15 @@ fn nominal_step_portable(
     pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
+    targets: Option<&LaneTargets>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, targets, ctrl, dt, out);
     }
-    nominal_step_vectors::<Lanes, 1, false>(pack, n, ls, ctrl, dt, out)
+    nominal_step_vectors::<Lanes, 1, false>(pack, n, ls, targets, ctrl, dt, out)
 }
 
 /// One RK4 step of the first `n` lanes of `pack` (rounded up to a multiple of the vector width)
@@ -1139,6 +1204,7 @@ fn nominal_step(
     pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
+    targets: Option<&LaneTargets>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
@@ -1148,19 +1214,19 @@ fn nominal_step(
         // register would only add a longer dependency chain or wider lanes of padding (and on
         // AVX-512, a lower clock for the scalar work around it: the paper preset ran 10–20 %
         // slower with it, side by side).
-        return nominal_step_portable(pack, n, ls, ctrl, dt, out);
+        return nominal_step_portable(pack, n, ls, targets, ctrl, dt, out);
     }
     match crate::lanes::isa() {
         // SAFETY: `isa()` returns `Avx512` only where the processor has AVX-512F, the one
         // feature `nominal_step_avx512` is compiled for.
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
-        Isa::Avx512 => unsafe { nominal_step_avx512(pack, n, ls, ctrl, dt, out) },
+        Isa::Avx512 => unsafe { nominal_step_avx512(pack, n, ls, targets, ctrl, dt, out) },
         // SAFETY: as above, with AVX2.
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
-        Isa::Avx2 => unsafe { nominal_step_avx2(pack, n, ls, ctrl, dt, out) },
-        _ => nominal_step_portable(pack, n, ls, ctrl, dt, out),
+        Isa::Avx2 => unsafe { nominal_step_avx2(pack, n, ls, targets, ctrl, dt, out) },
+        _ => nominal_step_portable(pack, n, ls, targets, ctrl, dt, out),
     }
 }
 
@@ -1172,17 +1238,18 @@ fn nominal_step_avx512(
     pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
+    targets: Option<&LaneTargets>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, targets, ctrl, dt, out);
     }
     if n > 16 {
-        return nominal_step_vectors::<crate::zmm::Zmm, 3, false>(pack, n, ls, ctrl, dt, out);
+        return nominal_step_vectors::<crate::zmm::Zmm, 3, false>(pack, n, ls, targets, ctrl, dt, out);
     }
-    nominal_step_loop::<8>(pack, n, ls, ctrl, dt, out)
+    nominal_step_loop::<8>(pack, n, ls, targets, ctrl, dt, out)
 }
 
 /// [`nominal_step`] for a pack whose every lane is idle, with no obstacle and nothing to
@@ -1224,7 +1291,7 @@ fn nominal_step_avx512_in_place(
     dt: f64,
     out: &mut NominalStep,
 ) {
-    nominal_step_vectors::<crate::zmm::Zmm, 3, true>(pack, W, ls, ctrl, dt, out)
+    nominal_step_vectors::<crate::zmm::Zmm, 3, true>(pack, W, ls, None, ctrl, dt, out)
 }
 
 /// [`nominal_step`] in four AVX2 lanes; at most two lanes as in [`nominal_step_avx512`].
@@ -1234,14 +1301,15 @@ fn nominal_step_avx2(
     pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
+    targets: Option<&LaneTargets>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, targets, ctrl, dt, out);
     }
-    nominal_step_loop::<4>(pack, n, ls, ctrl, dt, out)
+    nominal_step_loop::<4>(pack, n, ls, targets, ctrl, dt, out)
 }
 
 /// [`nominal_step`] as a loop over a pack's lanes, each iteration one follower's step in
@@ -1254,6 +1322,7 @@ fn nominal_step_loop<const VW: usize>(
     pack: &Pack,
     n: usize,
     ls: &LeaderStep,
+    targets: Option<&LaneTargets>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
@@ -1272,7 +1341,7 @@ fn nominal_step_loop<const VW: usize>(
     #[allow(clippy::type_complexity)]
     fn stage_all<const C: usize>(
         ctrl: &FormationController,
-        s: &[f64; 6],
+        s: &[[f64; 6]; C],
         x: [[f64; 4]; C],
         off: &[(f64, f64); C],
         ok: &mut [bool; C],
@@ -1280,7 +1349,7 @@ fn nominal_step_loop<const VW: usize>(
         let mut u = [[0.0; 2]; C];
         let mut k = [[0.0; 4]; C];
         for c in 0..C {
-            let (uc, okc) = stage(ctrl, s, x[c], off[c].0, off[c].1);
+            let (uc, okc) = stage(ctrl, &s[c], x[c], off[c].0, off[c].1);
             (u[c], ok[c]) = (uc, ok[c] & okc);
             k[c] = [x[c][2], x[c][3], uc[0], uc[1]];
         }
@@ -1299,10 +1368,12 @@ fn nominal_step_loop<const VW: usize>(
     /// of the chains interleave and the processor overlaps one chain's square root and
     /// division with the others' work.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn lanes<const C: usize>(
         pack: &Pack,
         ls: [usize; C],
         st: &[[f64; 6]; 4],
+        targets: Option<&LaneTargets>,
         ctrl: &FormationController,
         dt: f64,
         out: &mut NominalStep,
@@ -1312,16 +1383,28 @@ fn nominal_step_loop<const VW: usize>(
         let lim = DIVERGENCE_LIMIT;
         let mut off = [(0.0, 0.0); C];
         let mut x1 = [[0.0; 4]; C];
+        // The stage targets of each chain: the leader's in every lane, or each lane's own.
+        let mut sc = st.map(|s| [s; C]);
         for c in 0..C {
             let l = ls[c];
-            off[c] = (pack.off[0][l], pack.off[1][l]);
+            off[c] = match targets {
+                None => (pack.off[0][l], pack.off[1][l]),
+                Some(t) => {
+                    for (sk, tk) in sc.iter_mut().zip(&t.stages) {
+                        for (s, a) in sk[c].iter_mut().zip(tk) {
+                            *s = a[l];
+                        }
+                    }
+                    (t.off[0][l], t.off[1][l])
+                }
+            };
             x1[c] = [pack.x[0][l], pack.x[1][l], pack.x[2][l], pack.x[3][l]];
         }
         let mut ok = [true; C];
-        let (u1, k1) = stage_all(ctrl, &st[0], x1, &off, &mut ok);
-        let (u2, k2) = stage_all(ctrl, &st[1], advance_all(&x1, h2, &k1), &off, &mut ok);
-        let (u3, k3) = stage_all(ctrl, &st[2], advance_all(&x1, h2, &k2), &off, &mut ok);
-        let (u4, k4) = stage_all(ctrl, &st[3], advance_all(&x1, dt, &k3), &off, &mut ok);
+        let (u1, k1) = stage_all(ctrl, &sc[0], x1, &off, &mut ok);
+        let (u2, k2) = stage_all(ctrl, &sc[1], advance_all(&x1, h2, &k1), &off, &mut ok);
+        let (u3, k3) = stage_all(ctrl, &sc[2], advance_all(&x1, h2, &k2), &off, &mut ok);
+        let (u4, k4) = stage_all(ctrl, &sc[3], advance_all(&x1, dt, &k3), &off, &mut ok);
         for c in 0..C {
             let l = ls[c];
             let (k1, k2, k3, k4) = (k1[c], k2[c], k3[c], k4[c]);
@@ -1352,15 +1435,15 @@ fn nominal_step_loop<const VW: usize>(
     // for one chain over the pack, side by side).
     if n <= VW {
         for l in 0..VW {
-            lanes(pack, [l], &st, ctrl, dt, out, &mut good);
+            lanes(pack, [l], &st, targets, ctrl, dt, out, &mut good);
         }
     } else if n <= 2 * VW {
         for l in 0..VW {
-            lanes(pack, [l, l + VW], &st, ctrl, dt, out, &mut good);
+            lanes(pack, [l, l + VW], &st, targets, ctrl, dt, out, &mut good);
         }
     } else {
         for l in 0..W / 2 {
-            lanes(pack, [l, l + W / 2], &st, ctrl, dt, out, &mut good);
+            lanes(pack, [l, l + W / 2], &st, targets, ctrl, dt, out, &mut good);
         }
     }
     let mut ok: LaneBits = 0;
@@ -1383,22 +1466,50 @@ fn step_pack(
     base: usize,
     min_level: &mut [f64],
     m: usize,
-    out: &mut NominalStep,
+    scratch: &mut Scratch,
 ) {
+    let Scratch { step: out, targets } = scratch;
     let live = cold.len().min(W);
     let ls = cx.ls;
     let dt = cx.params.dt;
     let busy = pack.busy;
     let all = ((1u64 << live) - 1) as LaneBits;
     let idle = busy & all != all;
+    // The busy lanes' switching rules first (they read only the state at the step's start):
+    // a lane the supervisor sets on a reference of its own (`own`) joins the vector step
+    // with that reference's stages ([`LaneTargets`]), its next cycle state kept in `targets.z_next`.
+    let mut own: LaneBits = 0;
+    let mut rest = busy & all;
+    while rest != 0 {
+        let l = rest.trailing_zeros() as usize;
+        rest &= rest - 1;
+        let (c, f) = (&mut cold[l], pack.lane(l));
+        f.supervise(c, cx);
+        let reference = c.sup.reference(cx.field);
+        targets.z_next[l] = None;
+        if !matches!(reference, Reference::Nominal) {
+            let (kins, z) = reference_stages(&reference, cx.t, dt, |k| f.nominal(ls, k));
+            targets.set(l, &kins, (-0.0, -0.0));
+            targets.z_next[l] = z;
+            own |= 1 << l;
+        }
+    }
+    if own != 0 {
+        // Every other lane on its nominal target.
+        for l in 0..live {
+            if own >> l & 1 == 0 {
+                targets.set_nominal(l, ls, (pack.off[0][l], pack.off[1][l]));
+            }
+        }
+    }
     // Idle lanes whose step meets no obstacle's reach (`ObstacleField::step_is_clear`: the
     // broad phase would visit nothing, so there is no level to fold and the lane stays idle).
     let mut clear: LaneBits = 0;
     // The cells that test looked up, for the other idle lanes' [`level_along`].
     let mut cells = [NearCell::default(); W];
-    // The vector step serves the idle lanes and the busy ones that the supervisor leaves on
-    // their nominal target (near an obstacle, not avoiding it): it runs unless every lane is
-    // busy avoiding (then no lane is `exact`).
+    // The vector step serves every lane: the idle ones, the busy ones that the supervisor
+    // leaves on their nominal target (near an obstacle, not avoiding it) and those with a
+    // reference of their own (`targets`).
     // Every lane idle, no obstacle, nothing to record: where it can, the vector step writes
     // the exact lanes' results into the pack itself.
     let in_place = busy & all == 0
@@ -1406,11 +1517,7 @@ fn step_pack(
         && cx.field.is_empty()
         && nominal_step_in_place(pack, live, ls, cx.controller, dt, out);
     if !in_place {
-        if idle || cold.iter().any(|c| c.sup.mode() == ModeKind::Nominal) {
-            nominal_step(pack, live, ls, cx.controller, dt, out);
-        } else {
-            out.ok = 0;
-        }
+        nominal_step(pack, live, ls, (own != 0).then_some(&*targets), cx.controller, dt, out);
     }
     if idle {
         if cx.field.is_empty() {
@@ -1457,15 +1564,13 @@ fn step_pack(
         let b = if was_busy || !exact {
             slow |= 1 << l;
             let mut f = pack.lane(l);
+            // (A busy lane's switching rules ran above.)
             let b = if was_busy && exact {
-                f.supervise(c, cx);
-                if matches!(c.sup.reference(cx.field), Reference::Nominal) {
-                    f.integrate_nominal(c, cx, out, l, slots, row)
-                } else {
-                    f.integrate(c, cx, slots, row)
-                }
+                f.integrate_exact(c, cx, out, l, targets.z_next[l], slots, row)
+            } else if was_busy {
+                f.integrate(c, cx, slots, row)
             } else {
-                f.step(c, cx, was_busy, slots, row)
+                f.step(c, cx, false, slots, row)
             };
             // (After an in-place step, `out` holds no lane's results: this one goes into the
             // pack, whose other lanes are complete.)
@@ -1638,7 +1743,7 @@ pub struct Simulation {
     errors: Vec<f64>,
     /// Scratch of the sequential step ([`step_pack`]'s `out`), kept from step to step rather
     /// than zeroed at each.
-    scratch: NominalStep,
+    scratch: Scratch,
 }
 
 impl Simulation {
@@ -1780,7 +1885,7 @@ impl Simulation {
             result,
             n_records,
             errors: vec![0.0; q],
-            scratch: NominalStep::default(),
+            scratch: Scratch::default(),
         };
         // Start rayon's pool now, and wait until every worker runs, rather than in the first
         // step (which must not allocate).
@@ -2261,19 +2366,19 @@ fn run_block(
     block: Block<'_>,
     steps: &BlockSteps<'_>,
     m: usize,
-    out: &mut NominalStep,
+    scratch: &mut Scratch,
 ) -> Option<BlockDivergence> {
     #[cfg(feature = "parallel")]
     if parallel {
         return run_block_parallel(block, steps, m);
     }
     let _ = parallel;
-    run_block_sequential(block, steps, m, out)
+    run_block_sequential(block, steps, m, scratch)
 }
 
 #[cfg(feature = "parallel")]
 fn run_block_parallel(block: Block<'_>, steps: &BlockSteps<'_>, m: usize) -> Option<BlockDivergence> {
-    split_join(block, m, &|b| run_block_sequential(b, steps, m, &mut NominalStep::default()), &|da, db, k| {
+    split_join(block, m, &|b| run_block_sequential(b, steps, m, &mut Scratch::default()), &|da, db, k| {
         BlockDivergence::first(da, db.map(|d| BlockDivergence { follower: d.follower + k, ..d }))
     })
 }
@@ -2283,7 +2388,7 @@ fn run_block_sequential(
     block: Block<'_>,
     steps: &BlockSteps<'_>,
     m: usize,
-    out: &mut NominalStep,
+    scratch: &mut Scratch,
 ) -> Option<BlockDivergence> {
     let Block { packs, cold, min_level, .. } = block;
     let len = steps.ring.len();
@@ -2308,7 +2413,7 @@ fn run_block_sequential(
                 t: n as f64 * steps.params.dt,
                 integrate: true,
             };
-            step_pack(pack, cold, &cx, &mut None, 0, min_level, m, out);
+            step_pack(pack, cold, &cx, &mut None, 0, min_level, m, scratch);
             slot = if slot + 1 == len { 0 } else { slot + 1 };
             // Only lanes stepped one at a time can diverge (idle followers with no obstacle
             // have no events to report).
@@ -2352,19 +2457,19 @@ const PARALLEL_GRAIN: usize = 256;
 /// from outside goes through rayon's global injector, which allocates a block every 63
 /// hand-offs, and [`Simulation::step`] must not allocate. [`Simulation::run`] and
 /// [`Simulation::step_to_end`] move their loop onto a pool thread.
-fn run_followers(parallel: bool, block: Block<'_>, cx: &StepContext<'_>, m: usize, out: &mut NominalStep) {
+fn run_followers(parallel: bool, block: Block<'_>, cx: &StepContext<'_>, m: usize, scratch: &mut Scratch) {
     #[cfg(feature = "parallel")]
     if parallel {
         run_parallel(block, cx, m);
         return;
     }
     let _ = parallel;
-    run_sequential(block, cx, m, out);
+    run_sequential(block, cx, m, scratch);
 }
 
 #[cfg(feature = "parallel")]
 fn run_parallel(block: Block<'_>, cx: &StepContext<'_>, m: usize) {
-    split_join(block, m, &|b| run_sequential(b, cx, m, &mut NominalStep::default()), &|(), (), _| ());
+    split_join(block, m, &|b| run_sequential(b, cx, m, &mut Scratch::default()), &|(), (), _| ());
 }
 
 /// Halves `block` recursively with `rayon::join` (stack-allocated jobs on the worker's own
@@ -2389,7 +2494,7 @@ fn split_join<R: Send>(
 
 /// Steps (or, at the final record, records) every follower of `block` in index order; `out` is
 /// [`step_pack`]'s scratch.
-fn run_sequential(block: Block<'_>, cx: &StepContext<'_>, m: usize, out: &mut NominalStep) {
+fn run_sequential(block: Block<'_>, cx: &StepContext<'_>, m: usize, scratch: &mut Scratch) {
     let Block { packs, cold, min_level, mut rec } = block;
     for (p, cold) in cold.chunks_mut(W).enumerate() {
         if let Some(ahead) = packs.get(p + PREFETCH_AHEAD) {
@@ -2397,7 +2502,7 @@ fn run_sequential(block: Block<'_>, cx: &StepContext<'_>, m: usize, out: &mut No
         }
         let pack = &mut packs[p];
         if cx.integrate {
-            step_pack(pack, cold, cx, &mut rec, p * W, min_level, m, out);
+            step_pack(pack, cold, cx, &mut rec, p * W, min_level, m, scratch);
         } else {
             record_pack(pack, cold, cx, &mut rec, p * W);
         }
