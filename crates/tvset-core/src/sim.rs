@@ -361,6 +361,32 @@ pub(crate) struct Leader {
     /// start of the next step whenever `(m + 1)·dt` is the same `f64` as `m·dt + dt` (the same
     /// argument, so the same result bit for bit).
     end: Option<(f64, Kinematics)>,
+    /// The path's samples at the middle and the end of step `next` (the next one planned),
+    /// taken ahead, during the followers' step ([`PathAhead`]), with their times.
+    ahead: [Option<(f64, Kinematics)>; 2],
+}
+
+/// The leader's path sampled ahead, at the middle and the end of the next step it will plan,
+/// from inside the followers' vector step ([`nominal_step`]): between its RK4 stages, where
+/// the processor would otherwise wait on eq 11's square root and division (the paper
+/// preset's formation is one dependency chain), so that the path's `sin_cos` runs in their
+/// shadow. [`Leader::generate`] takes a sample only when its time is the one it needs, bit
+/// for bit (the same call with the same argument: the same result).
+pub(crate) struct PathAhead<'a> {
+    path: &'a LeaderPath,
+    slots: &'a mut [Option<(f64, Kinematics)>; 2],
+    times: [f64; 2],
+}
+
+impl PathAhead<'_> {
+    /// Takes sample `k` (0: the middle, 1: the end) unless it has been taken.
+    #[inline(always)]
+    fn fill(&mut self, k: usize) {
+        if self.slots[k].is_none() {
+            let t = self.times[k];
+            self.slots[k] = Some((t, self.path.sample(t)));
+        }
+    }
 }
 
 impl Leader {
@@ -372,8 +398,14 @@ impl Leader {
         params: &SupervisorParams,
         field: &ObstacleField,
     ) -> Result<Self> {
-        let mut leader =
-            Leader { path, sup: Supervisor::new(), ring: vec![LeaderStep::default(); ring_len], next: 0, end: None };
+        let mut leader = Leader {
+            path,
+            sup: Supervisor::new(),
+            ring: vec![LeaderStep::default(); ring_len],
+            next: 0,
+            end: None,
+            ahead: [None; 2],
+        };
         for _ in 0..=params.horizon_steps {
             leader.generate(params, field)?;
         }
@@ -409,12 +441,13 @@ impl Leader {
         let path = &self.path;
         let h2 = 0.5 * dt;
         let mut at_t = self.end.filter(|e| e.0.to_bits() == t.to_bits()).map(|e| e.1);
-        let mut at_mid = None;
+        let [ahead_mid, ahead_end] = std::mem::take(&mut self.ahead);
+        let mut at_mid = ahead_mid.filter(|e| e.0.to_bits() == (t + h2).to_bits()).map(|e| e.1);
         let now = self.kinematics_now(t, field, || *at_t.get_or_insert_with(|| path.sample(t)));
         if !reference_ok(&now) {
             return Err(diverged(t, VehicleId::Leader, "reference", &now));
         }
-        let Leader { path, sup, ring, next, end } = self;
+        let Leader { path, sup, ring, next, end, .. } = self;
         // `m % len` and, one slot back (wrapping), `(m − 1) % len`: one division, not two.
         let len = ring.len();
         let idx = (m % len as u64) as usize;
@@ -438,7 +471,10 @@ impl Leader {
             1 | 2 => *at_mid.get_or_insert_with(|| path.sample(t + h2)),
             _ => {
                 let t1 = t + dt;
-                let s = path.sample(t1);
+                let s = match ahead_end {
+                    Some((te, s)) if te.to_bits() == t1.to_bits() => s,
+                    _ => path.sample(t1),
+                };
                 *end = Some((t1, s));
                 s
             }
@@ -1029,11 +1065,13 @@ impl NominalStep {
 /// lanes' results (state, acceleration estimate, peak, energy) go straight into `pack`, the
 /// other lanes left as they were ([`nominal_step_in_place`]); `out` has only `ok` and scratch.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
     pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
     targets: Option<&LaneTargets>,
+    mut ahead: Option<&mut PathAhead<'_>>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
@@ -1117,6 +1155,9 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
         // are accumulated stage by stage (the same operations in the same order), so that few
         // values stay live across the stages.
         let (u1, k1) = stage_all(ctrl, &sg[0], &x1, &off, &mut good);
+        if let Some(a) = ahead.as_deref_mut() {
+            a.fill(0);
+        }
         let (mut acc, mut en) = (k1, [z; C]);
         for c in 0..C {
             let oc = o + c * v;
@@ -1129,6 +1170,9 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
             }
         }
         let (u2, k2) = stage_all(ctrl, &sg[1], &advance_all(&x1, h2, &k1), &off, &mut good);
+        if let Some(a) = ahead.as_deref_mut() {
+            a.fill(1);
+        }
         for c in 0..C {
             for i in 0..4 {
                 acc[c][i] = acc[c][i] + two * k2[c][i];
@@ -1179,19 +1223,21 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
 /// interleaved chains), or for at most two lanes in one `f64x2` (a [`Lanes`] would step a
 /// second register of padding).
 #[inline(never)]
+#[allow(clippy::too_many_arguments)]
 fn nominal_step_portable(
     pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
     targets: Option<&LaneTargets>,
+    ahead: Option<&mut PathAhead<'_>>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, targets, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, targets, ahead, ctrl, dt, out);
     }
-    nominal_step_vectors::<Lanes, 1, false>(pack, n, ls, targets, ctrl, dt, out)
+    nominal_step_vectors::<Lanes, 1, false>(pack, n, ls, targets, ahead, ctrl, dt, out)
 }
 
 /// One RK4 step of the first `n` lanes of `pack` (rounded up to a multiple of the vector width)
@@ -1200,11 +1246,13 @@ fn nominal_step_portable(
 /// operation that [`Lane::step`] performs for a nominal follower, in the same order, so the
 /// results are the same bit for bit, on whichever instruction set [`crate::lanes::isa`] picks.
 #[inline(never)]
+#[allow(clippy::too_many_arguments)]
 fn nominal_step(
     pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
     targets: Option<&LaneTargets>,
+    ahead: Option<&mut PathAhead<'_>>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
@@ -1214,19 +1262,19 @@ fn nominal_step(
         // register would only add a longer dependency chain or wider lanes of padding (and on
         // AVX-512, a lower clock for the scalar work around it: the paper preset ran 10–20 %
         // slower with it, side by side).
-        return nominal_step_portable(pack, n, ls, targets, ctrl, dt, out);
+        return nominal_step_portable(pack, n, ls, targets, ahead, ctrl, dt, out);
     }
     match crate::lanes::isa() {
         // SAFETY: `isa()` returns `Avx512` only where the processor has AVX-512F, the one
         // feature `nominal_step_avx512` is compiled for.
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
-        Isa::Avx512 => unsafe { nominal_step_avx512(pack, n, ls, targets, ctrl, dt, out) },
+        Isa::Avx512 => unsafe { nominal_step_avx512(pack, n, ls, targets, ahead, ctrl, dt, out) },
         // SAFETY: as above, with AVX2.
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
-        Isa::Avx2 => unsafe { nominal_step_avx2(pack, n, ls, targets, ctrl, dt, out) },
-        _ => nominal_step_portable(pack, n, ls, targets, ctrl, dt, out),
+        Isa::Avx2 => unsafe { nominal_step_avx2(pack, n, ls, targets, ahead, ctrl, dt, out) },
+        _ => nominal_step_portable(pack, n, ls, targets, ahead, ctrl, dt, out),
     }
 }
 
@@ -1234,22 +1282,24 @@ fn nominal_step(
 /// here: no register copies for SSE2's two-operand forms).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
+#[allow(clippy::too_many_arguments)]
 fn nominal_step_avx512(
     pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
     targets: Option<&LaneTargets>,
+    ahead: Option<&mut PathAhead<'_>>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, targets, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, targets, ahead, ctrl, dt, out);
     }
     if n > 16 {
-        return nominal_step_vectors::<crate::zmm::Zmm, 3, false>(pack, n, ls, targets, ctrl, dt, out);
+        return nominal_step_vectors::<crate::zmm::Zmm, 3, false>(pack, n, ls, targets, ahead, ctrl, dt, out);
     }
-    nominal_step_loop::<8>(pack, n, ls, targets, ctrl, dt, out)
+    nominal_step_loop::<8>(pack, n, ls, targets, ahead, ctrl, dt, out)
 }
 
 /// [`nominal_step`] for a pack whose every lane is idle, with no obstacle and nothing to
@@ -1291,25 +1341,27 @@ fn nominal_step_avx512_in_place(
     dt: f64,
     out: &mut NominalStep,
 ) {
-    nominal_step_vectors::<crate::zmm::Zmm, 3, true>(pack, W, ls, None, ctrl, dt, out)
+    nominal_step_vectors::<crate::zmm::Zmm, 3, true>(pack, W, ls, None, None, ctrl, dt, out)
 }
 
 /// [`nominal_step`] in four AVX2 lanes; at most two lanes as in [`nominal_step_avx512`].
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
 fn nominal_step_avx2(
     pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
     targets: Option<&LaneTargets>,
+    ahead: Option<&mut PathAhead<'_>>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, targets, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, targets, ahead, ctrl, dt, out);
     }
-    nominal_step_loop::<4>(pack, n, ls, targets, ctrl, dt, out)
+    nominal_step_loop::<4>(pack, n, ls, targets, ahead, ctrl, dt, out)
 }
 
 /// [`nominal_step`] as a loop over a pack's lanes, each iteration one follower's step in
@@ -1318,11 +1370,13 @@ fn nominal_step_avx2(
 /// paths). The first `n` lanes are covered by one register's worth, two, or (AVX2) the whole
 /// pack, in two interleaved chains where there are two registers' worth or more.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn nominal_step_loop<const VW: usize>(
     pack: &Pack,
     n: usize,
     ls: &LeaderStep,
     targets: Option<&LaneTargets>,
+    mut ahead: Option<&mut PathAhead<'_>>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
@@ -1374,6 +1428,7 @@ fn nominal_step_loop<const VW: usize>(
         ls: [usize; C],
         st: &[[f64; 6]; 4],
         targets: Option<&LaneTargets>,
+        ahead: &mut Option<&mut PathAhead<'_>>,
         ctrl: &FormationController,
         dt: f64,
         out: &mut NominalStep,
@@ -1402,7 +1457,13 @@ fn nominal_step_loop<const VW: usize>(
         }
         let mut ok = [true; C];
         let (u1, k1) = stage_all(ctrl, &sc[0], x1, &off, &mut ok);
+        if let Some(a) = ahead.as_deref_mut() {
+            a.fill(0);
+        }
         let (u2, k2) = stage_all(ctrl, &sc[1], advance_all(&x1, h2, &k1), &off, &mut ok);
+        if let Some(a) = ahead.as_deref_mut() {
+            a.fill(1);
+        }
         let (u3, k3) = stage_all(ctrl, &sc[2], advance_all(&x1, h2, &k2), &off, &mut ok);
         let (u4, k4) = stage_all(ctrl, &sc[3], advance_all(&x1, dt, &k3), &off, &mut ok);
         for c in 0..C {
@@ -1435,15 +1496,15 @@ fn nominal_step_loop<const VW: usize>(
     // for one chain over the pack, side by side).
     if n <= VW {
         for l in 0..VW {
-            lanes(pack, [l], &st, targets, ctrl, dt, out, &mut good);
+            lanes(pack, [l], &st, targets, &mut ahead, ctrl, dt, out, &mut good);
         }
     } else if n <= 2 * VW {
         for l in 0..VW {
-            lanes(pack, [l, l + VW], &st, targets, ctrl, dt, out, &mut good);
+            lanes(pack, [l, l + VW], &st, targets, &mut ahead, ctrl, dt, out, &mut good);
         }
     } else {
         for l in 0..W / 2 {
-            lanes(pack, [l, l + W / 2], &st, targets, ctrl, dt, out, &mut good);
+            lanes(pack, [l, l + W / 2], &st, targets, &mut ahead, ctrl, dt, out, &mut good);
         }
     }
     let mut ok: LaneBits = 0;
@@ -1467,6 +1528,7 @@ fn step_pack(
     min_level: &mut [f64],
     m: usize,
     scratch: &mut Scratch,
+    ahead: Option<&mut PathAhead<'_>>,
 ) {
     let Scratch { step: out, targets } = scratch;
     let live = cold.len().min(W);
@@ -1517,7 +1579,7 @@ fn step_pack(
         && cx.field.is_empty()
         && nominal_step_in_place(pack, live, ls, cx.controller, dt, out);
     if !in_place {
-        nominal_step(pack, live, ls, (own != 0).then_some(&*targets), cx.controller, dt, out);
+        nominal_step(pack, live, ls, (own != 0).then_some(&*targets), ahead, cx.controller, dt, out);
     }
     if idle {
         if cx.field.is_empty() {
@@ -2102,7 +2164,11 @@ impl Simulation {
                 min_level: &mut res.metrics.min_level[cols..],
                 rec,
             };
-            run_followers(parallel, block, &cx, cols, &mut self.scratch);
+            // The leader's path at the next step it plans, sampled inside the followers' step.
+            let (dt, tn) = (self.params.dt, self.leader.next as f64 * self.params.dt);
+            let mut ahead =
+                PathAhead { path: &self.leader.path, slots: &mut self.leader.ahead, times: [tn + 0.5 * dt, tn + dt] };
+            run_followers(parallel, block, &cx, cols, &mut self.scratch, Some(&mut ahead));
             if record {
                 // The formation error: a maximum reduced in index order, whatever the threads did.
                 res.formation_error.push(self.errors.iter().fold(0.0f64, |acc, &e| acc.max(e)));
@@ -2413,7 +2479,7 @@ fn run_block_sequential(
                 t: n as f64 * steps.params.dt,
                 integrate: true,
             };
-            step_pack(pack, cold, &cx, &mut None, 0, min_level, m, scratch);
+            step_pack(pack, cold, &cx, &mut None, 0, min_level, m, scratch, None);
             slot = if slot + 1 == len { 0 } else { slot + 1 };
             // Only lanes stepped one at a time can diverge (idle followers with no obstacle
             // have no events to report).
@@ -2457,19 +2523,26 @@ const PARALLEL_GRAIN: usize = 256;
 /// from outside goes through rayon's global injector, which allocates a block every 63
 /// hand-offs, and [`Simulation::step`] must not allocate. [`Simulation::run`] and
 /// [`Simulation::step_to_end`] move their loop onto a pool thread.
-fn run_followers(parallel: bool, block: Block<'_>, cx: &StepContext<'_>, m: usize, scratch: &mut Scratch) {
+fn run_followers(
+    parallel: bool,
+    block: Block<'_>,
+    cx: &StepContext<'_>,
+    m: usize,
+    scratch: &mut Scratch,
+    ahead: Option<&mut PathAhead<'_>>,
+) {
     #[cfg(feature = "parallel")]
     if parallel {
         run_parallel(block, cx, m);
         return;
     }
     let _ = parallel;
-    run_sequential(block, cx, m, scratch);
+    run_sequential(block, cx, m, scratch, ahead);
 }
 
 #[cfg(feature = "parallel")]
 fn run_parallel(block: Block<'_>, cx: &StepContext<'_>, m: usize) {
-    split_join(block, m, &|b| run_sequential(b, cx, m, &mut Scratch::default()), &|(), (), _| ());
+    split_join(block, m, &|b| run_sequential(b, cx, m, &mut Scratch::default(), None), &|(), (), _| ());
 }
 
 /// Halves `block` recursively with `rayon::join` (stack-allocated jobs on the worker's own
@@ -2494,7 +2567,13 @@ fn split_join<R: Send>(
 
 /// Steps (or, at the final record, records) every follower of `block` in index order; `out` is
 /// [`step_pack`]'s scratch.
-fn run_sequential(block: Block<'_>, cx: &StepContext<'_>, m: usize, scratch: &mut Scratch) {
+fn run_sequential(
+    block: Block<'_>,
+    cx: &StepContext<'_>,
+    m: usize,
+    scratch: &mut Scratch,
+    mut ahead: Option<&mut PathAhead<'_>>,
+) {
     let Block { packs, cold, min_level, mut rec } = block;
     for (p, cold) in cold.chunks_mut(W).enumerate() {
         if let Some(ahead) = packs.get(p + PREFETCH_AHEAD) {
@@ -2502,7 +2581,7 @@ fn run_sequential(block: Block<'_>, cx: &StepContext<'_>, m: usize, scratch: &mu
         }
         let pack = &mut packs[p];
         if cx.integrate {
-            step_pack(pack, cold, cx, &mut rec, p * W, min_level, m, scratch);
+            step_pack(pack, cold, cx, &mut rec, p * W, min_level, m, scratch, ahead.take());
         } else {
             record_pack(pack, cold, cx, &mut rec, p * W);
         }
