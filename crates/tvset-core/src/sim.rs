@@ -361,9 +361,11 @@ pub(crate) struct Leader {
     /// start of the next step whenever `(m + 1)·dt` is the same `f64` as `m·dt + dt` (the same
     /// argument, so the same result bit for bit).
     end: Option<(f64, Kinematics)>,
-    /// The path's samples at the middle and the end of step `next` (the next one planned),
-    /// taken ahead, during the followers' step ([`PathAhead`]), with their times.
-    ahead: [Option<(f64, Kinematics)>; 2],
+    /// The path's samples taken ahead during the followers' step ([`PathAhead`]), at the
+    /// middle and the end of step `next` (the next one planned), with their times (NaN, which
+    /// matches no time, before the first). A sample is the path's at its time whenever it was
+    /// taken, so a slot needs no clearing: a time that matches it is served from it.
+    ahead: [(f64, Kinematics); 2],
 }
 
 /// The leader's path sampled ahead, at the middle and the end of the next step it will plan,
@@ -374,17 +376,17 @@ pub(crate) struct Leader {
 /// for bit (the same call with the same argument: the same result).
 pub(crate) struct PathAhead<'a> {
     path: &'a LeaderPath,
-    slots: &'a mut [Option<(f64, Kinematics)>; 2],
+    slots: &'a mut [(f64, Kinematics); 2],
     times: [f64; 2],
 }
 
 impl PathAhead<'_> {
-    /// Takes sample `k` (0: the middle, 1: the end) unless it has been taken.
+    /// Takes sample `k` (0: the middle, 1: the end) unless it is there.
     #[inline(always)]
     fn fill(&mut self, k: usize) {
-        if self.slots[k].is_none() {
-            let t = self.times[k];
-            self.slots[k] = Some((t, self.path.sample(t)));
+        let t = self.times[k];
+        if self.slots[k].0.to_bits() != t.to_bits() {
+            self.slots[k] = (t, self.path.sample(t));
         }
     }
 }
@@ -404,7 +406,7 @@ impl Leader {
             ring: vec![LeaderStep::default(); ring_len],
             next: 0,
             end: None,
-            ahead: [None; 2],
+            ahead: [(f64::NAN, Kinematics::default()); 2],
         };
         for _ in 0..=params.horizon_steps {
             leader.generate(params, field)?;
@@ -431,6 +433,13 @@ impl Leader {
 
     /// Plans step `self.next` into the ring.
     pub(crate) fn generate(&mut self, params: &SupervisorParams, field: &ObstacleField) -> Result<()> {
+        self.plan::<false>(params, field)
+    }
+
+    /// [`Leader::generate`], with `AHEAD` taking the path's samples taken ahead where their
+    /// times match ([`PathAhead`]; a step taken alone samples them for the next).
+    #[inline]
+    fn plan<const AHEAD: bool>(&mut self, params: &SupervisorParams, field: &ObstacleField) -> Result<()> {
         let m = self.next;
         let dt = params.dt;
         let t = m as f64 * dt;
@@ -441,13 +450,15 @@ impl Leader {
         let path = &self.path;
         let h2 = 0.5 * dt;
         let mut at_t = self.end.filter(|e| e.0.to_bits() == t.to_bits()).map(|e| e.1);
-        let [ahead_mid, ahead_end] = std::mem::take(&mut self.ahead);
-        let mut at_mid = ahead_mid.filter(|e| e.0.to_bits() == (t + h2).to_bits()).map(|e| e.1);
+        let mut at_mid = None;
         let now = self.kinematics_now(t, field, || *at_t.get_or_insert_with(|| path.sample(t)));
         if !reference_ok(&now) {
             return Err(diverged(t, VehicleId::Leader, "reference", &now));
         }
-        let Leader { path, sup, ring, next, end, .. } = self;
+        let Leader { path, sup, ring, next, end, ahead } = self;
+        // A sample taken ahead where its time is `t`, else the path's at `t`.
+        let sample =
+            |k: usize, t: f64| if AHEAD && ahead[k].0.to_bits() == t.to_bits() { ahead[k].1 } else { path.sample(t) };
         // `m % len` and, one slot back (wrapping), `(m − 1) % len`: one division, not two.
         let len = ring.len();
         let idx = (m % len as u64) as usize;
@@ -468,13 +479,10 @@ impl Leader {
         }
         let (stages, z_next) = reference_stages(&sup.reference(field), t, dt, |k| match k {
             0 => *at_t.get_or_insert_with(|| path.sample(t)),
-            1 | 2 => *at_mid.get_or_insert_with(|| path.sample(t + h2)),
+            1 | 2 => *at_mid.get_or_insert_with(|| sample(0, t + h2)),
             _ => {
                 let t1 = t + dt;
-                let s = match ahead_end {
-                    Some((te, s)) if te.to_bits() == t1.to_bits() => s,
-                    _ => path.sample(t1),
-                };
+                let s = sample(1, t1);
                 *end = Some((t1, s));
                 s
             }
@@ -993,6 +1001,22 @@ impl LaneTargets {
     }
 }
 
+/// The largest pack whose lanes on references of their own join its vector step
+/// ([`LaneTargets`]): one `f64x2`, a single dependency chain, which the scalar step of such a
+/// lane after it would double. A fuller pack steps them one at a time after its vector step,
+/// which has chains enough to overlap with them. Measured on a Zen 5 EPYC with AVX-512, side
+/// by side against the scalar steps: the paper preset's pack of two 5–9 % faster with the
+/// joined step; a pack of ten (the loop form, q = 10 among 10 obstacles) 15 % slower
+/// (9.4 against 8.2 ms), and packs of 24 (q = 10,000 among 1,000 obstacles) 1–2 % slower.
+const PER_LANE_MAX: usize = 2;
+
+/// What a pack's vector step ([`nominal_step`]) may be given besides the leader's stages,
+/// with its `X`: its lanes' own targets, and the leader's path to sample in its shadow.
+struct Extras<'a, 'b> {
+    targets: Option<&'a LaneTargets>,
+    ahead: Option<&'a mut PathAhead<'b>>,
+}
+
 /// [`step_pack`]'s scratch: the vector step's results and its lanes' own targets.
 #[derive(Debug, Clone, Copy, Default)]
 struct Scratch {
@@ -1066,12 +1090,11 @@ impl NominalStep {
 /// other lanes left as they were ([`nominal_step_in_place`]); `out` has only `ok` and scratch.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
+fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool, const X: bool>(
     pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
-    targets: Option<&LaneTargets>,
-    mut ahead: Option<&mut PathAhead<'_>>,
+    extras: Option<&mut Extras<'_, '_>>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
@@ -1088,7 +1111,7 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
     #[allow(clippy::type_complexity)]
     fn stage_all<L: LaneVector, const C: usize>(
         ctrl: &FormationController,
-        s: &[[L; 6]; C],
+        s: [&[L; 6]; C],
         x: &[[L; 4]; C],
         off: &[[L; 2]; C],
         ok: &mut [L::Mask; C],
@@ -1096,7 +1119,7 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
         let z = L::splat(0.0);
         let (mut u, mut k) = ([[z; 2]; C], [[z; 4]; C]);
         for c in 0..C {
-            let ([ox, oy], s) = (off[c], &s[c]);
+            let ([ox, oy], s) = (off[c], s[c]);
             let p = [s[0] + ox, s[1] + oy, s[2], s[3]];
             let (uc, okc) = ctrl.control_lanes_consistent(x[c], p, [s[4], s[5]]);
             (u[c], ok[c]) = (uc, ok[c] & okc);
@@ -1119,6 +1142,26 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
     fn sq<L: LaneVector>(u: [L; 2]) -> L {
         u[0] * u[0] + u[1] * u[1]
     }
+    /// Each chain's stage targets: the leader's `shared`, or with `per_lane` the chain's own.
+    #[inline(always)]
+    fn chains<'a, L: LaneVector, const C: usize>(
+        shared: &'a [L; 6],
+        own: &'a [[L; 6]; C],
+        per_lane: bool,
+    ) -> [&'a [L; 6]; C] {
+        let mut r = [shared; C];
+        if per_lane {
+            for (r, o) in r.iter_mut().zip(own) {
+                *r = o;
+            }
+        }
+        r
+    }
+    // Without the extras (`X`), the step is compiled as if there were none.
+    let (targets, mut ahead) = match extras {
+        Some(e) if X => (e.targets, e.ahead.as_deref_mut()),
+        _ => (None, None),
+    };
     let v = L::N;
     let (h2, dtv, c6) = (L::splat(0.5 * dt), L::splat(dt), L::splat(dt / 6.0));
     let two = L::splat(2.0);
@@ -1131,14 +1174,14 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
     for g in 0..n.div_ceil(C * v).min(W / (C * v)) {
         let o = C * v * g;
         let (mut off, mut x1) = ([[z; 2]; C], [[z; 4]; C]);
-        // The stage targets of each chain: the leader's in every lane, or each lane's own.
-        let mut sg = st.map(|s| [s; C]);
+        // Each lane's own stage targets, where it has them (`targets`).
+        let mut own = [[[z; 6]; C]; 4];
         for c in 0..C {
             let oc = o + c * v;
             off[c] = match targets {
                 None => [L::load(&pack.off[0][oc..]), L::load(&pack.off[1][oc..])],
                 Some(t) => {
-                    for (sk, tk) in sg.iter_mut().zip(&t.stages) {
+                    for (sk, tk) in own.iter_mut().zip(&t.stages) {
                         for (s, a) in sk[c].iter_mut().zip(tk) {
                             *s = L::load(&a[oc..]);
                         }
@@ -1154,7 +1197,7 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
         // The sums `k1 + 2·k2 + 2·k3 + k4` (RK4's slopes) and `|u1|² + 2·|u2|² + 2·|u3|² + |u4|²`
         // are accumulated stage by stage (the same operations in the same order), so that few
         // values stay live across the stages.
-        let (u1, k1) = stage_all(ctrl, &sg[0], &x1, &off, &mut good);
+        let (u1, k1) = stage_all(ctrl, chains(&st[0], &own[0], targets.is_some()), &x1, &off, &mut good);
         if let Some(a) = ahead.as_deref_mut() {
             a.fill(0);
         }
@@ -1169,7 +1212,8 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
                 u1[c][1].store(&mut out.u1[1][oc..]);
             }
         }
-        let (u2, k2) = stage_all(ctrl, &sg[1], &advance_all(&x1, h2, &k1), &off, &mut good);
+        let (u2, k2) =
+            stage_all(ctrl, chains(&st[1], &own[1], targets.is_some()), &advance_all(&x1, h2, &k1), &off, &mut good);
         if let Some(a) = ahead.as_deref_mut() {
             a.fill(1);
         }
@@ -1179,14 +1223,16 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
             }
             en[c] = en[c] + two * sq(u2[c]);
         }
-        let (u3, k3) = stage_all(ctrl, &sg[2], &advance_all(&x1, h2, &k2), &off, &mut good);
+        let (u3, k3) =
+            stage_all(ctrl, chains(&st[2], &own[2], targets.is_some()), &advance_all(&x1, h2, &k2), &off, &mut good);
         for c in 0..C {
             for i in 0..4 {
                 acc[c][i] = acc[c][i] + two * k3[c][i];
             }
             en[c] = en[c] + two * sq(u3[c]);
         }
-        let (u4, k4) = stage_all(ctrl, &sg[3], &advance_all(&x1, dtv, &k3), &off, &mut good);
+        let (u4, k4) =
+            stage_all(ctrl, chains(&st[3], &own[3], targets.is_some()), &advance_all(&x1, dtv, &k3), &off, &mut good);
         for c in 0..C {
             let oc = o + c * v;
             let mut g = good[c];
@@ -1224,20 +1270,19 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool>(
 /// second register of padding).
 #[inline(never)]
 #[allow(clippy::too_many_arguments)]
-fn nominal_step_portable(
+fn nominal_step_portable<const X: bool>(
     pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
-    targets: Option<&LaneTargets>,
-    ahead: Option<&mut PathAhead<'_>>,
+    extras: Option<&mut Extras<'_, '_>>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, targets, ahead, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false, X>(pack, n, ls, extras, ctrl, dt, out);
     }
-    nominal_step_vectors::<Lanes, 1, false>(pack, n, ls, targets, ahead, ctrl, dt, out)
+    nominal_step_vectors::<Lanes, 1, false, X>(pack, n, ls, extras, ctrl, dt, out)
 }
 
 /// One RK4 step of the first `n` lanes of `pack` (rounded up to a multiple of the vector width)
@@ -1247,34 +1292,36 @@ fn nominal_step_portable(
 /// results are the same bit for bit, on whichever instruction set [`crate::lanes::isa`] picks.
 #[inline(never)]
 #[allow(clippy::too_many_arguments)]
-fn nominal_step(
+fn nominal_step<const X: bool>(
     pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
-    targets: Option<&LaneTargets>,
-    ahead: Option<&mut PathAhead<'_>>,
+    extras: Option<&mut Extras<'_, '_>>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
 ) {
+    // Only a pack of at most two lanes is given its lanes' own targets or samples the path
+    // ahead (`PER_LANE_MAX`, `step_pack`).
+    debug_assert!(!X || n <= 2);
     if n > 2 && n <= LANES {
         // One portable vector already holds every lane in two interleaved chains; a wider
         // register would only add a longer dependency chain or wider lanes of padding (and on
         // AVX-512, a lower clock for the scalar work around it: the paper preset ran 10–20 %
         // slower with it, side by side).
-        return nominal_step_portable(pack, n, ls, targets, ahead, ctrl, dt, out);
+        return nominal_step_portable::<X>(pack, n, ls, extras, ctrl, dt, out);
     }
     match crate::lanes::isa() {
         // SAFETY: `isa()` returns `Avx512` only where the processor has AVX-512F, the one
         // feature `nominal_step_avx512` is compiled for.
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
-        Isa::Avx512 => unsafe { nominal_step_avx512(pack, n, ls, targets, ahead, ctrl, dt, out) },
+        Isa::Avx512 => unsafe { nominal_step_avx512::<X>(pack, n, ls, extras, ctrl, dt, out) },
         // SAFETY: as above, with AVX2.
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
-        Isa::Avx2 => unsafe { nominal_step_avx2(pack, n, ls, targets, ahead, ctrl, dt, out) },
-        _ => nominal_step_portable(pack, n, ls, targets, ahead, ctrl, dt, out),
+        Isa::Avx2 => unsafe { nominal_step_avx2::<X>(pack, n, ls, extras, ctrl, dt, out) },
+        _ => nominal_step_portable::<X>(pack, n, ls, extras, ctrl, dt, out),
     }
 }
 
@@ -1283,23 +1330,22 @@ fn nominal_step(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 #[allow(clippy::too_many_arguments)]
-fn nominal_step_avx512(
+fn nominal_step_avx512<const X: bool>(
     pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
-    targets: Option<&LaneTargets>,
-    ahead: Option<&mut PathAhead<'_>>,
+    extras: Option<&mut Extras<'_, '_>>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, targets, ahead, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false, X>(pack, n, ls, extras, ctrl, dt, out);
     }
     if n > 16 {
-        return nominal_step_vectors::<crate::zmm::Zmm, 3, false>(pack, n, ls, targets, ahead, ctrl, dt, out);
+        return nominal_step_vectors::<crate::zmm::Zmm, 3, false, X>(pack, n, ls, extras, ctrl, dt, out);
     }
-    nominal_step_loop::<8>(pack, n, ls, targets, ahead, ctrl, dt, out)
+    nominal_step_loop::<8>(pack, n, ls, ctrl, dt, out)
 }
 
 /// [`nominal_step`] for a pack whose every lane is idle, with no obstacle and nothing to
@@ -1341,27 +1387,26 @@ fn nominal_step_avx512_in_place(
     dt: f64,
     out: &mut NominalStep,
 ) {
-    nominal_step_vectors::<crate::zmm::Zmm, 3, true>(pack, W, ls, None, None, ctrl, dt, out)
+    nominal_step_vectors::<crate::zmm::Zmm, 3, true, false>(pack, W, ls, None, ctrl, dt, out)
 }
 
 /// [`nominal_step`] in four AVX2 lanes; at most two lanes as in [`nominal_step_avx512`].
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[allow(clippy::too_many_arguments)]
-fn nominal_step_avx2(
+fn nominal_step_avx2<const X: bool>(
     pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
-    targets: Option<&LaneTargets>,
-    ahead: Option<&mut PathAhead<'_>>,
+    extras: Option<&mut Extras<'_, '_>>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2, 1, false>(pack, n, ls, targets, ahead, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false, X>(pack, n, ls, extras, ctrl, dt, out);
     }
-    nominal_step_loop::<4>(pack, n, ls, targets, ahead, ctrl, dt, out)
+    nominal_step_loop::<4>(pack, n, ls, ctrl, dt, out)
 }
 
 /// [`nominal_step`] as a loop over a pack's lanes, each iteration one follower's step in
@@ -1375,8 +1420,6 @@ fn nominal_step_loop<const VW: usize>(
     pack: &Pack,
     n: usize,
     ls: &LeaderStep,
-    targets: Option<&LaneTargets>,
-    mut ahead: Option<&mut PathAhead<'_>>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
@@ -1395,7 +1438,7 @@ fn nominal_step_loop<const VW: usize>(
     #[allow(clippy::type_complexity)]
     fn stage_all<const C: usize>(
         ctrl: &FormationController,
-        s: &[[f64; 6]; C],
+        s: &[f64; 6],
         x: [[f64; 4]; C],
         off: &[(f64, f64); C],
         ok: &mut [bool; C],
@@ -1403,7 +1446,7 @@ fn nominal_step_loop<const VW: usize>(
         let mut u = [[0.0; 2]; C];
         let mut k = [[0.0; 4]; C];
         for c in 0..C {
-            let (uc, okc) = stage(ctrl, &s[c], x[c], off[c].0, off[c].1);
+            let (uc, okc) = stage(ctrl, s, x[c], off[c].0, off[c].1);
             (u[c], ok[c]) = (uc, ok[c] & okc);
             k[c] = [x[c][2], x[c][3], uc[0], uc[1]];
         }
@@ -1427,8 +1470,6 @@ fn nominal_step_loop<const VW: usize>(
         pack: &Pack,
         ls: [usize; C],
         st: &[[f64; 6]; 4],
-        targets: Option<&LaneTargets>,
-        ahead: &mut Option<&mut PathAhead<'_>>,
         ctrl: &FormationController,
         dt: f64,
         out: &mut NominalStep,
@@ -1438,34 +1479,16 @@ fn nominal_step_loop<const VW: usize>(
         let lim = DIVERGENCE_LIMIT;
         let mut off = [(0.0, 0.0); C];
         let mut x1 = [[0.0; 4]; C];
-        // The stage targets of each chain: the leader's in every lane, or each lane's own.
-        let mut sc = st.map(|s| [s; C]);
         for c in 0..C {
             let l = ls[c];
-            off[c] = match targets {
-                None => (pack.off[0][l], pack.off[1][l]),
-                Some(t) => {
-                    for (sk, tk) in sc.iter_mut().zip(&t.stages) {
-                        for (s, a) in sk[c].iter_mut().zip(tk) {
-                            *s = a[l];
-                        }
-                    }
-                    (t.off[0][l], t.off[1][l])
-                }
-            };
+            off[c] = (pack.off[0][l], pack.off[1][l]);
             x1[c] = [pack.x[0][l], pack.x[1][l], pack.x[2][l], pack.x[3][l]];
         }
         let mut ok = [true; C];
-        let (u1, k1) = stage_all(ctrl, &sc[0], x1, &off, &mut ok);
-        if let Some(a) = ahead.as_deref_mut() {
-            a.fill(0);
-        }
-        let (u2, k2) = stage_all(ctrl, &sc[1], advance_all(&x1, h2, &k1), &off, &mut ok);
-        if let Some(a) = ahead.as_deref_mut() {
-            a.fill(1);
-        }
-        let (u3, k3) = stage_all(ctrl, &sc[2], advance_all(&x1, h2, &k2), &off, &mut ok);
-        let (u4, k4) = stage_all(ctrl, &sc[3], advance_all(&x1, dt, &k3), &off, &mut ok);
+        let (u1, k1) = stage_all(ctrl, &st[0], x1, &off, &mut ok);
+        let (u2, k2) = stage_all(ctrl, &st[1], advance_all(&x1, h2, &k1), &off, &mut ok);
+        let (u3, k3) = stage_all(ctrl, &st[2], advance_all(&x1, h2, &k2), &off, &mut ok);
+        let (u4, k4) = stage_all(ctrl, &st[3], advance_all(&x1, dt, &k3), &off, &mut ok);
         for c in 0..C {
             let l = ls[c];
             let (k1, k2, k3, k4) = (k1[c], k2[c], k3[c], k4[c]);
@@ -1496,15 +1519,15 @@ fn nominal_step_loop<const VW: usize>(
     // for one chain over the pack, side by side).
     if n <= VW {
         for l in 0..VW {
-            lanes(pack, [l], &st, targets, &mut ahead, ctrl, dt, out, &mut good);
+            lanes(pack, [l], &st, ctrl, dt, out, &mut good);
         }
     } else if n <= 2 * VW {
         for l in 0..VW {
-            lanes(pack, [l, l + VW], &st, targets, &mut ahead, ctrl, dt, out, &mut good);
+            lanes(pack, [l, l + VW], &st, ctrl, dt, out, &mut good);
         }
     } else {
         for l in 0..W / 2 {
-            lanes(pack, [l, l + W / 2], &st, targets, &mut ahead, ctrl, dt, out, &mut good);
+            lanes(pack, [l, l + W / 2], &st, ctrl, dt, out, &mut good);
         }
     }
     let mut ok: LaneBits = 0;
@@ -1514,12 +1537,55 @@ fn nominal_step_loop<const VW: usize>(
     out.ok = ok;
 }
 
+/// The switching rules of a pack's busy lanes (`busy`, among the first `live`), run before
+/// its vector step. Returns the lanes the supervisor sets on a reference of their own; with
+/// `targets`, they get that reference's stages there (and their next cycle state in
+/// `targets.z_next`), the others their nominal targets when any lane has its own.
+#[inline(never)]
+fn supervise_busy(
+    pack: &Pack,
+    cold: &mut [Cold],
+    cx: &StepContext<'_>,
+    busy: LaneBits,
+    live: usize,
+    mut targets: Option<&mut LaneTargets>,
+) -> LaneBits {
+    let (ls, dt) = (cx.ls, cx.params.dt);
+    let mut own: LaneBits = 0;
+    let mut rest = busy;
+    while rest != 0 {
+        let l = rest.trailing_zeros() as usize;
+        rest &= rest - 1;
+        let (c, f) = (&mut cold[l], pack.lane(l));
+        f.supervise(c, cx);
+        let reference = c.sup.reference(cx.field);
+        if matches!(reference, Reference::Nominal) {
+            continue;
+        }
+        own |= 1 << l;
+        if let Some(targets) = targets.as_deref_mut() {
+            let (kins, z) = reference_stages(&reference, cx.t, dt, |k| f.nominal(ls, k));
+            targets.set(l, &kins, (-0.0, -0.0));
+            targets.z_next[l] = z;
+        }
+    }
+    if let (Some(targets), true) = (targets, own != 0) {
+        // Every other lane on its nominal target.
+        for l in 0..live {
+            if own >> l & 1 == 0 {
+                targets.set_nominal(l, ls, (pack.off[0][l], pack.off[1][l]));
+            }
+        }
+    }
+    own
+}
+
 /// Steps every follower of one pack: the idle lanes from [`nominal_step`], the busy ones (and
 /// any the nominal step could not take exactly) one at a time with [`Lane::step`].
 /// `out` is scratch (every lane the step reads, [`nominal_step`] writes first).
 #[inline]
 #[allow(clippy::too_many_arguments)]
-fn step_pack(
+fn step_pack<const EXTRAS: bool>(
     pack: &mut Pack,
     cold: &mut [Cold],
     cx: &StepContext<'_>,
@@ -1539,47 +1605,43 @@ fn step_pack(
     let idle = busy & all != all;
     // The busy lanes' switching rules first (they read only the state at the step's start):
     // a lane the supervisor sets on a reference of its own (`own`) joins the vector step
-    // with that reference's stages ([`LaneTargets`]), its next cycle state kept in `targets.z_next`.
-    let mut own: LaneBits = 0;
-    let mut rest = busy & all;
-    while rest != 0 {
-        let l = rest.trailing_zeros() as usize;
-        rest &= rest - 1;
-        let (c, f) = (&mut cold[l], pack.lane(l));
-        f.supervise(c, cx);
-        let reference = c.sup.reference(cx.field);
-        targets.z_next[l] = None;
-        if !matches!(reference, Reference::Nominal) {
-            let (kins, z) = reference_stages(&reference, cx.t, dt, |k| f.nominal(ls, k));
-            targets.set(l, &kins, (-0.0, -0.0));
-            targets.z_next[l] = z;
-            own |= 1 << l;
-        }
-    }
-    if own != 0 {
-        // Every other lane on its nominal target.
-        for l in 0..live {
-            if own >> l & 1 == 0 {
-                targets.set_nominal(l, ls, (pack.off[0][l], pack.off[1][l]));
-            }
-        }
-    }
+    // with that reference's stages ([`LaneTargets`]).
+    // (Up to `PER_LANE_MAX` lanes; in a larger pack those lanes are stepped one at a time.)
+    // (`EXTRAS`: whether this step may give lanes their own targets or sample the leader's
+    // path ahead: not in a block of steps, whose packs have no busy lane.)
+    let per_lane = EXTRAS && live <= PER_LANE_MAX;
+    let own = match busy & all {
+        0 => 0,
+        b => supervise_busy(pack, cold, cx, b, live, per_lane.then_some(&mut *targets)),
+    };
+    let vec_own = if per_lane { own } else { 0 };
     // Idle lanes whose step meets no obstacle's reach (`ObstacleField::step_is_clear`: the
     // broad phase would visit nothing, so there is no level to fold and the lane stays idle).
     let mut clear: LaneBits = 0;
     // The cells that test looked up, for the other idle lanes' [`level_along`].
     let mut cells = [NearCell::default(); W];
-    // The vector step serves every lane: the idle ones, the busy ones that the supervisor
-    // leaves on their nominal target (near an obstacle, not avoiding it) and those with a
-    // reference of their own (`targets`).
+    // The vector step serves the idle lanes, the busy ones that the supervisor leaves on
+    // their nominal target (near an obstacle, not avoiding it) and those given a reference of
+    // their own (`targets`): it runs unless every lane has its own and was not given it.
     // Every lane idle, no obstacle, nothing to record: where it can, the vector step writes
     // the exact lanes' results into the pack itself.
     let in_place = busy & all == 0
         && rec.is_none()
         && cx.field.is_empty()
         && nominal_step_in_place(pack, live, ls, cx.controller, dt, out);
-    if !in_place {
-        nominal_step(pack, live, ls, (own != 0).then_some(&*targets), ahead, cx.controller, dt, out);
+    // The leader's path is sampled in the shadow of a pack of at most two lanes: one
+    // dependency chain ([`PathAhead`]; a wider step has chains enough to overlap).
+    let ahead = if EXTRAS && live <= 2 { ahead } else { None };
+    if in_place {
+    } else if vec_own == 0 && ahead.is_none() {
+        if own == all {
+            out.ok = 0;
+        } else {
+            nominal_step::<false>(pack, live, ls, None, cx.controller, dt, out);
+        }
+    } else {
+        let mut extras = Extras { targets: (vec_own != 0).then_some(&*targets), ahead };
+        nominal_step::<true>(pack, live, ls, Some(&mut extras), cx.controller, dt, out);
     }
     if idle {
         if cx.field.is_empty() {
@@ -1626,9 +1688,11 @@ fn step_pack(
         let b = if was_busy || !exact {
             slow |= 1 << l;
             let mut f = pack.lane(l);
-            // (A busy lane's switching rules ran above.)
-            let b = if was_busy && exact {
-                f.integrate_exact(c, cx, out, l, targets.z_next[l], slots, row)
+            // (A busy lane's switching rules ran above. The vector step took it toward its
+            // reference unless that is its own and it was not given it.)
+            let (mine, given) = (own >> l & 1 != 0, vec_own >> l & 1 != 0);
+            let b = if was_busy && exact && mine == given {
+                f.integrate_exact(c, cx, out, l, if given { targets.z_next[l] } else { None }, slots, row)
             } else if was_busy {
                 f.integrate(c, cx, slots, row)
             } else {
@@ -2091,7 +2155,7 @@ impl Simulation {
         let t = n as f64 * self.params.dt;
         // Keep the leader planned `horizon` steps ahead.
         while self.leader.next <= n + self.params.horizon_steps as u64 {
-            self.leader.generate(&self.params, &self.field)?;
+            self.leader.plan::<true>(&self.params, &self.field)?;
         }
         let q = self.result.q;
         let cols = self.result.metrics.min_level_columns;
@@ -2479,7 +2543,7 @@ fn run_block_sequential(
                 t: n as f64 * steps.params.dt,
                 integrate: true,
             };
-            step_pack(pack, cold, &cx, &mut None, 0, min_level, m, scratch, None);
+            step_pack::<false>(pack, cold, &cx, &mut None, 0, min_level, m, scratch, None);
             slot = if slot + 1 == len { 0 } else { slot + 1 };
             // Only lanes stepped one at a time can diverge (idle followers with no obstacle
             // have no events to report).
@@ -2581,7 +2645,7 @@ fn run_sequential(
         }
         let pack = &mut packs[p];
         if cx.integrate {
-            step_pack(pack, cold, cx, &mut rec, p * W, min_level, m, scratch, ahead.take());
+            step_pack::<true>(pack, cold, cx, &mut rec, p * W, min_level, m, scratch, ahead.take());
         } else {
             record_pack(pack, cold, cx, &mut rec, p * W);
         }
