@@ -406,3 +406,40 @@ fn a_diverging_simulation_names_time_vehicle_quantity_and_value() {
     }
     assert_mentions(&err.to_string(), &["diverged at t = 1.01: leader has reference = 1.01e100"]);
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+    /// A [`tvset::sim::Model`] built by hand (past the scenario's validation) with one
+    /// non-finite number in a follower's offset or initial state is refused by
+    /// `Simulation::new` with [`Error::NonFinite`] naming exactly that follower and component
+    /// (`followers[i].offset[k]`, `followers[i].initial_state[k]`) and carrying the value, and
+    /// the finite followers before it are not reported instead.
+    #[test]
+    fn a_hand_built_model_names_its_non_finite_follower_number(
+        q in 1usize..60,
+        pick in 0usize..60,
+        in_state: bool,
+        k in 0usize..4,
+        which in 0usize..3,
+    ) {
+        let mut model = Scenario::grid(q, 0).model().unwrap();
+        let i = pick % q;
+        let value = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY][which];
+        let name = if in_state {
+            model.initial_states[i][k] = value;
+            format!("followers[{i}].initial_state[{k}]")
+        } else {
+            model.offsets[i][k % 2] = value;
+            format!("followers[{i}].offset[{}]", k % 2)
+        };
+        let opts = SimOptions { t_end: 0.1, ..Default::default() };
+        match tvset::sim::Simulation::new(&model, &opts) {
+            Err(Error::NonFinite { name: n, value: v }) => {
+                proptest::prop_assert_eq!(&n, &name);
+                proptest::prop_assert_eq!(v.to_bits(), value.to_bits());
+            }
+            Err(e) => proptest::prop_assert!(false, "expected NonFinite at {}, got {:?}", name, e),
+            Ok(_) => proptest::prop_assert!(false, "a non-finite {} was accepted", name),
+        }
+    }
+}

@@ -965,8 +965,9 @@ fn fold_level(row: &mut [f64], j: usize, l: f64) {
 
 /// Each lane's own stage targets for [`nominal_step`], where some lane of the pack tracks a
 /// reference of its own (a cycle, a quintic, a blend: [`reference_stages`]) rather than its
-/// nominal formation target: the vector step then takes that lane too, its RK4 step beside
-/// the others' instead of after them, one at a time. A lane's target at stage `k` is
+/// nominal formation target: in a pack of at most [`PER_LANE_MAX`] lanes the vector step then
+/// takes that lane too, its RK4 step beside the others' instead of after them, one at a time.
+/// A lane's target at stage `k` is
 /// `stages[k][0..2] + off` for the position and `stages[k][2..6]` for the velocity and the
 /// acceleration, as [`nominal_step`] forms the nominal one from the leader's stage and the
 /// formation offset (the same addition, so the same bits). A lane with a reference of its own
@@ -1580,9 +1581,14 @@ fn supervise_busy(
     own
 }
 
-/// Steps every follower of one pack: the idle lanes from [`nominal_step`], the busy ones (and
-/// any the nominal step could not take exactly) one at a time with [`Lane::step`].
-/// `out` is scratch (every lane the step reads, [`nominal_step`] writes first).
+/// Steps every follower of one pack: the idle lanes from [`nominal_step`], the busy ones
+/// after their switching rules ([`supervise_busy`]) from it too where their reference is
+/// nominal or given to it ([`LaneTargets`]), the others (and any lane the vector step could
+/// not take exactly) one at a time ([`Lane::integrate`], [`Lane::step`]). `scratch` holds
+/// what every lane the step reads, [`nominal_step`] writes first. With `EXTRAS` the step may
+/// give lanes their own targets and sample the leader's path ahead (`ahead`, [`PathAhead`],
+/// for a pack of at most two lanes); without, it is compiled without either (the blocks of
+/// [`Simulation::advance_block`], whose packs have no busy lane).
 #[inline]
 #[allow(clippy::too_many_arguments)]
 fn step_pack<const EXTRAS: bool>(
@@ -1911,8 +1917,12 @@ impl Simulation {
         model.obstacles.check_rk4_cycles(options.dt)?;
         let field = model.obstacles.clone();
         for (i, (off, x)) in model.offsets.iter().zip(&model.initial_states).enumerate() {
-            crate::error::finite_all(&format!("followers[{i}].offset"), off.as_slice())?;
-            crate::error::finite_all(&format!("followers[{i}].initial_state"), x.as_slice())?;
+            // (The names are formatted only for an error: at q = 100,000 formatting them all
+            // took a tenth of a run of 20 steps.)
+            if !off.iter().chain(x.iter()).all(|v| v.is_finite()) {
+                crate::error::finite_all(&format!("followers[{i}].offset"), off.as_slice())?;
+                crate::error::finite_all(&format!("followers[{i}].initial_state"), x.as_slice())?;
+            }
         }
         let m = field.len();
         let cols = if options.pair_levels.per_pair(q, m) { m } else { m.min(1) };
