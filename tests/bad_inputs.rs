@@ -408,38 +408,47 @@ fn a_diverging_simulation_names_time_vehicle_quantity_and_value() {
 }
 
 proptest::proptest! {
-    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
-    /// A [`tvset::sim::Model`] built by hand (past the scenario's validation) with one
-    /// non-finite number in a follower's offset or initial state is refused by
-    /// `Simulation::new` with [`Error::NonFinite`] naming exactly that follower and component
-    /// (`followers[i].offset[k]`, `followers[i].initial_state[k]`) and carrying the value, and
-    /// the finite followers before it are not reported instead.
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(96))]
+    /// A [`tvset::sim::Model`] built by hand (past the scenario's validation) with non-finite
+    /// numbers in followers' offsets or initial states is refused by `Simulation::new` with
+    /// [`Error::NonFinite`] naming exactly the first of them in the order followers are listed,
+    /// each follower's offset before its initial state (`followers[i].offset[k]`,
+    /// `followers[i].initial_state[k]`), and carrying its value.
     #[test]
-    fn a_hand_built_model_names_its_non_finite_follower_number(
+    fn a_hand_built_model_names_its_first_non_finite_follower_number(
         q in 1usize..60,
-        pick in 0usize..60,
-        in_state: bool,
-        k in 0usize..4,
+        first in 0usize..360,
+        // Mostly within the same or the next follower, where the order within one matters.
+        later in proptest::option::of(proptest::prop_oneof![1usize..8, 1usize..360]),
         which in 0usize..3,
+        which_later in 0usize..3,
     ) {
         let mut model = Scenario::grid(q, 0).model().unwrap();
-        let i = pick % q;
-        let value = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY][which];
-        let name = if in_state {
-            model.initial_states[i][k] = value;
-            format!("followers[{i}].initial_state[{k}]")
-        } else {
-            model.offsets[i][k % 2] = value;
-            format!("followers[{i}].offset[{}]", k % 2)
+        // Position `6·i + c` is follower i's number c: offset[0..2], then initial_state[0..4].
+        let n = 6 * q;
+        let a = first % n;
+        let name = |pos: usize| {
+            let (i, c) = (pos / 6, pos % 6);
+            if c < 2 { format!("followers[{i}].offset[{c}]") } else { format!("followers[{i}].initial_state[{}]", c - 2) }
         };
+        let values = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
+        let mut set = |pos: usize, v: f64| {
+            let (i, c) = (pos / 6, pos % 6);
+            if c < 2 { model.offsets[i][c] = v } else { model.initial_states[i][c - 2] = v }
+        };
+        set(a, values[which]);
+        // A second one after it (when there is room) must not be the one reported.
+        if let Some(b) = later.map(|d| a + d).filter(|&b| b < n) {
+            set(b, values[which_later]);
+        }
         let opts = SimOptions { t_end: 0.1, ..Default::default() };
         match tvset::sim::Simulation::new(&model, &opts) {
-            Err(Error::NonFinite { name: n, value: v }) => {
-                proptest::prop_assert_eq!(&n, &name);
-                proptest::prop_assert_eq!(v.to_bits(), value.to_bits());
+            Err(Error::NonFinite { name: got, value }) => {
+                proptest::prop_assert_eq!(got, name(a));
+                proptest::prop_assert_eq!(value.to_bits(), values[which].to_bits());
             }
-            Err(e) => proptest::prop_assert!(false, "expected NonFinite at {}, got {:?}", name, e),
-            Ok(_) => proptest::prop_assert!(false, "a non-finite {} was accepted", name),
+            Err(e) => proptest::prop_assert!(false, "expected NonFinite at {}, got {:?}", name(a), e),
+            Ok(_) => proptest::prop_assert!(false, "a non-finite {} was accepted", name(a)),
         }
     }
 }

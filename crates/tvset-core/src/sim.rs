@@ -362,9 +362,10 @@ pub(crate) struct Leader {
     /// argument, so the same result bit for bit).
     end: Option<(f64, Kinematics)>,
     /// The path's samples taken ahead during the followers' step ([`PathAhead`]), at the
-    /// middle and the end of step `next` (the next one planned), with their times (NaN, which
-    /// matches no time, before the first). A sample is the path's at its time whenever it was
-    /// taken, so a slot needs no clearing: a time that matches it is served from it.
+    /// middle and the end of step `next` (the next one planned), with their times (NaN before
+    /// the first: a step's times are finite, `dt` being finite and positive, so it matches
+    /// none). A sample is the path's at its time whenever it was taken, so a slot needs no
+    /// clearing: a time that matches it is served from it.
     ahead: [(f64, Kinematics); 2],
 }
 
@@ -372,8 +373,10 @@ pub(crate) struct Leader {
 /// from inside the followers' vector step ([`nominal_step`]): between its RK4 stages, where
 /// the processor would otherwise wait on eq 11's square root and division (the paper
 /// preset's formation is one dependency chain), so that the path's `sin_cos` runs in their
-/// shadow. [`Leader::generate`] takes a sample only when its time is the one it needs, bit
-/// for bit (the same call with the same argument: the same result).
+/// shadow. The leader's planning in [`Simulation::advance`] (`Leader::plan::<true>`) takes a
+/// sample only when its time is the one it needs, bit for bit (the same call with the same
+/// argument: the same result); [`Leader::generate`] (blocks, the start, [`crate::onboard`])
+/// samples the path itself.
 pub(crate) struct PathAhead<'a> {
     path: &'a LeaderPath,
     slots: &'a mut [(f64, Kinematics); 2],
@@ -801,27 +804,22 @@ impl Lane {
         }
     }
 
-    /// One integrated step of this follower alone: the switching rules (when `busy`; an idle
-    /// follower's would do nothing), the RK4 step toward its reference, recording, metrics.
-    /// Returns whether the follower is busy at the next step.
-    fn step(
+    /// One integrated step of this idle follower alone (its switching rules would do nothing;
+    /// a busy follower's run before the step, [`supervise_busy`]): the RK4 step toward its
+    /// reference, recording, metrics ([`Lane::integrate`]), no events. Returns whether the
+    /// follower is busy at the next step.
+    fn step_idle(
         &mut self,
         c: &mut Cold,
         cx: &StepContext<'_>,
-        busy: bool,
         rec: Option<RecordSlots<'_, '_>>,
         min_row: &mut [f64],
     ) -> bool {
-        if busy {
-            self.supervise(c, cx);
-        } else {
-            c.n_events = 0;
-        }
+        c.n_events = 0;
         self.integrate(c, cx, rec, min_row)
     }
 
-    /// The RK4 step toward the reference the supervisor has set, recording, metrics (the rest
-    /// of [`Lane::step`]).
+    /// The RK4 step toward the reference the supervisor has set, recording, metrics.
     #[inline]
     fn integrate(
         &mut self,
@@ -843,7 +841,7 @@ impl Lane {
         self.complete(c, cx, &x1, &us, x_new, z_next, min_row)
     }
 
-    /// The rest of [`Lane::step`] for a busy follower whose lane of the pack's
+    /// The rest of the step of a busy follower whose lane of the pack's
     /// [`nominal_step`] is exact (`out.ok`), on its nominal target ([`Reference::Nominal`]) or
     /// on the reference of its own that the step was given ([`LaneTargets`]): that step is the
     /// one [`Lane::integrate`] would compute, the same operations in the same order, so it is
@@ -978,7 +976,8 @@ struct LaneTargets {
     stages: [[[f64; W]; 6]; 4],
     /// The offset added to the stage's position.
     off: [[f64; W]; 2],
-    /// A busy lane's next cycle state ([`reference_stages`]), set for every busy lane.
+    /// The next cycle state ([`reference_stages`]) of a lane given its own targets: set for
+    /// every such lane, read for no other.
     z_next: [Option<Vector2<f64>>; W],
 }
 
@@ -1010,6 +1009,10 @@ impl LaneTargets {
 /// joined step; a pack of ten (the loop form, q = 10 among 10 obstacles) 15 % slower
 /// (9.4 against 8.2 ms), and packs of 24 (q = 10,000 among 1,000 obstacles) 1–2 % slower.
 const PER_LANE_MAX: usize = 2;
+
+// Only the vector form takes extras (`nominal_step_vectors`; the loop form for 3–16 lanes
+// ignores them): a larger bound would step a given lane toward its nominal target.
+const _: () = assert!(PER_LANE_MAX <= 2);
 
 /// What a pack's vector step ([`nominal_step`]) may be given besides the leader's stages,
 /// with its `X`: its lanes' own targets, and the leader's path to sample in its shadow.
@@ -1089,8 +1092,10 @@ impl NominalStep {
 /// other chains' work, which the processor overlaps with them. With `IN_PLACE` the exact
 /// lanes' results (state, acceleration estimate, peak, energy) go straight into `pack`, the
 /// other lanes left as they were ([`nominal_step_in_place`]); `out` has only `ok` and scratch.
+/// With `X`, each lane given its own targets (`extras.targets`) is stepped toward them, and
+/// the leader's path is sampled between stages 1–2 and 2–3 (`extras.ahead`); without, the
+/// step is compiled as if neither existed.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool, const X: bool>(
     pack: &mut Pack,
     n: usize,
@@ -1270,7 +1275,6 @@ fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool, con
 /// interleaved chains), or for at most two lanes in one `f64x2` (a [`Lanes`] would step a
 /// second register of padding).
 #[inline(never)]
-#[allow(clippy::too_many_arguments)]
 fn nominal_step_portable<const X: bool>(
     pack: &mut Pack,
     n: usize,
@@ -1288,11 +1292,14 @@ fn nominal_step_portable<const X: bool>(
 
 /// One RK4 step of the first `n` lanes of `pack` (rounded up to a multiple of the vector width)
 /// toward their nominal formation targets (eq 28: the leader's stage kinematics plus the
-/// offset), with eq 11's control at each stage ([`FormationController::control_lanes`]): every
-/// operation that [`Lane::step`] performs for a nominal follower, in the same order, so the
-/// results are the same bit for bit, on whichever instruction set [`crate::lanes::isa`] picks.
+/// offset), or with `X` toward the lanes' own targets where `extras` has them
+/// ([`LaneTargets`]), with eq 11's control at each stage
+/// ([`FormationController::control_lanes`]): every operation that [`Lane::integrate`] performs
+/// for a follower on that reference, in the same order, so the results are the same bit for
+/// bit, on whichever instruction set [`crate::lanes::isa`] picks. With `X` the step also
+/// samples the leader's path ahead (`extras.ahead`, [`PathAhead`]). Only a pack of at most
+/// [`PER_LANE_MAX`] lanes is given extras (the loop form for wider packs ignores them).
 #[inline(never)]
-#[allow(clippy::too_many_arguments)]
 fn nominal_step<const X: bool>(
     pack: &mut Pack,
     n: usize,
@@ -1304,7 +1311,7 @@ fn nominal_step<const X: bool>(
 ) {
     // Only a pack of at most two lanes is given its lanes' own targets or samples the path
     // ahead (`PER_LANE_MAX`, `step_pack`).
-    debug_assert!(!X || n <= 2);
+    debug_assert!(!X || n <= PER_LANE_MAX);
     if n > 2 && n <= LANES {
         // One portable vector already holds every lane in two interleaved chains; a wider
         // register would only add a longer dependency chain or wider lanes of padding (and on
@@ -1330,7 +1337,6 @@ fn nominal_step<const X: bool>(
 /// here: no register copies for SSE2's two-operand forms).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-#[allow(clippy::too_many_arguments)]
 fn nominal_step_avx512<const X: bool>(
     pack: &mut Pack,
     n: usize,
@@ -1394,7 +1400,6 @@ fn nominal_step_avx512_in_place(
 /// [`nominal_step`] in four AVX2 lanes; at most two lanes as in [`nominal_step_avx512`].
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
 fn nominal_step_avx2<const X: bool>(
     pack: &mut Pack,
     n: usize,
@@ -1416,7 +1421,6 @@ fn nominal_step_avx2<const X: bool>(
 /// paths). The first `n` lanes are covered by one register's worth, two, or (AVX2) the whole
 /// pack, in two interleaved chains where there are two registers' worth or more.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn nominal_step_loop<const VW: usize>(
     pack: &Pack,
     n: usize,
@@ -1466,7 +1470,6 @@ fn nominal_step_loop<const VW: usize>(
     /// of the chains interleave and the processor overlaps one chain's square root and
     /// division with the others' work.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     fn lanes<const C: usize>(
         pack: &Pack,
         ls: [usize; C],
@@ -1570,7 +1573,7 @@ fn supervise_busy(
             targets.z_next[l] = z;
         }
     }
-    if let (Some(targets), true) = (targets, own != 0) {
+    if let Some(targets) = targets.filter(|_| own != 0) {
         // Every other lane on its nominal target.
         for l in 0..live {
             if own >> l & 1 == 0 {
@@ -1584,7 +1587,7 @@ fn supervise_busy(
 /// Steps every follower of one pack: the idle lanes from [`nominal_step`], the busy ones
 /// after their switching rules ([`supervise_busy`]) from it too where their reference is
 /// nominal or given to it ([`LaneTargets`]), the others (and any lane the vector step could
-/// not take exactly) one at a time ([`Lane::integrate`], [`Lane::step`]). `scratch` holds
+/// not take exactly) one at a time ([`Lane::integrate`], [`Lane::step_idle`]). `scratch` holds
 /// what every lane the step reads, [`nominal_step`] writes first. With `EXTRAS` the step may
 /// give lanes their own targets and sample the leader's path ahead (`ahead`, [`PathAhead`],
 /// for a pack of at most two lanes); without, it is compiled without either (the blocks of
@@ -1637,17 +1640,16 @@ fn step_pack<const EXTRAS: bool>(
         && nominal_step_in_place(pack, live, ls, cx.controller, dt, out);
     // The leader's path is sampled in the shadow of a pack of at most two lanes: one
     // dependency chain ([`PathAhead`]; a wider step has chains enough to overlap).
-    let ahead = if EXTRAS && live <= 2 { ahead } else { None };
-    if in_place {
-    } else if vec_own == 0 && ahead.is_none() {
-        if own == all {
+    let ahead = if EXTRAS && live <= PER_LANE_MAX { ahead } else { None };
+    if !in_place {
+        if vec_own != 0 || ahead.is_some() {
+            let mut extras = Extras { targets: (vec_own != 0).then_some(&*targets), ahead };
+            nominal_step::<true>(pack, live, ls, Some(&mut extras), cx.controller, dt, out);
+        } else if own == all {
             out.ok = 0;
         } else {
             nominal_step::<false>(pack, live, ls, None, cx.controller, dt, out);
         }
-    } else {
-        let mut extras = Extras { targets: (vec_own != 0).then_some(&*targets), ahead };
-        nominal_step::<true>(pack, live, ls, Some(&mut extras), cx.controller, dt, out);
     }
     if idle {
         if cx.field.is_empty() {
@@ -1702,7 +1704,7 @@ fn step_pack<const EXTRAS: bool>(
             } else if was_busy {
                 f.integrate(c, cx, slots, row)
             } else {
-                f.step(c, cx, false, slots, row)
+                f.step_idle(c, cx, slots, row)
             };
             // (After an in-place step, `out` holds no lane's results: this one goes into the
             // pack, whose other lanes are complete.)
@@ -1873,8 +1875,8 @@ pub struct Simulation {
     n_records: usize,
     /// Scratch: each follower's formation error at a recorded step (reduced in index order).
     errors: Vec<f64>,
-    /// Scratch of the sequential step ([`step_pack`]'s `out`), kept from step to step rather
-    /// than zeroed at each.
+    /// Scratch of the sequential step ([`step_pack`]'s `scratch`), kept from step to step
+    /// rather than zeroed at each.
     scratch: Scratch,
 }
 
@@ -1918,7 +1920,7 @@ impl Simulation {
         let field = model.obstacles.clone();
         for (i, (off, x)) in model.offsets.iter().zip(&model.initial_states).enumerate() {
             // (The names are formatted only for an error: at q = 100,000 formatting them all
-            // took a tenth of a run of 20 steps.)
+            // took 4.4 ms, 29 % of a zero-step `simulate` from Python.)
             if !off.iter().chain(x.iter()).all(|v| v.is_finite()) {
                 crate::error::finite_all(&format!("followers[{i}].offset"), off.as_slice())?;
                 crate::error::finite_all(&format!("followers[{i}].initial_state"), x.as_slice())?;
@@ -2535,8 +2537,8 @@ fn run_block_sequential(
     let first_slot = (steps.n % len as u64) as usize;
     let mut first = None;
     for (p, cold) in cold.chunks_mut(W).enumerate() {
-        if let Some(ahead) = packs.get(p + 1) {
-            prefetch(ahead);
+        if let Some(next) = packs.get(p + 1) {
+            prefetch(next);
         }
         let pack = &mut packs[p];
         let min_level = &mut min_level[p * W * m..(p * W + cold.len()) * m];
@@ -2639,8 +2641,8 @@ fn split_join<R: Send>(
     join(ra, rb, half * W)
 }
 
-/// Steps (or, at the final record, records) every follower of `block` in index order; `out` is
-/// [`step_pack`]'s scratch.
+/// Steps (or, at the final record, records) every follower of `block` in index order;
+/// `scratch` is [`step_pack`]'s, and `ahead` goes to the first pack's step.
 fn run_sequential(
     block: Block<'_>,
     cx: &StepContext<'_>,
@@ -2650,8 +2652,8 @@ fn run_sequential(
 ) {
     let Block { packs, cold, min_level, mut rec } = block;
     for (p, cold) in cold.chunks_mut(W).enumerate() {
-        if let Some(ahead) = packs.get(p + PREFETCH_AHEAD) {
-            prefetch(ahead);
+        if let Some(next) = packs.get(p + PREFETCH_AHEAD) {
+            prefetch(next);
         }
         let pack = &mut packs[p];
         if cx.integrate {
