@@ -92,7 +92,10 @@ pub struct SimOptions {
     /// 0.02 (`tests/random_scenarios.rs`) and hold on the paper preset up to 0.06; coarser
     /// steps are too coarse for the detection band (on the paper preset from 0.07 the leader
     /// still orbits at t = 80 and a follower is blocked; from about 0.15 the minimum level
-    /// drops below −1e-6).
+    /// drops below −1e-6). Large gains need small steps: RK4 of the closed loop goes unstable
+    /// as `c0·dt` grows (every one of the 53 divergences of a stress search of 4,974 runs,
+    /// `docs/stress_search/`, had `c0·dt ≥ 1.4`), which a run reports as
+    /// [`Error::Diverged`] naming the follower and the time.
     pub dt: f64,
     /// Record every `record_every`-th step (and the last); 0 records nothing (memory stays
     /// `O(q)`). Default 1. At least the number of steps records the first and the last
