@@ -975,13 +975,15 @@ fn fold_level(row: &mut [f64], j: usize, l: f64) {
 /// has `off = −0`, which adds nothing to any `f64` (−0 included).
 #[derive(Debug, Clone, Copy, Default)]
 struct LaneTargets {
-    /// `[x, y, ẋ, ẏ, ẍ, ÿ]` of each RK4 stage, lane by lane.
-    stages: [[[f64; W]; 6]; 4],
+    /// `[x, y, ẋ, ẏ, ẍ, ÿ]` of each RK4 stage, lane by lane (the first [`PER_LANE_MAX`] lanes
+    /// of a pack: only such a pack is given them; a wider vector's load of them would panic,
+    /// never read past them).
+    stages: [[[f64; PER_LANE_MAX]; 6]; 4],
     /// The offset added to the stage's position.
-    off: [[f64; W]; 2],
+    off: [[f64; PER_LANE_MAX]; 2],
     /// The next cycle state ([`reference_stages`]) of a lane given its own targets: set for
     /// every such lane, read for no other.
-    z_next: [Option<Vector2<f64>>; W],
+    z_next: [Option<Vector2<f64>>; PER_LANE_MAX],
 }
 
 impl LaneTargets {
