@@ -1012,7 +1012,8 @@ impl LaneTargets {
 /// which has chains enough to overlap with them. Measured on a Zen 5 EPYC with AVX-512, side
 /// by side against the scalar steps: the paper preset's pack of two 5–9 % faster with the
 /// joined step; a pack of ten (the loop form, q = 10 among 10 obstacles) 15 % slower
-/// (9.4 against 8.2 ms), and packs of 24 (q = 10,000 among 1,000 obstacles) 1–2 % slower.
+/// (9.4 against 8.2 ms), and packs of 24 (q = 10,000 among 1,000 obstacles, the AVX-512
+/// form) 5–9 % slower (114–116 against 106–109 ms).
 const PER_LANE_MAX: usize = 2;
 
 // Only the vector form takes extras (`nominal_step_vectors`; the loop form for 3–16 lanes
@@ -1292,7 +1293,8 @@ fn nominal_step_portable<const X: bool>(
     if n <= 2 {
         return nominal_step_vectors::<wide::f64x2, 1, false, X>(pack, n, ls, extras, ctrl, dt, out);
     }
-    nominal_step_vectors::<Lanes, 1, false, X>(pack, n, ls, extras, ctrl, dt, out)
+    // (A pack this wide is given no extras: `PER_LANE_MAX`.)
+    nominal_step_vectors::<Lanes, 1, false, false>(pack, n, ls, None, ctrl, dt, out)
 }
 
 /// One RK4 step of the first `n` lanes of `pack` (rounded up to a multiple of the vector width)
@@ -1355,7 +1357,8 @@ fn nominal_step_avx512<const X: bool>(
         return nominal_step_vectors::<wide::f64x2, 1, false, X>(pack, n, ls, extras, ctrl, dt, out);
     }
     if n > 16 {
-        return nominal_step_vectors::<crate::zmm::Zmm, 3, false, X>(pack, n, ls, extras, ctrl, dt, out);
+        // (A pack this wide is given no extras: `PER_LANE_MAX`.)
+        return nominal_step_vectors::<crate::zmm::Zmm, 3, false, false>(pack, n, ls, None, ctrl, dt, out);
     }
     nominal_step_loop::<8>(pack, n, ls, ctrl, dt, out)
 }
@@ -1618,11 +1621,10 @@ fn step_pack<const EXTRAS: bool>(
     let all = ((1u64 << live) - 1) as LaneBits;
     let idle = busy & all != all;
     // The busy lanes' switching rules first (they read only the state at the step's start):
-    // a lane the supervisor sets on a reference of its own (`own`) joins the vector step
-    // with that reference's stages ([`LaneTargets`]).
-    // (Up to `PER_LANE_MAX` lanes; in a larger pack those lanes are stepped one at a time.)
-    // (`EXTRAS`: whether this step may give lanes their own targets or sample the leader's
-    // path ahead: not in a block of steps, whose packs have no busy lane.)
+    // in a pack of at most `PER_LANE_MAX` lanes, and with `EXTRAS` (not in a block of steps,
+    // whose packs have no busy lane), a lane the supervisor sets on a reference of its own
+    // (`own`) joins the vector step with that reference's stages ([`LaneTargets`]); in a
+    // larger pack such lanes are stepped one at a time after it.
     let per_lane = EXTRAS && live <= PER_LANE_MAX;
     let own = match busy & all {
         0 => 0,
@@ -1643,9 +1645,9 @@ fn step_pack<const EXTRAS: bool>(
         && rec.is_none()
         && cx.field.is_empty()
         && nominal_step_in_place(pack, live, ls, cx.controller, dt, out);
-    // The leader's path is sampled in the shadow of a pack of at most two lanes: one
-    // dependency chain ([`PathAhead`]; a wider step has chains enough to overlap).
-    let ahead = if EXTRAS && live <= PER_LANE_MAX { ahead } else { None };
+    // The leader's path is sampled in the shadow of the same packs: one dependency chain
+    // ([`PathAhead`]; a wider step has chains enough to overlap).
+    let ahead = if per_lane { ahead } else { None };
     if !in_place {
         if vec_own != 0 || ahead.is_some() {
             let mut extras = Extras { targets: (vec_own != 0).then_some(&*targets), ahead };
