@@ -19,9 +19,12 @@
 //! phase's reach, so the switching rules would do nothing ([`Supervisor::is_quiescent`],
 //! [`ObstacleField::any_near`]). Their step skips the supervisor and integrates them 24 at
 //! a time from a compact structure of arrays, in a loop without branches over SIMD vectors
-//! (AVX-512F, AVX2 or the portable path, chosen at run time: [`crate::lanes`]); every other
-//! follower (and any lane whose control leaves eq 11's fast path, or that diverges) is stepped
-//! one at a time. Both do the same arithmetic in the same order, so
+//! (AVX-512F, AVX2 or the portable path, chosen at run time: [`crate::lanes`]). The followers
+//! going round an obstacle on a reference of their own join their pack's vector step (a pack
+//! of at most two) or are gathered from many packs into dense ones stepped the same way
+//! (in a step that records nothing); every other follower (and any lane whose
+//! control leaves eq 11's fast path, or that diverges) is stepped one at a time. Both do the
+//! same arithmetic in the same order, so
 //! the results are the same bit for bit as stepping every follower through the supervisor.
 //!
 //! [`Simulation::step`] performs no heap allocation, in any mode and across switches: every
@@ -535,8 +538,8 @@ struct Pack {
     /// obstacle within the broad phase's reach), so the step skips it and integrates them
     /// toward their nominal targets in [`nominal_step`].
     busy: LaneBits,
-    /// Lanes stepped one at a time at the last step: only they can have events or a divergence
-    /// to report.
+    /// Lanes stepped one at a time (or gathered, [`Gather`]) at the last step: only they can
+    /// have events or a divergence to report.
     slow: LaneBits,
 }
 
@@ -973,20 +976,28 @@ fn fold_level(row: &mut [f64], j: usize, l: f64) {
 /// acceleration, as [`nominal_step`] forms the nominal one from the leader's stage and the
 /// formation offset (the same addition, so the same bits). A lane with a reference of its own
 /// has `off = −0`, which adds nothing to any `f64` (−0 included).
-#[derive(Debug, Clone, Copy, Default)]
-struct LaneTargets {
-    /// `[x, y, ẋ, ẏ, ẍ, ÿ]` of each RK4 stage, lane by lane (the first [`PER_LANE_MAX`] lanes
-    /// of a pack: only such a pack is given them; a wider vector's load of them would panic,
-    /// never read past them).
-    stages: [[[f64; PER_LANE_MAX]; 6]; 4],
+///
+/// `N` is the number of lanes held: [`PER_LANE_MAX`] for a pack's own step (a wider vector's
+/// load of them would panic, never read past them), [`W`] for the dense pack of
+/// [`Gather`].
+#[derive(Debug, Clone, Copy)]
+struct LaneTargets<const N: usize = PER_LANE_MAX> {
+    /// `[x, y, ẋ, ẏ, ẍ, ÿ]` of each RK4 stage, lane by lane.
+    stages: [[[f64; N]; 6]; 4],
     /// The offset added to the stage's position.
-    off: [[f64; PER_LANE_MAX]; 2],
+    off: [[f64; N]; 2],
     /// The next cycle state ([`reference_stages`]) of a lane given its own targets: set for
     /// every such lane, read for no other.
-    z_next: [Option<Vector2<f64>>; PER_LANE_MAX],
+    z_next: [Option<Vector2<f64>>; N],
 }
 
-impl LaneTargets {
+impl<const N: usize> Default for LaneTargets<N> {
+    fn default() -> Self {
+        LaneTargets { stages: [[[0.0; N]; 6]; 4], off: [[0.0; N]; 2], z_next: [None; N] }
+    }
+}
+
+impl<const N: usize> LaneTargets<N> {
     /// Lane `l`'s nominal targets: the leader's stages `ls`, the formation offset `off`.
     #[inline]
     fn set_nominal(&mut self, l: usize, ls: &LeaderStep, off: (f64, f64)) {
@@ -1008,12 +1019,13 @@ impl LaneTargets {
 
 /// The largest pack whose lanes on references of their own join its vector step
 /// ([`LaneTargets`]): one `f64x2`, a single dependency chain, which the scalar step of such a
-/// lane after it would double. A fuller pack steps them one at a time after its vector step,
-/// which has chains enough to overlap with them. Measured on a Zen 5 EPYC with AVX-512, side
-/// by side against the scalar steps: the paper preset's pack of two 5–9 % faster with the
-/// joined step; a pack of ten (the loop form, q = 10 among 10 obstacles) 15 % slower
-/// (9.4 against 8.2 ms), and packs of 24 (q = 10,000 among 1,000 obstacles, the AVX-512
-/// form) 5–9 % slower (114–116 against 106–109 ms).
+/// lane after it would double. A fuller pack gives such lanes to [`Gather`] (or, in a step
+/// that records, steps them one at a time after its vector step). Measured on a Zen 5 EPYC
+/// with AVX-512, side by side against the scalar steps: the paper preset's pack of two 5–9 %
+/// faster with the joined step; a pack of ten (the loop form, q = 10 among 10 obstacles)
+/// 15 % slower (9.4 against 8.2 ms), and packs of 24 (q = 10,000 among 1,000 obstacles, the
+/// AVX-512 form) 5–9 % slower (114–116 against 106–109 ms), with every lane of the pack given
+/// targets.
 const PER_LANE_MAX: usize = 2;
 
 // Only the vector form takes extras (`nominal_step_vectors`; the loop form for 3–16 lanes
@@ -1022,16 +1034,183 @@ const _: () = assert!(PER_LANE_MAX <= 2);
 
 /// What a pack's vector step ([`nominal_step`]) may be given besides the leader's stages,
 /// with its `X`: its lanes' own targets, and the leader's path to sample in its shadow.
-struct Extras<'a, 'b> {
-    targets: Option<&'a LaneTargets>,
+struct Extras<'a, 'b, const N: usize = PER_LANE_MAX> {
+    targets: Option<&'a LaneTargets<N>>,
     ahead: Option<&'a mut PathAhead<'b>>,
 }
 
-/// [`step_pack`]'s scratch: the vector step's results and its lanes' own targets.
+/// [`step_pack`]'s scratch: the vector step's results, its lanes' own targets, and the
+/// avoiding followers of wide packs gathered for a dense step (built at the first one).
 #[derive(Debug, Clone, Copy, Default)]
 struct Scratch {
     step: NominalStep,
     targets: LaneTargets,
+    gather: Option<Gather>,
+}
+
+/// One dense pack of [`Gather`]: lanes gathered from many packs, their references' stage
+/// kinematics, and their vector step's results.
+#[derive(Debug, Clone, Copy)]
+struct GatherPack {
+    /// The lanes' states, acceleration estimates, metrics and formation offsets at the step's
+    /// start (their `busy` and `slow` bits unused).
+    pack: Pack,
+    /// Their references' kinematics at the four RK4 stages, offsets −0 ([`LaneTargets`]).
+    targets: LaneTargets<W>,
+    out: NominalStep,
+}
+
+/// The followers of a step's wide packs (more than [`PER_LANE_MAX`] lanes) that the supervisor
+/// sets on a reference of their own (a cycle, a quintic, a blend), gathered out of their packs
+/// so that [`W`] of them take one vector step together ([`nominal_step_vectors`] with each
+/// lane's own targets) instead of one scalar RK4 step each ([`Lane::integrate`]) after their
+/// packs' steps: in a pack of 24 with one or two such lanes, their step is a second, scalar
+/// latency chain after the pack's, and giving the whole pack per-lane targets instead cost
+/// more than it saved (`PER_LANE_MAX`). A lane's step is the same operations in the same
+/// order either way (the vector step toward its own targets is [`Lane::integrate`]'s,
+/// [`Lane::integrate_exact`]), so results do not depend on which packs its step shares.
+///
+/// Two dense packs form a ring of `2·W` slots (`start` the first held, `n` held): a pack's
+/// step adds at most `W` lanes, and [`run_sequential`] steps the oldest dense pack whenever
+/// `W` are held. Only steps that record nothing gather (a recorded step appends each
+/// follower's row in index order as it goes).
+#[derive(Debug, Clone, Copy)]
+struct Gather {
+    start: usize,
+    n: usize,
+    /// Slot `s`'s follower: its pack in the block and its lane there.
+    from: [(u32, u8); 2 * W],
+    halves: [GatherPack; 2],
+}
+
+impl Gather {
+    fn new() -> Self {
+        let targets = LaneTargets::<W> { off: [[-0.0; W]; 2], ..Default::default() };
+        let half = GatherPack { pack: Pack::default(), targets, out: NominalStep::default() };
+        Gather { start: 0, n: 0, from: [(0, 0); 2 * W], halves: [half; 2] }
+    }
+
+    /// Adds follower `f` (lane `l` of pack `p`) with its reference's stage kinematics `kins`
+    /// and next cycle state `z` ([`reference_stages`]). At most `2·W` are held.
+    #[inline]
+    fn push(&mut self, p: usize, l: usize, f: &Lane, kins: &[Kinematics; 4], z: Option<Vector2<f64>>) {
+        debug_assert!(self.n < 2 * W);
+        let s = (self.start + self.n) % (2 * W);
+        let (h, g) = (&mut self.halves[s / W], s % W);
+        h.pack.set_lane(g, f);
+        h.targets.set(g, kins, (-0.0, -0.0));
+        h.targets.z_next[g] = z;
+        self.from[s] = (p as u32, l as u8);
+        self.n += 1;
+    }
+
+    /// Steps the oldest dense pack (its first `min(n, W)` lanes) and completes each of its
+    /// followers' steps into its own pack, cold record and row of minimum levels, as
+    /// [`step_pack`] would have.
+    fn step_oldest(
+        &mut self,
+        packs: &mut [Pack],
+        cold: &mut [Cold],
+        min_level: &mut [f64],
+        cx: &StepContext<'_>,
+        m: usize,
+    ) {
+        let k = self.n.min(W);
+        let half = &mut self.halves[self.start / W];
+        gathered_step(half, k, cx);
+        for g in 0..k {
+            let (p, l) = self.from[self.start + g];
+            let (p, l) = (p as usize, l as usize);
+            let i = p * W + l;
+            let (c, row) = (&mut cold[i], &mut min_level[i * m..(i + 1) * m]);
+            let mut f = half.pack.lane(g);
+            let b = if half.out.ok >> g & 1 != 0 {
+                f.integrate_exact(c, cx, &half.out, g, half.targets.z_next[g], None, row)
+            } else {
+                // (Not on the controller's fast path, or diverged: the scalar step handles both.)
+                f.integrate(c, cx, None, row)
+            };
+            packs[p].set_lane(l, &f);
+            packs[p].busy |= LaneBits::from(b) << l;
+        }
+        self.start = (self.start + W) % (2 * W);
+        self.n -= k;
+    }
+}
+
+/// The vector step of `k` gathered lanes toward their own targets ([`Gather`]).
+#[inline(never)]
+fn gathered_step(half: &mut GatherPack, k: usize, cx: &StepContext<'_>) {
+    let GatherPack { pack, targets, out } = half;
+    let mut extras = Extras { targets: Some(&*targets), ahead: None };
+    let (ls, ctrl, dt) = (cx.ls, cx.controller, cx.params.dt);
+    match crate::lanes::isa() {
+        // SAFETY: `isa()` returns `Avx512` only where the processor has AVX-512F, the one
+        // feature `gathered_step_avx512` is compiled for.
+        #[cfg(target_arch = "x86_64")]
+        #[allow(unsafe_code)]
+        Isa::Avx512 => unsafe { gathered_step_avx512(pack, k, ls, &mut extras, ctrl, dt, out) },
+        // SAFETY: as above, with AVX2.
+        #[cfg(target_arch = "x86_64")]
+        #[allow(unsafe_code)]
+        Isa::Avx2 => unsafe { gathered_step_avx2(pack, k, ls, &mut extras, ctrl, dt, out) },
+        _ => gathered_step_lanes(pack, k, ls, &mut extras, ctrl, dt, out),
+    }
+}
+
+/// [`gathered_step`] in [`Lanes`]: one chain up to four lanes, two beyond.
+#[inline(always)]
+fn gathered_step_lanes(
+    pack: &mut Pack,
+    k: usize,
+    ls: &LeaderStep,
+    extras: &mut Extras<'_, '_, W>,
+    ctrl: &FormationController,
+    dt: f64,
+    out: &mut NominalStep,
+) {
+    if k <= LANES {
+        nominal_step_vectors::<Lanes, 1, false, true, W>(pack, k, ls, Some(extras), ctrl, dt, out)
+    } else {
+        nominal_step_vectors::<Lanes, 2, false, true, W>(pack, k, ls, Some(extras), ctrl, dt, out)
+    }
+}
+
+/// [`gathered_step`] in AVX-512 registers: one chain of eight lanes, two or three.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn gathered_step_avx512(
+    pack: &mut Pack,
+    k: usize,
+    ls: &LeaderStep,
+    extras: &mut Extras<'_, '_, W>,
+    ctrl: &FormationController,
+    dt: f64,
+    out: &mut NominalStep,
+) {
+    use crate::zmm::Zmm;
+    if k <= 8 {
+        nominal_step_vectors::<Zmm, 1, false, true, W>(pack, k, ls, Some(extras), ctrl, dt, out)
+    } else if k <= 16 {
+        nominal_step_vectors::<Zmm, 2, false, true, W>(pack, k, ls, Some(extras), ctrl, dt, out)
+    } else {
+        nominal_step_vectors::<Zmm, 3, false, true, W>(pack, k, ls, Some(extras), ctrl, dt, out)
+    }
+}
+
+/// [`gathered_step`] with AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn gathered_step_avx2(
+    pack: &mut Pack,
+    k: usize,
+    ls: &LeaderStep,
+    extras: &mut Extras<'_, '_, W>,
+    ctrl: &FormationController,
+    dt: f64,
+    out: &mut NominalStep,
+) {
+    gathered_step_lanes(pack, k, ls, extras, ctrl, dt, out)
 }
 
 /// What [`nominal_step`] computes for each lane of a pack.
@@ -1102,11 +1281,11 @@ impl NominalStep {
 /// the leader's path is sampled between stages 1–2 and 2–3 (`extras.ahead`); without, the
 /// step is compiled as if neither existed.
 #[inline(always)]
-fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool, const X: bool>(
+fn nominal_step_vectors<L: LaneVector, const C: usize, const IN_PLACE: bool, const X: bool, const N: usize>(
     pack: &mut Pack,
     n: usize,
     ls: &LeaderStep,
-    extras: Option<&mut Extras<'_, '_>>,
+    extras: Option<&mut Extras<'_, '_, N>>,
     ctrl: &FormationController,
     dt: f64,
     out: &mut NominalStep,
@@ -1291,10 +1470,10 @@ fn nominal_step_portable<const X: bool>(
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2, 1, false, X>(pack, n, ls, extras, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false, X, PER_LANE_MAX>(pack, n, ls, extras, ctrl, dt, out);
     }
     // (A pack this wide is given no extras: `PER_LANE_MAX`.)
-    nominal_step_vectors::<Lanes, 1, false, false>(pack, n, ls, None, ctrl, dt, out)
+    nominal_step_vectors::<Lanes, 1, false, false, PER_LANE_MAX>(pack, n, ls, None, ctrl, dt, out)
 }
 
 /// One RK4 step of the first `n` lanes of `pack` (rounded up to a multiple of the vector width)
@@ -1354,11 +1533,13 @@ fn nominal_step_avx512<const X: bool>(
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2, 1, false, X>(pack, n, ls, extras, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false, X, PER_LANE_MAX>(pack, n, ls, extras, ctrl, dt, out);
     }
     if n > 16 {
         // (A pack this wide is given no extras: `PER_LANE_MAX`.)
-        return nominal_step_vectors::<crate::zmm::Zmm, 3, false, false>(pack, n, ls, None, ctrl, dt, out);
+        return nominal_step_vectors::<crate::zmm::Zmm, 3, false, false, PER_LANE_MAX>(
+            pack, n, ls, None, ctrl, dt, out,
+        );
     }
     nominal_step_loop::<8>(pack, n, ls, ctrl, dt, out)
 }
@@ -1402,7 +1583,7 @@ fn nominal_step_avx512_in_place(
     dt: f64,
     out: &mut NominalStep,
 ) {
-    nominal_step_vectors::<crate::zmm::Zmm, 3, true, false>(pack, W, ls, None, ctrl, dt, out)
+    nominal_step_vectors::<crate::zmm::Zmm, 3, true, false, PER_LANE_MAX>(pack, W, ls, None, ctrl, dt, out)
 }
 
 /// [`nominal_step`] in four AVX2 lanes; at most two lanes as in [`nominal_step_avx512`].
@@ -1418,7 +1599,7 @@ fn nominal_step_avx2<const X: bool>(
     out: &mut NominalStep,
 ) {
     if n <= 2 {
-        return nominal_step_vectors::<wide::f64x2, 1, false, X>(pack, n, ls, extras, ctrl, dt, out);
+        return nominal_step_vectors::<wide::f64x2, 1, false, X, PER_LANE_MAX>(pack, n, ls, extras, ctrl, dt, out);
     }
     nominal_step_loop::<4>(pack, n, ls, ctrl, dt, out)
 }
@@ -1594,9 +1775,12 @@ fn supervise_busy(
 
 /// Steps every follower of one pack: the idle lanes from [`nominal_step`], the busy ones
 /// after their switching rules ([`supervise_busy`]) from it too where their reference is
-/// nominal or given to it ([`LaneTargets`]), the others (and any lane the vector step could
-/// not take exactly) one at a time ([`Lane::integrate`], [`Lane::step_idle`]). `scratch` holds
-/// what every lane the step reads, [`nominal_step`] writes first. With `EXTRAS` the step may
+/// nominal or given to it ([`LaneTargets`]); in a wider pack, a step that records nothing
+/// gives the lanes on references of their own to `scratch.gather` ([`Gather`]: their results
+/// and busy bits go into the pack when that steps them, before the step ends); the others
+/// (and any lane the vector step could not take exactly) one at a time ([`Lane::integrate`],
+/// [`Lane::step_idle`]). `scratch` holds what every lane the step reads, [`nominal_step`]
+/// writes first. With `EXTRAS` the step may
 /// give lanes their own targets and sample the leader's path ahead (`ahead`, [`PathAhead`],
 /// for a pack of at most two lanes); without, it is compiled without either (the blocks of
 /// [`Simulation::advance_block`], whose packs have no busy lane).
@@ -1613,7 +1797,7 @@ fn step_pack<const EXTRAS: bool>(
     scratch: &mut Scratch,
     ahead: Option<&mut PathAhead<'_>>,
 ) {
-    let Scratch { step: out, targets } = scratch;
+    let Scratch { step: out, targets, gather } = scratch;
     let live = cold.len().min(W);
     let ls = cx.ls;
     let dt = cx.params.dt;
@@ -1624,13 +1808,17 @@ fn step_pack<const EXTRAS: bool>(
     // in a pack of at most `PER_LANE_MAX` lanes, and with `EXTRAS` (not in a block of steps,
     // whose packs have no busy lane), a lane the supervisor sets on a reference of its own
     // (`own`) joins the vector step with that reference's stages ([`LaneTargets`]); in a
-    // larger pack such lanes are stepped one at a time after it.
+    // larger pack such lanes are gathered with others ([`Gather`]) or, in a recorded step,
+    // stepped one at a time after it.
     let per_lane = EXTRAS && live <= PER_LANE_MAX;
     let own = match busy & all {
         0 => 0,
         b => supervise_busy(pack, cold, cx, b, live, per_lane.then_some(&mut *targets)),
     };
     let vec_own = if per_lane { own } else { 0 };
+    // (Gathered only where the step records nothing: a recorded step appends each
+    // follower's row in index order.)
+    let gathers = EXTRAS && !per_lane && own != 0 && rec.is_none();
     // Idle lanes whose step meets no obstacle's reach (`ObstacleField::step_is_clear`: the
     // broad phase would visit nothing, so there is no level to fold and the lane stays idle).
     let mut clear: LaneBits = 0;
@@ -1708,6 +1896,13 @@ fn step_pack<const EXTRAS: bool>(
             let (mine, given) = (own >> l & 1 != 0, vec_own >> l & 1 != 0);
             let b = if was_busy && exact && mine == given {
                 f.integrate_exact(c, cx, out, l, if given { targets.z_next[l] } else { None }, slots, row)
+            } else if mine && gathers {
+                // Stepped with the gathered lanes (its results go into the pack then, over
+                // those of `out` copied below; its busy bit too).
+                let reference = c.sup.reference(cx.field);
+                let (kins, z) = reference_stages(&reference, cx.t, dt, |k| f.nominal(ls, k));
+                gather.get_or_insert_with(Gather::new).push(base / W, l, &f, &kins, z);
+                continue;
             } else if was_busy {
                 f.integrate(c, cx, slots, row)
             } else {
@@ -2648,8 +2843,9 @@ fn split_join<R: Send>(
     join(ra, rb, half * W)
 }
 
-/// Steps (or, at the final record, records) every follower of `block` in index order;
-/// `scratch` is [`step_pack`]'s, and `ahead` goes to the first pack's step.
+/// Steps (or, at the final record, records) every follower of `block` in index order (the
+/// gathered ones, [`Gather`], a dense pack at a time once a pack's worth is held, the rest at
+/// the end); `scratch` is [`step_pack`]'s, and `ahead` goes to the first pack's step.
 fn run_sequential(
     block: Block<'_>,
     cx: &StepContext<'_>,
@@ -2658,15 +2854,26 @@ fn run_sequential(
     mut ahead: Option<&mut PathAhead<'_>>,
 ) {
     let Block { packs, cold, min_level, mut rec } = block;
-    for (p, cold) in cold.chunks_mut(W).enumerate() {
+    let q = cold.len();
+    for p in 0..q.div_ceil(W) {
         if let Some(next) = packs.get(p + PREFETCH_AHEAD) {
             prefetch(next);
         }
-        let pack = &mut packs[p];
+        let (pack, lanes) = (&mut packs[p], &mut cold[p * W..((p + 1) * W).min(q)]);
         if cx.integrate {
-            step_pack::<true>(pack, cold, cx, &mut rec, p * W, min_level, m, scratch, ahead.take());
+            step_pack::<true>(pack, lanes, cx, &mut rec, p * W, min_level, m, scratch, ahead.take());
+            // A dense pack's worth of gathered lanes: their step.
+            if let Some(g) = scratch.gather.as_mut().filter(|g| g.n >= W) {
+                g.step_oldest(packs, cold, min_level, cx, m);
+            }
         } else {
-            record_pack(pack, cold, cx, &mut rec, p * W);
+            record_pack(pack, lanes, cx, &mut rec, p * W);
+        }
+    }
+    // The lanes still gathered.
+    if let Some(g) = scratch.gather.as_mut() {
+        while g.n > 0 {
+            g.step_oldest(packs, cold, min_level, cx, m);
         }
     }
 }
