@@ -158,6 +158,12 @@ pub struct ObstacleField {
     /// The largest reach (0 for an empty field).
     reach_max: f64,
     grid: Grid,
+    /// Each obstacle's centre and `(reach + pad)²`, side by side for
+    /// [`ObstacleField::far_from_cell`].
+    padded: Vec<(Vector2<f64>, f64)>,
+    /// Whether [`ObstacleField::far_from_cell`]'s margin holds with rounding (the padding not
+    /// vanishingly small beside the largest reach, the squares normal numbers).
+    far_test: bool,
 }
 
 /// The broad phase's grid cell of one point, as [`ObstacleField::short_step_cell`] looked it
@@ -340,6 +346,8 @@ impl ObstacleField {
             r_max: 0.0,
             reach_max: 0.0,
             grid: Grid::empty(),
+            padded: Vec::new(),
+            far_test: false,
         }
     }
 
@@ -361,7 +369,11 @@ impl ObstacleField {
         let grid = Grid::build(&centers, &padded);
         let r_max = obstacles.iter().map(|o| o.ellipse().bounding_radius()).fold(0.0, f64::max);
         let reach_max = reach.iter().copied().fold(0.0, f64::max);
-        Ok(ObstacleField { obstacles, reach, pad, r_max, reach_max, grid })
+        let padded = centers.iter().zip(&padded).map(|(c, r)| (*c, r * r)).collect();
+        // (`far_from_cell`'s margin, pad/3, against rounding errors of a few ulps of
+        // `reach + pad`; its squares of distances and radii neither underflow nor overflow.)
+        let far_test = pad >= 1e-9 * reach_max && pad >= 1e-100 && reach_max <= 1e100;
+        Ok(ObstacleField { obstacles, reach, pad, r_max, reach_max, grid, padded, far_test })
     }
 
     /// Rejects overlapping avoidance ellipses (pairs whose bounding discs meet are tested
@@ -487,6 +499,26 @@ impl ObstacleField {
     #[inline]
     pub(crate) fn short_step_cell(&self, a: &Vector2<f64>, b: &Vector2<f64>) -> Option<NearCell> {
         (9.0 * (b - a).norm_squared() <= self.pad * self.pad).then(|| self.grid.cell(a))
+    }
+
+    /// Whether the short step `a → b` whose start's cell is `cell` (from
+    /// [`ObstacleField::short_step_cell`], which returns a cell only when `9·|b − a|² <= pad²`)
+    /// is far from every obstacle registered there: `a` farther than `reach + pad` from each
+    /// one's centre (squared, no square root). [`ObstacleField::for_each_near_step_in`] over
+    /// that step then visits no obstacle and returns `false`. Its disc tests are those of
+    /// `a` and `b` with `reach + len`, and `|b − c| >= |a − c| − len > reach + pad − len >=
+    /// reach + 2·len`, with a margin of `pad/3` at the least; each computed square is within
+    /// a few ulps of its true value, relatively (the difference of two `f64` is correctly
+    /// rounded), which the margin covers while `pad` is not vanishingly small beside the
+    /// largest reach (`far_test`: else this returns `false` and the full query decides).
+    /// A NaN position is never far.
+    #[inline]
+    pub(crate) fn far_from_cell(&self, cell: NearCell, a: &Vector2<f64>) -> bool {
+        self.far_test
+            && self.grid.items_of(cell).iter().all(|&j| {
+                let (c, r2) = self.padded[j as usize];
+                (a - c).norm_squared() > r2
+            })
     }
 
     /// Whether a step of length `len` takes its candidates from its start's cell (`3·len <=
@@ -723,6 +755,49 @@ mod tests {
                 assert!(g.cell_items(c).contains(&(j as u32)), "layout {n}: obstacle {j} not in its centre's cell");
             }
         }
+    }
+
+    /// A short step whose start [`ObstacleField::far_from_cell`] calls far from its cell's
+    /// obstacles is one for which the full step query visits none and finds none near its
+    /// end; and the test is not vacuous: it calls many steps in non-empty cells far.
+    #[test]
+    fn far_from_cell_implies_an_empty_step_query() {
+        let mut obstacles = Vec::new();
+        for i in 0..8 {
+            for k in 0..5 {
+                let c = Vector2::new(5.0 * i as f64, 6.0 * k as f64 + 0.4 * i as f64);
+                let a = if (i + k) % 3 == 0 { 2.2 } else { 0.5 + 0.1 * k as f64 };
+                obstacles.push(Obstacle::new(Ellipse::new(c, a, 0.4, 0.7 * i as f64).unwrap(), 0.5).unwrap());
+            }
+        }
+        let field = ObstacleField::new(obstacles, 1.0).unwrap();
+        assert!(field.far_test);
+        let mut state = 11u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut far, mut looked_up) = (0, 0);
+        for n in 0..50_000 {
+            let a = Vector2::new(-5.0 + 50.0 * next(), -5.0 + 40.0 * next());
+            // Steps up to the longest short one (`3·len = pad`), half of them at its limit.
+            let dir = Vector2::new(next() - 0.5, next() - 0.5).normalize();
+            let len = field.pad() / 3.0 * if n % 2 == 0 { 1.0 } else { next() };
+            let b = a + len * dir;
+            let Some(cell) = field.short_step_cell(&a, &b) else { continue };
+            if cell.is_empty() {
+                continue;
+            }
+            looked_up += 1;
+            if field.far_from_cell(cell, &a) {
+                far += 1;
+                let len = (b - a).norm();
+                let mut visited = 0;
+                let near_b = field.for_each_near_step(&a, &b, len, |_, _| visited += 1);
+                assert!(visited == 0 && !near_b, "step {n}: {a:?} -> {b:?} visits {visited}, near_b {near_b}");
+            }
+        }
+        assert!(far > looked_up / 4, "only {far} of {looked_up} steps in non-empty cells called far");
     }
 
     #[test]

@@ -1857,7 +1857,9 @@ fn step_pack<const EXTRAS: bool>(
                     let a = Vector2::new(pack.x[0][l], pack.x[1][l]);
                     let b = Vector2::new(out.x[0][l], out.x[1][l]);
                     if let Some(cell) = cx.field.short_step_cell(&a, &b) {
-                        clear |= LaneBits::from(cell.is_empty()) << l;
+                        // (A step far from its cell's obstacles meets none of them either.)
+                        let far = cell.is_empty() || cx.field.far_from_cell(cell, &a);
+                        clear |= LaneBits::from(far) << l;
                         cells[l] = cell;
                     }
                 }
