@@ -326,6 +326,106 @@ impl Grid {
     }
 }
 
+/// [`ObstacleField::short_step_cells`]'s loop: bit `l` as [`ObstacleField::short_step_cell`]
+/// decides it, `cells[l]` [`Grid::cell`]'s (its index clamped into the grid's range and the
+/// cell then emptied outside the grid, instead of branching).
+#[inline(always)]
+fn short_step_cells_in<const N: usize>(
+    field: &ObstacleField,
+    a: [&[f64; N]; 2],
+    b: [&[f64; N]; 2],
+    cells: &mut [NearCell; N],
+) -> u32 {
+    let g = &field.grid;
+    let pad2 = field.pad * field.pad;
+    let mut short = 0;
+    // (An empty grid has one start: every point is outside it.)
+    let Some(last) = g.starts.len().checked_sub(2) else {
+        *cells = [NearCell::default(); N];
+        return 0;
+    };
+    for l in 0..N {
+        let (dx, dy) = (b[0][l] - a[0][l], b[1][l] - a[1][l]);
+        let is_short = 9.0 * (dx * dx + dy * dy) <= pad2;
+        let fx = (a[0][l] - g.origin.x) / g.cell;
+        let fy = (a[1][l] - g.origin.y) / g.cell;
+        let inside = fx >= 0.0 && fy >= 0.0 && fx < g.nx_f && fy < g.ny_f;
+        let k = (fy as i64 as usize).wrapping_mul(g.nx).wrapping_add(fx as i64 as usize).min(last);
+        let (start, end) = (g.starts[k], g.starts[k + 1]);
+        let keep = inside && is_short;
+        cells[l] = NearCell { start: if keep { start } else { 0 }, end: if keep { end } else { 0 } };
+        short |= u32::from(is_short) << l;
+    }
+    short
+}
+
+/// [`short_step_cells_in`] in AVX-512F registers, eight lanes at a time: the same operations
+/// on each lane (`vsubpd`, `vmulpd`, `vaddpd`, `vdivpd` and ordered comparisons, correctly
+/// rounded as the scalars'), the cell's index truncated to `i32` where the lane lies inside
+/// the grid (`0 <= fx < nx`, where that truncation is `fx as i64`'s), and the cell's range
+/// gathered where the lane also steps short (no load elsewhere). Falls back on the loop for
+/// a grid of `2³¹` cells or more, or `N` not a multiple of eight.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn short_step_cells_avx512<const N: usize>(
+    field: &ObstacleField,
+    a: [&[f64; N]; 2],
+    b: [&[f64; N]; 2],
+    cells: &mut [NearCell; N],
+) -> u32 {
+    use core::arch::x86_64::{
+        _mm512_add_epi64, _mm512_add_pd, _mm512_cmp_pd_mask, _mm512_cvtepi32_epi64, _mm512_cvttpd_epi32, _mm512_div_pd,
+        _mm512_loadu_pd, _mm512_mul_epu32, _mm512_mul_pd, _mm512_set1_epi64, _mm512_set1_pd, _mm512_storeu_si512,
+        _mm512_sub_pd, _CMP_GE_OQ, _CMP_LE_OQ, _CMP_LT_OQ,
+    };
+    let g = &field.grid;
+    if !N.is_multiple_of(8) || g.starts.len() < 2 || g.nx * g.ny > i32::MAX as usize {
+        return short_step_cells_in(field, a, b, cells);
+    }
+    let mut short = 0;
+    let (ox, oy, cell) = (_mm512_set1_pd(g.origin.x), _mm512_set1_pd(g.origin.y), _mm512_set1_pd(g.cell));
+    let (nx_f, ny_f, zero) = (_mm512_set1_pd(g.nx_f), _mm512_set1_pd(g.ny_f), _mm512_set1_pd(0.0));
+    let (nine, pad2) = (_mm512_set1_pd(9.0), _mm512_set1_pd(field.pad * field.pad));
+    let nx = _mm512_set1_epi64(g.nx as i64);
+    for o in (0..N).step_by(8) {
+        // SAFETY: `o + 8 <= N` (`N` a multiple of 8): eight `f64` inside each array.
+        #[allow(unsafe_code)]
+        let [ax, ay, bx, by] = unsafe { [a[0], a[1], b[0], b[1]].map(|v| _mm512_loadu_pd(v.as_ptr().add(o))) };
+        let (dx, dy) = (_mm512_sub_pd(bx, ax), _mm512_sub_pd(by, ay));
+        let n2 = _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy));
+        let is_short = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(_mm512_mul_pd(nine, n2), pad2);
+        let fx = _mm512_div_pd(_mm512_sub_pd(ax, ox), cell);
+        let fy = _mm512_div_pd(_mm512_sub_pd(ay, oy), cell);
+        let inside = _mm512_cmp_pd_mask::<_CMP_GE_OQ>(fx, zero)
+            & _mm512_cmp_pd_mask::<_CMP_GE_OQ>(fy, zero)
+            & _mm512_cmp_pd_mask::<_CMP_LT_OQ>(fx, nx_f)
+            & _mm512_cmp_pd_mask::<_CMP_LT_OQ>(fy, ny_f);
+        // Inside the grid `0 <= fx < nx <= i32::MAX` (so for `fy`): truncated exactly; the cell
+        // `fy·nx + fx < nx·ny` (the product of two values below 2³¹ in 64 bits).
+        let (ix, iy) = (_mm512_cvtepi32_epi64(_mm512_cvttpd_epi32(fx)), _mm512_cvtepi32_epi64(_mm512_cvttpd_epi32(fy)));
+        let k = _mm512_add_epi64(_mm512_mul_epu32(iy, nx), ix);
+        let keep = inside & is_short;
+        let mut idx = [0u64; 8];
+        // SAFETY: eight `u64` stored into an array of eight.
+        #[allow(unsafe_code)]
+        unsafe {
+            _mm512_storeu_si512(idx.as_mut_ptr().cast(), k)
+        };
+        for i in 0..8 {
+            // (Plain loads of the kept lanes' ranges: on a Zen 5 the function took twice as
+            // long with two gathers of them.)
+            cells[o + i] = if keep >> i & 1 != 0 {
+                let k = idx[i] as usize;
+                NearCell { start: g.starts[k], end: g.starts[k + 1] }
+            } else {
+                NearCell::default()
+            };
+        }
+        short |= u32::from(is_short) << o;
+    }
+    short
+}
+
 /// The cell index along one axis of the coordinate `v` (grid origin `origin`, cell size
 /// `cell`, `n` cells), clamped to `0..n` (`0` when `n = 0`): the rule by which
 /// [`Grid::build`] registers each obstacle, so a query that finds an obstacle's centre cell
@@ -499,6 +599,28 @@ impl ObstacleField {
     #[inline]
     pub(crate) fn short_step_cell(&self, a: &Vector2<f64>, b: &Vector2<f64>) -> Option<NearCell> {
         (9.0 * (b - a).norm_squared() <= self.pad * self.pad).then(|| self.grid.cell(a))
+    }
+
+    /// [`ObstacleField::short_step_cell`] for the `N` steps `(ax, ay) → (bx, by)` of a pack's
+    /// lanes: `cells[l]` is lane `l`'s cell where its step is short (the bit `l` of the result),
+    /// empty where not. The same operations as the lane-by-lane query (so the same cells),
+    /// in a loop without branches that the compiler vectorizes on AVX-512 (gathering the
+    /// cells' ranges): one pack's lookups cost as much as a few lanes' one at a time.
+    #[inline]
+    pub(crate) fn short_step_cells<const N: usize>(
+        &self,
+        a: [&[f64; N]; 2],
+        b: [&[f64; N]; 2],
+        cells: &mut [NearCell; N],
+    ) -> u32 {
+        match crate::lanes::isa() {
+            // SAFETY: `isa()` returns `Avx512` only where the processor has AVX-512F, the one
+            // feature `short_step_cells_avx512` is compiled for.
+            #[cfg(target_arch = "x86_64")]
+            #[allow(unsafe_code)]
+            crate::lanes::Isa::Avx512 => unsafe { short_step_cells_avx512(self, a, b, cells) },
+            _ => short_step_cells_in(self, a, b, cells),
+        }
     }
 
     /// Whether the short step `a → b` whose start's cell is `cell` (from
@@ -798,6 +920,61 @@ mod tests {
             }
         }
         assert!(far > looked_up / 4, "only {far} of {looked_up} steps in non-empty cells called far");
+    }
+
+    /// A pack's cell lookups ([`ObstacleField::short_step_cells`], vectorized on AVX-512) are
+    /// the lane-by-lane ones ([`ObstacleField::short_step_cell`]) for every lane: inside and
+    /// outside the grid, on cell boundaries, steps either side of the short limit, NaN and
+    /// infinite positions; on every instruction set this machine has.
+    #[test]
+    fn pack_cell_lookups_are_the_lane_by_lane_ones() {
+        let mut obstacles = Vec::new();
+        for i in 0..7 {
+            for k in 0..4 {
+                let c = Vector2::new(4.5 * i as f64, 5.0 * k as f64 + 0.3 * i as f64);
+                obstacles.push(Obstacle::new(Ellipse::new(c, 0.8, 0.5, 0.4 * k as f64).unwrap(), 0.5).unwrap());
+            }
+        }
+        let field = ObstacleField::new(obstacles, 1.0).unwrap();
+        let g = &field.grid;
+        let mut state = 5u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut kept, mut non_empty) = (0, 0);
+        for n in 0..4000 {
+            let (mut a, mut b) = ([[0.0; 24]; 2], [[0.0; 24]; 2]);
+            for l in 0..24 {
+                let r = next();
+                let p = match l % 6 {
+                    // On a cell boundary (and one cell beyond the grid's edge).
+                    0 => Vector2::new(
+                        g.origin.x + g.cell * (next() * (g.nx + 2) as f64).floor() - g.cell,
+                        g.origin.y + g.cell * (next() * (g.ny + 2) as f64).floor(),
+                    ),
+                    1 if r < 0.1 => Vector2::new(f64::NAN, 1.0),
+                    1 if r < 0.2 => Vector2::new(f64::INFINITY, -f64::INFINITY),
+                    _ => Vector2::new(-8.0 + 45.0 * next(), -8.0 + 32.0 * next()),
+                };
+                let len = field.pad() / 3.0 * (0.9 + 0.2 * next());
+                let q = p + len * Vector2::new(next() - 0.5, next() - 0.5).normalize();
+                (a[0][l], a[1][l], b[0][l], b[1][l]) = (p.x, p.y, q.x, q.y);
+            }
+            let mut cells = [NearCell::default(); 24];
+            let short = field.short_step_cells([&a[0], &a[1]], [&b[0], &b[1]], &mut cells);
+            for l in 0..24 {
+                let (p, q) = (Vector2::new(a[0][l], a[1][l]), Vector2::new(b[0][l], b[1][l]));
+                let one = field.short_step_cell(&p, &q);
+                assert_eq!(short >> l & 1 != 0, one.is_some(), "pack {n}, lane {l}: {p:?} -> {q:?}");
+                let want = one.unwrap_or_default();
+                let got = cells[l];
+                assert_eq!((got.start, got.end), (want.start, want.end), "pack {n}, lane {l}: {p:?}");
+                kept += usize::from(one.is_some());
+                non_empty += usize::from(!want.is_empty());
+            }
+        }
+        assert!(kept > 20_000 && non_empty > 5_000, "{kept} short steps, {non_empty} in non-empty cells");
     }
 
     #[test]

@@ -1851,18 +1851,17 @@ fn step_pack<const EXTRAS: bool>(
             clear = all;
         } else {
             let todo = out.ok & !busy & all;
-            #[allow(clippy::needless_range_loop)]
-            for l in 0..live {
-                if todo >> l & 1 != 0 {
-                    let a = Vector2::new(pack.x[0][l], pack.x[1][l]);
-                    let b = Vector2::new(out.x[0][l], out.x[1][l]);
-                    if let Some(cell) = cx.field.short_step_cell(&a, &b) {
-                        // (A step far from its cell's obstacles meets none of them either.)
-                        let far = cell.is_empty() || cx.field.far_from_cell(cell, &a);
-                        clear |= LaneBits::from(far) << l;
-                        cells[l] = cell;
-                    }
-                }
+            // Every lane's cell at once (the lanes past `live` and those not in `todo` are
+            // looked up too, and ignored).
+            let short = cx.field.short_step_cells([&pack.x[0], &pack.x[1]], [&out.x[0], &out.x[1]], &mut cells);
+            let mut rest = todo & short;
+            while rest != 0 {
+                let l = rest.trailing_zeros() as usize;
+                rest &= rest - 1;
+                let cell = cells[l];
+                // (A step far from its cell's obstacles meets none of them either.)
+                let far = cell.is_empty() || cx.field.far_from_cell(cell, &Vector2::new(pack.x[0][l], pack.x[1][l]));
+                clear |= LaneBits::from(far) << l;
             }
         }
     }
