@@ -326,51 +326,20 @@ impl Grid {
     }
 }
 
-/// [`ObstacleField::short_step_cells`]'s loop: bit `l` as [`ObstacleField::short_step_cell`]
-/// decides it, `cells[l]` [`Grid::cell`]'s (its index clamped into the grid's range and the
-/// cell then emptied outside the grid, instead of branching).
-#[inline(always)]
-fn short_step_cells_in<const N: usize>(
-    field: &ObstacleField,
-    a: [&[f64; N]; 2],
-    b: [&[f64; N]; 2],
-    cells: &mut [NearCell; N],
-) -> u32 {
-    let g = &field.grid;
-    let pad2 = field.pad * field.pad;
-    let mut short = 0;
-    // (An empty grid has one start: every point is outside it.)
-    let Some(last) = g.starts.len().checked_sub(2) else {
-        *cells = [NearCell::default(); N];
-        return 0;
-    };
-    for l in 0..N {
-        let (dx, dy) = (b[0][l] - a[0][l], b[1][l] - a[1][l]);
-        let is_short = 9.0 * (dx * dx + dy * dy) <= pad2;
-        let fx = (a[0][l] - g.origin.x) / g.cell;
-        let fy = (a[1][l] - g.origin.y) / g.cell;
-        let inside = fx >= 0.0 && fy >= 0.0 && fx < g.nx_f && fy < g.ny_f;
-        let k = (fy as i64 as usize).wrapping_mul(g.nx).wrapping_add(fx as i64 as usize).min(last);
-        let (start, end) = (g.starts[k], g.starts[k + 1]);
-        let keep = inside && is_short;
-        cells[l] = NearCell { start: if keep { start } else { 0 }, end: if keep { end } else { 0 } };
-        short |= u32::from(is_short) << l;
-    }
-    short
-}
-
-/// [`short_step_cells_in`] in AVX-512F registers, eight lanes at a time: the same operations
+/// [`ObstacleField::short_step_cells`] in AVX-512F registers, every lane, eight at a time
+/// (the result is masked by `lanes` afterwards): the same operations
 /// on each lane (`vsubpd`, `vmulpd`, `vaddpd`, `vdivpd` and ordered comparisons, correctly
 /// rounded as the scalars'), the cell's index truncated to `i32` where the lane lies inside
 /// the grid (`0 <= fx < nx`, where that truncation is `fx as i64`'s), and the cell's range
-/// gathered where the lane also steps short (no load elsewhere). Falls back on the loop for
-/// a grid of `2³¹` cells or more, or `N` not a multiple of eight.
+/// loaded where the lane also steps short (none elsewhere). Falls back on the lane-by-lane
+/// queries for a grid of `2³¹` cells or more, or `N` not a multiple of eight.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn short_step_cells_avx512<const N: usize>(
     field: &ObstacleField,
     a: [&[f64; N]; 2],
     b: [&[f64; N]; 2],
+    lanes: u32,
     cells: &mut [NearCell; N],
 ) -> u32 {
     use core::arch::x86_64::{
@@ -380,7 +349,7 @@ fn short_step_cells_avx512<const N: usize>(
     };
     let g = &field.grid;
     if !N.is_multiple_of(8) || g.starts.len() < 2 || g.nx * g.ny > i32::MAX as usize {
-        return short_step_cells_in(field, a, b, cells);
+        return field.short_step_cells_of(a, b, lanes, cells);
     }
     let mut short = 0;
     let (ox, oy, cell) = (_mm512_set1_pd(g.origin.x), _mm512_set1_pd(g.origin.y), _mm512_set1_pd(g.cell));
@@ -423,7 +392,7 @@ fn short_step_cells_avx512<const N: usize>(
         }
         short |= u32::from(is_short) << o;
     }
-    short
+    short & lanes
 }
 
 /// The cell index along one axis of the coordinate `v` (grid origin `origin`, cell size
@@ -601,16 +570,19 @@ impl ObstacleField {
         (9.0 * (b - a).norm_squared() <= self.pad * self.pad).then(|| self.grid.cell(a))
     }
 
-    /// [`ObstacleField::short_step_cell`] for the `N` steps `(ax, ay) → (bx, by)` of a pack's
-    /// lanes: `cells[l]` is lane `l`'s cell where its step is short (the bit `l` of the result),
-    /// empty where not. The same operations as the lane-by-lane query (so the same cells),
-    /// in a loop without branches that the compiler vectorizes on AVX-512 (gathering the
-    /// cells' ranges): one pack's lookups cost as much as a few lanes' one at a time.
+    /// [`ObstacleField::short_step_cell`] for the steps `(a[0][l], a[1][l]) → (b[0][l],
+    /// b[1][l])` of a pack's lanes `l` in `lanes` (bit `l`): bit `l` of the result is set where
+    /// that step is short, and `cells[l]` is then its start's cell (empty where it is not;
+    /// the other lanes' cells are left as they are or looked up too). The same cells as the
+    /// lane-by-lane query's, computed with AVX-512 for every lane at once where the processor
+    /// has it (one pack's lookups there cost about as much as a few lanes' one at a time),
+    /// else lane by lane.
     #[inline]
     pub(crate) fn short_step_cells<const N: usize>(
         &self,
         a: [&[f64; N]; 2],
         b: [&[f64; N]; 2],
+        lanes: u32,
         cells: &mut [NearCell; N],
     ) -> u32 {
         match crate::lanes::isa() {
@@ -618,9 +590,33 @@ impl ObstacleField {
             // feature `short_step_cells_avx512` is compiled for.
             #[cfg(target_arch = "x86_64")]
             #[allow(unsafe_code)]
-            crate::lanes::Isa::Avx512 => unsafe { short_step_cells_avx512(self, a, b, cells) },
-            _ => short_step_cells_in(self, a, b, cells),
+            crate::lanes::Isa::Avx512 => unsafe { short_step_cells_avx512(self, a, b, lanes, cells) },
+            _ => self.short_step_cells_of(a, b, lanes, cells),
         }
+    }
+
+    /// [`ObstacleField::short_step_cells`] lane by lane.
+    #[inline]
+    fn short_step_cells_of<const N: usize>(
+        &self,
+        a: [&[f64; N]; 2],
+        b: [&[f64; N]; 2],
+        lanes: u32,
+        cells: &mut [NearCell; N],
+    ) -> u32 {
+        let (mut short, mut rest) = (0, lanes);
+        while rest != 0 {
+            let l = rest.trailing_zeros() as usize;
+            rest &= rest - 1;
+            let (p, q) = (Vector2::new(a[0][l], a[1][l]), Vector2::new(b[0][l], b[1][l]));
+            if let Some(cell) = self.short_step_cell(&p, &q) {
+                cells[l] = cell;
+                short |= 1 << l;
+            } else {
+                cells[l] = NearCell::default();
+            }
+        }
+        short
     }
 
     /// Whether the short step `a → b` whose start's cell is `cell` (from
@@ -923,7 +919,7 @@ mod tests {
     }
 
     /// A pack's cell lookups ([`ObstacleField::short_step_cells`], vectorized on AVX-512) are
-    /// the lane-by-lane ones ([`ObstacleField::short_step_cell`]) for every lane: inside and
+    /// the lane-by-lane ones ([`ObstacleField::short_step_cell`]) for every lane asked for: inside and
     /// outside the grid, on cell boundaries, steps either side of the short limit, NaN and
     /// infinite positions; on every instruction set this machine has.
     #[test]
@@ -962,8 +958,11 @@ mod tests {
                 (a[0][l], a[1][l], b[0][l], b[1][l]) = (p.x, p.y, q.x, q.y);
             }
             let mut cells = [NearCell::default(); 24];
-            let short = field.short_step_cells([&a[0], &a[1]], [&b[0], &b[1]], &mut cells);
-            for l in 0..24 {
+            // Every lane, or some of them.
+            let lanes = if n % 2 == 0 { u32::MAX >> 8 } else { (next() * (1u64 << 24) as f64) as u32 };
+            let short = field.short_step_cells([&a[0], &a[1]], [&b[0], &b[1]], lanes, &mut cells);
+            assert_eq!(short & !lanes, 0, "pack {n}: bits outside the lanes asked for");
+            for l in (0..24).filter(|l| lanes >> l & 1 != 0) {
                 let (p, q) = (Vector2::new(a[0][l], a[1][l]), Vector2::new(b[0][l], b[1][l]));
                 let one = field.short_step_cell(&p, &q);
                 assert_eq!(short >> l & 1 != 0, one.is_some(), "pack {n}, lane {l}: {p:?} -> {q:?}");
@@ -974,7 +973,7 @@ mod tests {
                 non_empty += usize::from(!want.is_empty());
             }
         }
-        assert!(kept > 20_000 && non_empty > 5_000, "{kept} short steps, {non_empty} in non-empty cells");
+        assert!(kept > 15_000 && non_empty > 3_000, "{kept} short steps, {non_empty} in non-empty cells");
     }
 
     #[test]

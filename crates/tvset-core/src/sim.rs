@@ -1851,10 +1851,8 @@ fn step_pack<const EXTRAS: bool>(
             clear = all;
         } else {
             let todo = out.ok & !busy & all;
-            // Every lane's cell at once (the lanes past `live` and those not in `todo` are
-            // looked up too, and ignored).
-            let short = cx.field.short_step_cells([&pack.x[0], &pack.x[1]], [&out.x[0], &out.x[1]], &mut cells);
-            let mut rest = todo & short;
+            let short = cx.field.short_step_cells([&pack.x[0], &pack.x[1]], [&out.x[0], &out.x[1]], todo, &mut cells);
+            let mut rest = short;
             while rest != 0 {
                 let l = rest.trailing_zeros() as usize;
                 rest &= rest - 1;
