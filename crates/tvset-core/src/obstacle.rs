@@ -395,6 +395,68 @@ fn short_step_cells_avx512<const N: usize>(
     short & lanes
 }
 
+/// [`short_step_cells_avx512`] in AVX2 registers, four lanes at a time (the same operations,
+/// comparisons and truncation; the masks from the comparisons' sign bits).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn short_step_cells_avx2<const N: usize>(
+    field: &ObstacleField,
+    a: [&[f64; N]; 2],
+    b: [&[f64; N]; 2],
+    lanes: u32,
+    cells: &mut [NearCell; N],
+) -> u32 {
+    use core::arch::x86_64::{
+        _mm256_add_epi64, _mm256_add_pd, _mm256_cmp_pd, _mm256_cvtepi32_epi64, _mm256_cvttpd_epi32, _mm256_div_pd,
+        _mm256_loadu_pd, _mm256_movemask_pd, _mm256_mul_epu32, _mm256_mul_pd, _mm256_set1_epi64x, _mm256_set1_pd,
+        _mm256_storeu_si256, _mm256_sub_pd, _CMP_GE_OQ, _CMP_LE_OQ, _CMP_LT_OQ,
+    };
+    let g = &field.grid;
+    if !N.is_multiple_of(4) || g.starts.len() < 2 || g.nx * g.ny > i32::MAX as usize {
+        return field.short_step_cells_of(a, b, lanes, cells);
+    }
+    let mut short = 0;
+    let (ox, oy, cell) = (_mm256_set1_pd(g.origin.x), _mm256_set1_pd(g.origin.y), _mm256_set1_pd(g.cell));
+    let (nx_f, ny_f, zero) = (_mm256_set1_pd(g.nx_f), _mm256_set1_pd(g.ny_f), _mm256_set1_pd(0.0));
+    let (nine, pad2) = (_mm256_set1_pd(9.0), _mm256_set1_pd(field.pad * field.pad));
+    let nx = _mm256_set1_epi64x(g.nx as i64);
+    let bits = |m| _mm256_movemask_pd(m) as u32;
+    for o in (0..N).step_by(4) {
+        // SAFETY: `o + 4 <= N` (`N` a multiple of 4): four `f64` inside each array.
+        #[allow(unsafe_code)]
+        let [ax, ay, bx, by] = unsafe { [a[0], a[1], b[0], b[1]].map(|v| _mm256_loadu_pd(v.as_ptr().add(o))) };
+        let (dx, dy) = (_mm256_sub_pd(bx, ax), _mm256_sub_pd(by, ay));
+        let n2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
+        let is_short = bits(_mm256_cmp_pd::<_CMP_LE_OQ>(_mm256_mul_pd(nine, n2), pad2));
+        let fx = _mm256_div_pd(_mm256_sub_pd(ax, ox), cell);
+        let fy = _mm256_div_pd(_mm256_sub_pd(ay, oy), cell);
+        let inside = bits(_mm256_cmp_pd::<_CMP_GE_OQ>(fx, zero))
+            & bits(_mm256_cmp_pd::<_CMP_GE_OQ>(fy, zero))
+            & bits(_mm256_cmp_pd::<_CMP_LT_OQ>(fx, nx_f))
+            & bits(_mm256_cmp_pd::<_CMP_LT_OQ>(fy, ny_f));
+        // (As in `short_step_cells_avx512`: exact inside the grid.)
+        let (ix, iy) = (_mm256_cvtepi32_epi64(_mm256_cvttpd_epi32(fx)), _mm256_cvtepi32_epi64(_mm256_cvttpd_epi32(fy)));
+        let k = _mm256_add_epi64(_mm256_mul_epu32(iy, nx), ix);
+        let keep = inside & is_short;
+        let mut idx = [0u64; 4];
+        // SAFETY: four `u64` stored into an array of four.
+        #[allow(unsafe_code)]
+        unsafe {
+            _mm256_storeu_si256(idx.as_mut_ptr().cast(), k)
+        };
+        for i in 0..4 {
+            cells[o + i] = if keep >> i & 1 != 0 {
+                let k = idx[i] as usize;
+                NearCell { start: g.starts[k], end: g.starts[k + 1] }
+            } else {
+                NearCell::default()
+            };
+        }
+        short |= is_short << o;
+    }
+    short & lanes
+}
+
 /// The cell index along one axis of the coordinate `v` (grid origin `origin`, cell size
 /// `cell`, `n` cells), clamped to `0..n` (`0` when `n = 0`): the rule by which
 /// [`Grid::build`] registers each obstacle, so a query that finds an obstacle's centre cell
@@ -574,9 +636,9 @@ impl ObstacleField {
     /// b[1][l])` of a pack's lanes `l` in `lanes` (bit `l`): bit `l` of the result is set where
     /// that step is short, and `cells[l]` is then its start's cell (empty where it is not;
     /// the other lanes' cells are left as they are or looked up too). The same cells as the
-    /// lane-by-lane query's, computed with AVX-512 for every lane at once where the processor
-    /// has it (one pack's lookups there cost about as much as a few lanes' one at a time),
-    /// else lane by lane.
+    /// lane-by-lane query's, computed for every lane at once with AVX-512 or AVX2 where the
+    /// processor has it (one pack's lookups there cost about as much as a few lanes' one at a
+    /// time), else lane by lane.
     #[inline]
     pub(crate) fn short_step_cells<const N: usize>(
         &self,
@@ -591,6 +653,10 @@ impl ObstacleField {
             #[cfg(target_arch = "x86_64")]
             #[allow(unsafe_code)]
             crate::lanes::Isa::Avx512 => unsafe { short_step_cells_avx512(self, a, b, lanes, cells) },
+            // SAFETY: as above, with AVX2.
+            #[cfg(target_arch = "x86_64")]
+            #[allow(unsafe_code)]
+            crate::lanes::Isa::Avx2 => unsafe { short_step_cells_avx2(self, a, b, lanes, cells) },
             _ => self.short_step_cells_of(a, b, lanes, cells),
         }
     }
@@ -918,10 +984,43 @@ mod tests {
         assert!(far > looked_up / 4, "only {far} of {looked_up} steps in non-empty cells called far");
     }
 
+    /// Every path of [`ObstacleField::short_step_cells`] this processor runs (lane by lane,
+    /// AVX2, AVX-512), whatever `TVSET_SIMD` says: its name, cells and bits.
+    #[allow(clippy::type_complexity)]
+    fn paths(
+        field: &ObstacleField,
+        a: [&[f64; 24]; 2],
+        b: [&[f64; 24]; 2],
+        lanes: u32,
+    ) -> Vec<(&'static str, [NearCell; 24], u32)> {
+        let mut out = Vec::new();
+        let mut cells = [NearCell::default(); 24];
+        let short = field.short_step_cells_of(a, b, lanes, &mut cells);
+        out.push(("lane by lane", cells, short));
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                let mut cells = [NearCell::default(); 24];
+                // SAFETY: AVX2 is detected.
+                #[allow(unsafe_code)]
+                let short = unsafe { short_step_cells_avx2(field, a, b, lanes, &mut cells) };
+                out.push(("AVX2", cells, short));
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                let mut cells = [NearCell::default(); 24];
+                // SAFETY: AVX-512F is detected.
+                #[allow(unsafe_code)]
+                let short = unsafe { short_step_cells_avx512(field, a, b, lanes, &mut cells) };
+                out.push(("AVX-512", cells, short));
+            }
+        }
+        out
+    }
+
     /// A pack's cell lookups ([`ObstacleField::short_step_cells`], vectorized on AVX-512) are
     /// the lane-by-lane ones ([`ObstacleField::short_step_cell`]) for every lane asked for: inside and
     /// outside the grid, on cell boundaries, steps either side of the short limit, NaN and
-    /// infinite positions; on every instruction set this machine has.
+    /// infinite positions; on every instruction set this machine has ([`paths`]).
     #[test]
     fn pack_cell_lookups_are_the_lane_by_lane_ones() {
         let mut obstacles = Vec::new();
@@ -957,20 +1056,20 @@ mod tests {
                 let q = p + len * Vector2::new(next() - 0.5, next() - 0.5).normalize();
                 (a[0][l], a[1][l], b[0][l], b[1][l]) = (p.x, p.y, q.x, q.y);
             }
-            let mut cells = [NearCell::default(); 24];
             // Every lane, or some of them.
             let lanes = if n % 2 == 0 { u32::MAX >> 8 } else { (next() * (1u64 << 24) as f64) as u32 };
-            let short = field.short_step_cells([&a[0], &a[1]], [&b[0], &b[1]], lanes, &mut cells);
-            assert_eq!(short & !lanes, 0, "pack {n}: bits outside the lanes asked for");
-            for l in (0..24).filter(|l| lanes >> l & 1 != 0) {
-                let (p, q) = (Vector2::new(a[0][l], a[1][l]), Vector2::new(b[0][l], b[1][l]));
-                let one = field.short_step_cell(&p, &q);
-                assert_eq!(short >> l & 1 != 0, one.is_some(), "pack {n}, lane {l}: {p:?} -> {q:?}");
-                let want = one.unwrap_or_default();
-                let got = cells[l];
-                assert_eq!((got.start, got.end), (want.start, want.end), "pack {n}, lane {l}: {p:?}");
-                kept += usize::from(one.is_some());
-                non_empty += usize::from(!want.is_empty());
+            for (path, cells, short) in paths(&field, [&a[0], &a[1]], [&b[0], &b[1]], lanes) {
+                assert_eq!(short & !lanes, 0, "{path}, pack {n}: bits outside the lanes asked for");
+                for l in (0..24).filter(|l| lanes >> l & 1 != 0) {
+                    let (p, q) = (Vector2::new(a[0][l], a[1][l]), Vector2::new(b[0][l], b[1][l]));
+                    let one = field.short_step_cell(&p, &q);
+                    assert_eq!(short >> l & 1 != 0, one.is_some(), "{path}, pack {n}, lane {l}: {p:?} -> {q:?}");
+                    let want = one.unwrap_or_default();
+                    let got = cells[l];
+                    assert_eq!((got.start, got.end), (want.start, want.end), "{path}, pack {n}, lane {l}: {p:?}");
+                    kept += usize::from(one.is_some());
+                    non_empty += usize::from(!want.is_empty());
+                }
             }
         }
         assert!(kept > 15_000 && non_empty > 3_000, "{kept} short steps, {non_empty} in non-empty cells");
