@@ -326,8 +326,9 @@ impl Grid {
     }
 }
 
-/// [`ObstacleField::short_step_cells`] in AVX-512F registers, every lane, eight at a time
-/// (the result is masked by `lanes` afterwards): the same operations
+/// [`ObstacleField::short_step_cells`] in AVX-512F registers, eight lanes at a time (every
+/// lane of a register that holds one asked for; the result is masked by `lanes` afterwards):
+/// the same operations
 /// on each lane (`vsubpd`, `vmulpd`, `vaddpd`, `vdivpd` and ordered comparisons, correctly
 /// rounded as the scalars'), the cell's index truncated to `i32` where the lane lies inside
 /// the grid (`0 <= fx < nx`, where that truncation is `fx as i64`'s), and the cell's range
@@ -357,6 +358,9 @@ fn short_step_cells_avx512<const N: usize>(
     let (nine, pad2) = (_mm512_set1_pd(9.0), _mm512_set1_pd(field.pad * field.pad));
     let nx = _mm512_set1_epi64(g.nx as i64);
     for o in (0..N).step_by(8) {
+        if lanes >> o & 0xff == 0 {
+            continue;
+        }
         // SAFETY: `o + 8 <= N` (`N` a multiple of 8): eight `f64` inside each array.
         #[allow(unsafe_code)]
         let [ax, ay, bx, by] = unsafe { [a[0], a[1], b[0], b[1]].map(|v| _mm512_loadu_pd(v.as_ptr().add(o))) };
@@ -422,6 +426,9 @@ fn short_step_cells_avx2<const N: usize>(
     let nx = _mm256_set1_epi64x(g.nx as i64);
     let bits = |m| _mm256_movemask_pd(m) as u32;
     for o in (0..N).step_by(4) {
+        if lanes >> o & 0xf == 0 {
+            continue;
+        }
         // SAFETY: `o + 4 <= N` (`N` a multiple of 4): four `f64` inside each array.
         #[allow(unsafe_code)]
         let [ax, ay, bx, by] = unsafe { [a[0], a[1], b[0], b[1]].map(|v| _mm256_loadu_pd(v.as_ptr().add(o))) };
@@ -647,6 +654,11 @@ impl ObstacleField {
         lanes: u32,
         cells: &mut [NearCell; N],
     ) -> u32 {
+        if lanes.count_ones() <= 2 {
+            // (A register's worth of work for two lanes costs more than their lookups: the
+            // paper preset's pack of two took 4.8 M instructions of an 86 M run in it.)
+            return self.short_step_cells_of(a, b, lanes, cells);
+        }
         match crate::lanes::isa() {
             // SAFETY: `isa()` returns `Avx512` only where the processor has AVX-512F, the one
             // feature `short_step_cells_avx512` is compiled for.
