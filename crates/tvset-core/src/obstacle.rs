@@ -349,7 +349,9 @@ fn short_step_cells_avx512<const N: usize>(
         _mm512_sub_pd, _CMP_GE_OQ, _CMP_LE_OQ, _CMP_LT_OQ,
     };
     let g = &field.grid;
-    if !N.is_multiple_of(8) || g.starts.len() < 2 || g.nx * g.ny > i32::MAX as usize {
+    const { assert!(N <= 32, "the result holds a bit per lane") };
+    // (`starts` has a start per cell and one past the last.)
+    if !N.is_multiple_of(8) || g.starts.len() < 2 || g.starts.len() - 1 > i32::MAX as usize {
         return field.short_step_cells_of(a, b, lanes, cells);
     }
     let mut short = 0;
@@ -416,7 +418,8 @@ fn short_step_cells_avx2<const N: usize>(
         _mm256_storeu_si256, _mm256_sub_pd, _CMP_GE_OQ, _CMP_LE_OQ, _CMP_LT_OQ,
     };
     let g = &field.grid;
-    if !N.is_multiple_of(4) || g.starts.len() < 2 || g.nx * g.ny > i32::MAX as usize {
+    const { assert!(N <= 32, "the result holds a bit per lane") };
+    if !N.is_multiple_of(4) || g.starts.len() < 2 || g.starts.len() - 1 > i32::MAX as usize {
         return field.short_step_cells_of(a, b, lanes, cells);
     }
     let mut short = 0;
@@ -703,10 +706,13 @@ impl ObstacleField {
     /// one's centre (squared, no square root). [`ObstacleField::for_each_near_step_in`] over
     /// that step then visits no obstacle and returns `false`. Its disc tests are those of
     /// `a` and `b` with `reach + len`, and `|b − c| >= |a − c| − len > reach + pad − len >=
-    /// reach + 2·len`, with a margin of `pad/3` at the least; each computed square is within
-    /// a few ulps of its true value, relatively (the difference of two `f64` is correctly
-    /// rounded), which the margin covers while `pad` is not vanishingly small beside the
-    /// largest reach (`far_test`: else this returns `false` and the full query decides).
+    /// reach + 2·len`, with a margin of `pad/3` at the least. On `a`'s side the test needs no
+    /// margin: the full query computes the same `|a − c|²` and compares it with
+    /// `(reach + len)² <= (reach + pad)²` (rounding is monotone, `len <= pad`). On `b`'s side
+    /// each computed square is within a few ulps of its true value, relatively (the difference
+    /// of two `f64` is correctly rounded), which the margin covers while `pad` is not
+    /// vanishingly small beside the largest reach (`far_test`: else this returns `false` and
+    /// the full query decides).
     /// A NaN position is never far.
     #[inline]
     pub(crate) fn far_from_cell(&self, cell: NearCell, a: &Vector2<f64>) -> bool {

@@ -1078,6 +1078,8 @@ struct GatherPack {
 struct Gather {
     start: usize,
     n: usize,
+    /// Lanes gathered so far, in every step (for the tests).
+    pushed: u64,
     /// Slot `s`'s follower: its pack in the block and its lane there.
     from: [(u32, u8); 2 * W],
     halves: [GatherPack; 2],
@@ -1087,7 +1089,7 @@ impl Gather {
     fn new() -> Self {
         let targets = LaneTargets::<W> { off: [[-0.0; W]; 2], ..Default::default() };
         let half = GatherPack { pack: Pack::default(), targets, out: NominalStep::default() };
-        Gather { start: 0, n: 0, from: [(0, 0); 2 * W], halves: [half; 2] }
+        Gather { start: 0, n: 0, pushed: 0, from: [(0, 0); 2 * W], halves: [half; 2] }
     }
 
     /// Adds follower `f` (lane `l` of pack `p`) with its reference's stage kinematics `kins`
@@ -1102,6 +1104,7 @@ impl Gather {
         h.targets.z_next[g] = z;
         self.from[s] = (p as u32, l as u8);
         self.n += 1;
+        self.pushed += 1;
     }
 
     /// Steps the oldest dense pack (its first `min(n, W)` lanes) and completes each of its
@@ -1941,7 +1944,8 @@ fn step_pack<const EXTRAS: bool>(
         next_busy |= LaneBits::from(b) << l;
     }
     // Every live lane's step is now complete in `out` (the fast and exact idle lanes from
-    // `nominal_step`, the others written there above): one copy into the pack. (Before, the
+    // `nominal_step`, the others written there above), except the gathered ones', whose
+    // results go into the pack over these when `Gather` steps them: one copy into the pack. (Before, the
     // fast lanes went in by a masked pass and the others lane by lane: 3.5 % of a step of
     // q = 10,000 followers among 1,000 obstacles in that pass alone.) After an in-place step
     // the exact lanes' results are in the pack already and the others were written there.
@@ -2453,7 +2457,7 @@ impl Simulation {
         }
         // Follower events in index order (deterministic), then the first divergence.
         let mut diverged = None;
-        // Only followers stepped one at a time can have either.
+        // Only followers stepped one at a time (or gathered) can have either.
         for (p, pack) in self.packs.iter().enumerate() {
             let mut slow = pack.slow;
             while slow != 0 {
@@ -2853,6 +2857,10 @@ fn run_sequential(
     mut ahead: Option<&mut PathAhead<'_>>,
 ) {
     let Block { packs, cold, min_level, mut rec } = block;
+    if let Some(g) = scratch.gather.as_mut() {
+        // (Empty after every step; a step that unwound part-way leaves nothing behind.)
+        (g.start, g.n) = (0, 0);
+    }
     let q = cold.len();
     for p in 0..q.div_ceil(W) {
         if let Some(next) = packs.get(p + PREFETCH_AHEAD) {
@@ -2912,4 +2920,30 @@ fn prefetch(pack: &Pack) {
 pub fn simulate(scenario: &crate::scenario::Scenario, options: &SimOptions) -> Result<SimResult> {
     let model = scenario.model()?;
     Simulation::new(&model, options)?.run()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::Scenario;
+
+    /// The lanes gathered over a run of `Scenario::grid(600, 60)`.
+    fn gathered(record_every: usize, parallel: bool) -> u64 {
+        let opts = SimOptions { t_end: 3.0, dt: 0.01, record_every, parallel, ..Default::default() };
+        let mut sim = Simulation::new(&Scenario::grid(600, 60).model().unwrap(), &opts).unwrap();
+        while !sim.finished() {
+            sim.step().unwrap();
+        }
+        sim.scratch.gather.map_or(0, |g| g.pushed)
+    }
+
+    /// A run recording nothing gathers its avoiding followers (many: 60 of them circle their
+    /// obstacles for seconds), a run recording every step gathers none: so
+    /// `tests/gathered_step.rs`, which compares the two bit for bit, compares the gathered
+    /// step with the scalar one.
+    #[test]
+    fn only_unrecorded_steps_gather() {
+        assert!(gathered(0, false) > 60 * 100, "{} lanes gathered", gathered(0, false));
+        assert_eq!(gathered(1, false), 0);
+    }
 }
