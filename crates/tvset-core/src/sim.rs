@@ -1055,9 +1055,119 @@ struct GatherPack {
     /// The lanes' states, acceleration estimates, metrics and formation offsets at the step's
     /// start (their `busy` and `slow` bits unused).
     pack: Pack,
-    /// Their references' kinematics at the four RK4 stages, offsets −0 ([`LaneTargets`]).
+    /// Their references' kinematics at the four RK4 stages, offsets −0 ([`LaneTargets`]);
+    /// those of the lanes in `cycle.lanes` are filled in just before the step.
     targets: LaneTargets<W>,
+    /// The lanes on a limit cycle, whose stages are computed together ([`CycleLanes`]).
+    cycle: CycleLanes,
     out: NominalStep,
+}
+
+/// The lanes of a [`GatherPack`] on the reference of a limit cycle ([`Reference::Cycle`]),
+/// with each one's cycle state and its cycle's centre `c`, shape matrix `Q` (eq 14) and `H`
+/// (eq 34) element by element, so that their stage kinematics ([`reference_stages`]) are
+/// computed in one loop over the lanes, which the compiler vectorizes
+/// ([`CycleLanes::fill_stages`]).
+#[derive(Debug, Clone, Copy, Default)]
+struct CycleLanes {
+    lanes: LaneBits,
+    z: [[f64; W]; 2],
+    c: [[f64; W]; 2],
+    /// `Q` row by row: `q₀₀, q₀₁, q₁₀, q₁₁`.
+    q: [[f64; W]; 4],
+    /// `H` row by row.
+    h: [[f64; W]; 4],
+}
+
+impl CycleLanes {
+    /// Lane `g` on the cycle `cycle` from state `z`.
+    #[inline]
+    fn set(&mut self, g: usize, z: Vector2<f64>, cycle: &crate::limit_cycle::LimitCycle) {
+        let (c, q, h) = (cycle.ellipse().center(), cycle.ellipse().shape_matrix(), cycle.h_matrix());
+        (self.z[0][g], self.z[1][g], self.c[0][g], self.c[1][g]) = (z.x, z.y, c.x, c.y);
+        for (i, (qi, hi)) in self.q.iter_mut().zip(&mut self.h).enumerate() {
+            (qi[g], hi[g]) = (q[(i / 2, i % 2)], h[(i / 2, i % 2)]);
+        }
+        self.lanes |= 1 << g;
+    }
+
+    /// The stage kinematics and next cycle state of every lane in `self.lanes` into `targets`
+    /// (`stages`, `z_next`), on the instruction set of [`crate::lanes::isa`].
+    #[inline(never)]
+    fn fill_stages(&mut self, dt: f64, targets: &mut LaneTargets<W>) {
+        match crate::lanes::isa() {
+            // SAFETY: `isa()` returns `Avx512` only where the processor has AVX-512F, the one
+            // feature `cycle_stages_avx512` is compiled for.
+            #[cfg(target_arch = "x86_64")]
+            #[allow(unsafe_code)]
+            Isa::Avx512 => unsafe { cycle_stages_avx512(self, dt, targets) },
+            // SAFETY: as above, with AVX2.
+            #[cfg(target_arch = "x86_64")]
+            #[allow(unsafe_code)]
+            Isa::Avx2 => unsafe { cycle_stages_avx2(self, dt, targets) },
+            _ => cycle_stages(self, dt, targets),
+        }
+        self.lanes = 0;
+    }
+}
+
+/// [`CycleLanes::fill_stages`]'s loop: for every lane, [`reference_stages`] of
+/// [`Reference::Cycle`] in scalars, the operations of
+/// [`crate::limit_cycle::LimitCycle::velocity_and_acceleration`] in the order nalgebra performs
+/// them (a 2×2 product `A·v` is `a₀₀v₀ + a₀₁v₁` row by row, a sum of two products, whichever
+/// term comes first), and the result kept where the lane is in `lanes` (a select, no branch).
+#[inline(always)]
+fn cycle_stages(cy: &CycleLanes, dt: f64, targets: &mut LaneTargets<W>) {
+    let h2 = 0.5 * dt;
+    for g in 0..W {
+        let keep = cy.lanes >> g & 1 != 0;
+        let (cx, cy_, [q00, q01, q10, q11], [h00, h01, h10, h11]) = (
+            cy.c[0][g],
+            cy.c[1][g],
+            [cy.q[0][g], cy.q[1][g], cy.q[2][g], cy.q[3][g]],
+            [cy.h[0][g], cy.h[1][g], cy.h[2][g], cy.h[3][g]],
+        );
+        // `LimitCycle::velocity_and_acceleration` at `(px, py)`: `(f, J f)`.
+        let at = |px: f64, py: f64| {
+            let (dx, dy) = (px - cx, py - cy_);
+            let (qd0, qd1) = (q00 * dx + q01 * dy, q10 * dx + q11 * dy);
+            let l = (dx * qd0 + dy * qd1) - 1.0;
+            let (g0, g1) = (2.0 * qd0, 2.0 * qd1);
+            let (fx, fy) = ((h00 * dx + h01 * dy) - l * dx, (h10 * dx + h11 * dy) - l * dy);
+            let (j00, j01) = ((h00 - l) - dx * g0, (h01 - 0.0) - dx * g1);
+            let (j10, j11) = ((h10 - 0.0) - dy * g0, (h11 - l) - dy * g1);
+            [px, py, fx, fy, j00 * fx + j01 * fy, j10 * fx + j11 * fy]
+        };
+        let (zx, zy) = (cy.z[0][g], cy.z[1][g]);
+        let c1 = at(zx, zy);
+        let c2 = at(zx + h2 * c1[2], zy + h2 * c1[3]);
+        let c3 = at(zx + h2 * c2[2], zy + h2 * c2[3]);
+        let c4 = at(zx + dt * c3[2], zy + dt * c3[3]);
+        let sum = |i: usize| ((c1[i] + 2.0 * c2[i]) + 2.0 * c3[i]) + c4[i];
+        let z_next = [zx + (dt / 6.0) * sum(2), zy + (dt / 6.0) * sum(3)];
+        for (st, c) in targets.stages.iter_mut().zip([c1, c2, c3, c4]) {
+            for (a, v) in st.iter_mut().zip(c) {
+                a[g] = if keep { v } else { a[g] };
+            }
+        }
+        if keep {
+            targets.z_next[g] = Some(Vector2::new(z_next[0], z_next[1]));
+        }
+    }
+}
+
+/// [`cycle_stages`] compiled for AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn cycle_stages_avx512(cy: &CycleLanes, dt: f64, targets: &mut LaneTargets<W>) {
+    cycle_stages(cy, dt, targets)
+}
+
+/// [`cycle_stages`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn cycle_stages_avx2(cy: &CycleLanes, dt: f64, targets: &mut LaneTargets<W>) {
+    cycle_stages(cy, dt, targets)
 }
 
 /// The followers of a step's wide packs (more than [`PER_LANE_MAX`] lanes) that the supervisor
@@ -1088,20 +1198,28 @@ struct Gather {
 impl Gather {
     fn new() -> Self {
         let targets = LaneTargets::<W> { off: [[-0.0; W]; 2], ..Default::default() };
-        let half = GatherPack { pack: Pack::default(), targets, out: NominalStep::default() };
+        let half =
+            GatherPack { pack: Pack::default(), targets, cycle: CycleLanes::default(), out: NominalStep::default() };
         Gather { start: 0, n: 0, pushed: 0, from: [(0, 0); 2 * W], halves: [half; 2] }
     }
 
-    /// Adds follower `f` (lane `l` of pack `p`) with its reference's stage kinematics `kins`
-    /// and next cycle state `z` ([`reference_stages`]). At most `2·W` are held.
+    /// Adds follower `f` (lane `l` of pack `p`) on `reference` (its own, not nominal), with
+    /// its reference's stage kinematics and next cycle state ([`reference_stages`]): computed
+    /// here, or for a limit cycle's, with the other cycle lanes just before the step
+    /// ([`CycleLanes`]). At most `2·W` are held.
     #[inline]
-    fn push(&mut self, p: usize, l: usize, f: &Lane, kins: &[Kinematics; 4], z: Option<Vector2<f64>>) {
+    fn push(&mut self, p: usize, l: usize, f: &Lane, reference: &Reference, cx: &StepContext<'_>) {
         debug_assert!(self.n < 2 * W);
         let s = (self.start + self.n) % (2 * W);
         let (h, g) = (&mut self.halves[s / W], s % W);
         h.pack.set_lane(g, f);
-        h.targets.set(g, kins, (-0.0, -0.0));
-        h.targets.z_next[g] = z;
+        if let Reference::Cycle { z, cycle } = reference {
+            h.cycle.set(g, *z, cycle);
+        } else {
+            let (kins, z) = reference_stages(reference, cx.t, cx.params.dt, |k| f.nominal(cx.ls, k));
+            h.targets.set(g, &kins, (-0.0, -0.0));
+            h.targets.z_next[g] = z;
+        }
         self.from[s] = (p as u32, l as u8);
         self.n += 1;
         self.pushed += 1;
@@ -1120,6 +1238,9 @@ impl Gather {
     ) {
         let k = self.n.min(W);
         let half = &mut self.halves[self.start / W];
+        if half.cycle.lanes != 0 {
+            half.cycle.fill_stages(cx.params.dt, &mut half.targets);
+        }
         gathered_step(half, k, cx);
         for g in 0..k {
             let (p, l) = self.from[self.start + g];
@@ -1144,7 +1265,7 @@ impl Gather {
 /// The vector step of `k` gathered lanes toward their own targets ([`Gather`]).
 #[inline(never)]
 fn gathered_step(half: &mut GatherPack, k: usize, cx: &StepContext<'_>) {
-    let GatherPack { pack, targets, out } = half;
+    let GatherPack { pack, targets, out, .. } = half;
     let mut extras = Extras { targets: Some(&*targets), ahead: None };
     let (ls, ctrl, dt) = (cx.ls, cx.controller, cx.params.dt);
     match crate::lanes::isa() {
@@ -1902,8 +2023,7 @@ fn step_pack<const EXTRAS: bool>(
                 // Stepped with the gathered lanes (its results go into the pack then, over
                 // those of `out` copied below; its busy bit too).
                 let reference = c.sup.reference(cx.field);
-                let (kins, z) = reference_stages(&reference, cx.t, dt, |k| f.nominal(ls, k));
-                gather.get_or_insert_with(Gather::new).push(base / W, l, &f, &kins, z);
+                gather.get_or_insert_with(Gather::new).push(base / W, l, &f, &reference, cx);
                 continue;
             } else if was_busy {
                 f.integrate(c, cx, slots, row)
@@ -2935,6 +3055,92 @@ mod tests {
             sim.step().unwrap();
         }
         sim.scratch.gather.map_or(0, |g| g.pushed)
+    }
+
+    /// The gathered cycle lanes' stage kinematics ([`CycleLanes::fill_stages`], vectorized) are
+    /// [`reference_stages`]' for [`Reference::Cycle`] (nalgebra's matrix arithmetic), bit for
+    /// bit, on every instruction set this processor has, for cycles of every shape, size,
+    /// rotation and direction and states near and far (to level 100) from them; lanes not on
+    /// a cycle keep their targets.
+    #[test]
+    fn cycle_lanes_are_reference_stages_bit_for_bit() {
+        use crate::ellipse::Ellipse;
+        use crate::limit_cycle::LimitCycle;
+        let mut state = 3u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut isas = vec![Isa::Baseline];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                isas.push(Isa::Avx2);
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                isas.push(Isa::Avx512);
+            }
+        }
+        for n in 0..300 {
+            let dt = [0.001, 0.01, 0.05][n % 3];
+            let mut cy = CycleLanes::default();
+            let mut want = Vec::new();
+            for g in 0..W {
+                let e = Ellipse::new(
+                    Vector2::new(40.0 * next() - 20.0, 40.0 * next() - 20.0),
+                    0.1 + 5.0 * next(),
+                    0.1 + 5.0 * next(),
+                    6.3 * next(),
+                )
+                .unwrap();
+                let cycle = LimitCycle::new(e, if next() < 0.5 { 0.5 + next() } else { -0.5 - next() }).unwrap();
+                // A point at level l ∈ (−1, 100).
+                let (r, phi) = ((next() * 101.0).sqrt(), 6.3 * next());
+                let z = e.from_unit(&Vector2::new(r * phi.cos(), r * phi.sin()));
+                if g % 5 != 3 {
+                    cy.set(g, z, &cycle);
+                }
+                want.push(reference_stages(&Reference::Cycle { z, cycle }, 0.0, dt, |_| unreachable!()));
+            }
+            for &isa in &isas {
+                let mut targets = LaneTargets::<W>::default();
+                targets.stages[2][4][3] = 7.0;
+                let c = cy;
+                // SAFETY: each instruction set is run only where it is detected.
+                #[allow(unsafe_code)]
+                match isa {
+                    #[cfg(target_arch = "x86_64")]
+                    Isa::Avx512 => unsafe { cycle_stages_avx512(&c, dt, &mut targets) },
+                    #[cfg(target_arch = "x86_64")]
+                    Isa::Avx2 => unsafe { cycle_stages_avx2(&c, dt, &mut targets) },
+                    _ => cycle_stages(&c, dt, &mut targets),
+                }
+                for (g, (kins, z_next)) in want.iter().enumerate() {
+                    if g % 5 == 3 {
+                        assert_eq!(targets.z_next[g], None, "{isa:?}: lane {g} not on a cycle");
+                        let kept = if g == 3 { 7.0f64 } else { 0.0 };
+                        assert_eq!(targets.stages[2][4][g].to_bits(), kept.to_bits(), "{isa:?}: lane {g}'s targets");
+                        continue;
+                    }
+                    let z = targets.z_next[g].unwrap();
+                    assert_eq!(
+                        [z.x.to_bits(), z.y.to_bits()],
+                        [z_next.unwrap().x.to_bits(), z_next.unwrap().y.to_bits()],
+                        "{isa:?}, case {n}, lane {g}: next state"
+                    );
+                    for (k, kin) in kins.iter().enumerate() {
+                        let w = [kin.pos.x, kin.pos.y, kin.vel.x, kin.vel.y, kin.acc.x, kin.acc.y];
+                        for (i, v) in w.iter().enumerate() {
+                            assert_eq!(
+                                targets.stages[k][i][g].to_bits(),
+                                v.to_bits(),
+                                "{isa:?}, case {n}, lane {g}, stage {k}, component {i}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 
     /// A run recording nothing gathers its avoiding followers (many: 60 of them circle their
