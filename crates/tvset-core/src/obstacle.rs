@@ -313,6 +313,18 @@ impl Grid {
         NearCell { start: self.starts[k], end: self.starts[k + 1] }
     }
 
+    /// `cells[i]` the cell of index `idx[i]` where bit `i` of `keep` is set, empty elsewhere.
+    #[inline(always)]
+    fn fill_cells(&self, idx: &[u64], keep: u32, cells: &mut [NearCell]) {
+        for (i, (cell, &k)) in cells.iter_mut().zip(idx).enumerate() {
+            *cell = if keep >> i & 1 != 0 {
+                NearCell { start: self.starts[k as usize], end: self.starts[k as usize + 1] }
+            } else {
+                NearCell::default()
+            };
+        }
+    }
+
     /// The obstacles registered in `cell`.
     #[inline]
     fn items_of(&self, cell: NearCell) -> &[u32] {
@@ -386,16 +398,9 @@ fn short_step_cells_avx512<const N: usize>(
         unsafe {
             _mm512_storeu_si512(idx.as_mut_ptr().cast(), k)
         };
-        for i in 0..8 {
-            // (Plain loads of the kept lanes' ranges: on a Zen 5 the function took twice as
-            // long with two gathers of them.)
-            cells[o + i] = if keep >> i & 1 != 0 {
-                let k = idx[i] as usize;
-                NearCell { start: g.starts[k], end: g.starts[k + 1] }
-            } else {
-                NearCell::default()
-            };
-        }
+        // (Plain loads of the kept lanes' ranges: on a Zen 5 the function took twice as long
+        // with two gathers of them.)
+        g.fill_cells(&idx, u32::from(keep), &mut cells[o..o + 8]);
         short |= u32::from(is_short) << o;
     }
     short & lanes
@@ -454,14 +459,7 @@ fn short_step_cells_avx2<const N: usize>(
         unsafe {
             _mm256_storeu_si256(idx.as_mut_ptr().cast(), k)
         };
-        for i in 0..4 {
-            cells[o + i] = if keep >> i & 1 != 0 {
-                let k = idx[i] as usize;
-                NearCell { start: g.starts[k], end: g.starts[k + 1] }
-            } else {
-                NearCell::default()
-            };
-        }
+        g.fill_cells(&idx, keep, &mut cells[o..o + 4]);
         short |= is_short << o;
     }
     short & lanes

@@ -1265,76 +1265,57 @@ impl Gather {
 /// The vector step of `k` gathered lanes toward their own targets ([`Gather`]).
 #[inline(never)]
 fn gathered_step(half: &mut GatherPack, k: usize, cx: &StepContext<'_>) {
-    let GatherPack { pack, targets, out, .. } = half;
-    let mut extras = Extras { targets: Some(&*targets), ahead: None };
-    let (ls, ctrl, dt) = (cx.ls, cx.controller, cx.params.dt);
     match crate::lanes::isa() {
         // SAFETY: `isa()` returns `Avx512` only where the processor has AVX-512F, the one
         // feature `gathered_step_avx512` is compiled for.
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
-        Isa::Avx512 => unsafe { gathered_step_avx512(pack, k, ls, &mut extras, ctrl, dt, out) },
+        Isa::Avx512 => unsafe { gathered_step_avx512(half, k, cx) },
         // SAFETY: as above, with AVX2.
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
-        Isa::Avx2 => unsafe { gathered_step_avx2(pack, k, ls, &mut extras, ctrl, dt, out) },
-        _ => gathered_step_lanes(pack, k, ls, &mut extras, ctrl, dt, out),
+        Isa::Avx2 => unsafe { gathered_step_avx2(half, k, cx) },
+        _ => gathered_step_lanes(half, k, cx),
     }
+}
+
+/// [`gathered_step`] in vectors `L`, `C` chains ([`nominal_step_vectors`] with each lane's
+/// own targets).
+#[inline(always)]
+fn gathered_step_in<L: LaneVector, const C: usize>(half: &mut GatherPack, k: usize, cx: &StepContext<'_>) {
+    let GatherPack { pack, targets, out, .. } = half;
+    let mut extras = Extras { targets: Some(&*targets), ahead: None };
+    let (ls, ctrl, dt) = (cx.ls, cx.controller, cx.params.dt);
+    nominal_step_vectors::<L, C, false, true, W>(pack, k, ls, Some(&mut extras), ctrl, dt, out)
 }
 
 /// [`gathered_step`] in [`Lanes`]: one chain up to four lanes, two beyond.
 #[inline(always)]
-fn gathered_step_lanes(
-    pack: &mut Pack,
-    k: usize,
-    ls: &LeaderStep,
-    extras: &mut Extras<'_, '_, W>,
-    ctrl: &FormationController,
-    dt: f64,
-    out: &mut NominalStep,
-) {
+fn gathered_step_lanes(half: &mut GatherPack, k: usize, cx: &StepContext<'_>) {
     if k <= LANES {
-        nominal_step_vectors::<Lanes, 1, false, true, W>(pack, k, ls, Some(extras), ctrl, dt, out)
+        gathered_step_in::<Lanes, 1>(half, k, cx)
     } else {
-        nominal_step_vectors::<Lanes, 2, false, true, W>(pack, k, ls, Some(extras), ctrl, dt, out)
+        gathered_step_in::<Lanes, 2>(half, k, cx)
     }
 }
 
 /// [`gathered_step`] in AVX-512 registers: one chain of eight lanes, two or three.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-fn gathered_step_avx512(
-    pack: &mut Pack,
-    k: usize,
-    ls: &LeaderStep,
-    extras: &mut Extras<'_, '_, W>,
-    ctrl: &FormationController,
-    dt: f64,
-    out: &mut NominalStep,
-) {
+fn gathered_step_avx512(half: &mut GatherPack, k: usize, cx: &StepContext<'_>) {
     use crate::zmm::Zmm;
-    if k <= 8 {
-        nominal_step_vectors::<Zmm, 1, false, true, W>(pack, k, ls, Some(extras), ctrl, dt, out)
-    } else if k <= 16 {
-        nominal_step_vectors::<Zmm, 2, false, true, W>(pack, k, ls, Some(extras), ctrl, dt, out)
-    } else {
-        nominal_step_vectors::<Zmm, 3, false, true, W>(pack, k, ls, Some(extras), ctrl, dt, out)
+    match k {
+        ..=8 => gathered_step_in::<Zmm, 1>(half, k, cx),
+        9..=16 => gathered_step_in::<Zmm, 2>(half, k, cx),
+        _ => gathered_step_in::<Zmm, 3>(half, k, cx),
     }
 }
 
 /// [`gathered_step`] with AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn gathered_step_avx2(
-    pack: &mut Pack,
-    k: usize,
-    ls: &LeaderStep,
-    extras: &mut Extras<'_, '_, W>,
-    ctrl: &FormationController,
-    dt: f64,
-    out: &mut NominalStep,
-) {
-    gathered_step_lanes(pack, k, ls, extras, ctrl, dt, out)
+fn gathered_step_avx2(half: &mut GatherPack, k: usize, cx: &StepContext<'_>) {
+    gathered_step_lanes(half, k, cx)
 }
 
 /// What [`nominal_step`] computes for each lane of a pack.
