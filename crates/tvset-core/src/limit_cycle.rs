@@ -35,6 +35,60 @@ use crate::error::{finite, Error, Result};
 /// (`|ω| ≤ 1`, `dt ≤ 0.02`).
 pub const RK4_CYCLE_TOLERANCE: f64 = 1e-2;
 
+/// A limit cycle's numbers as plain `f64`s: the centre `c`, the shape matrix `Q` of eq 14 and
+/// `H` of eq 20, row by row. [`CycleParts::rk4_stages`] is the one implementation of the RK4
+/// stages of a cycle reference (the simulator's `reference_stages`, and its gathered lanes,
+/// which keep these numbers lane by lane and run it in a loop the compiler vectorizes).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct CycleParts {
+    pub(crate) c: [f64; 2],
+    pub(crate) q: [f64; 4],
+    pub(crate) h: [f64; 4],
+}
+
+impl CycleParts {
+    /// `cycle`'s numbers.
+    #[inline]
+    pub(crate) fn of(cycle: &LimitCycle) -> Self {
+        let (c, q, h) = (cycle.ellipse.center(), cycle.ellipse.shape_matrix(), cycle.h);
+        CycleParts {
+            c: [c.x, c.y],
+            q: [q[(0, 0)], q[(0, 1)], q[(1, 0)], q[(1, 1)]],
+            h: [h[(0, 0)], h[(0, 1)], h[(1, 0)], h[(1, 1)]],
+        }
+    }
+
+    /// `[x, y, f_x, f_y, (J f)_x, (J f)_y]` at `(x, y)`: [`LimitCycle::velocity_and_acceleration`]
+    /// with the operations nalgebra performs for it, in its order (a 2×2 product `A·v` is
+    /// `a₀₀v₀ + a₀₁v₁` row by row, a sum of two products, whichever term comes first), so the
+    /// same bits.
+    #[inline(always)]
+    pub(crate) fn kinematics(&self, x: f64, y: f64) -> [f64; 6] {
+        let ([q00, q01, q10, q11], [h00, h01, h10, h11]) = (self.q, self.h);
+        let (dx, dy) = (x - self.c[0], y - self.c[1]);
+        let (qd0, qd1) = (q00 * dx + q01 * dy, q10 * dx + q11 * dy);
+        let l = (dx * qd0 + dy * qd1) - 1.0;
+        let (g0, g1) = (2.0 * qd0, 2.0 * qd1);
+        let (fx, fy) = ((h00 * dx + h01 * dy) - l * dx, (h10 * dx + h11 * dy) - l * dy);
+        let (j00, j01) = ((h00 - l) - dx * g0, (h01 - 0.0) - dx * g1);
+        let (j10, j11) = ((h10 - 0.0) - dy * g0, (h11 - l) - dy * g1);
+        [x, y, fx, fy, j00 * fx + j01 * fy, j10 * fx + j11 * fy]
+    }
+
+    /// The kinematics ([`CycleParts::kinematics`]) at the four stages of one classical RK4 step
+    /// of `dt` of the cycle ODE from `z`, and the state after it.
+    #[inline(always)]
+    pub(crate) fn rk4_stages(&self, z: [f64; 2], dt: f64) -> ([[f64; 6]; 4], [f64; 2]) {
+        let h2 = 0.5 * dt;
+        let c1 = self.kinematics(z[0], z[1]);
+        let c2 = self.kinematics(z[0] + h2 * c1[2], z[1] + h2 * c1[3]);
+        let c3 = self.kinematics(z[0] + h2 * c2[2], z[1] + h2 * c2[3]);
+        let c4 = self.kinematics(z[0] + dt * c3[2], z[1] + dt * c3[3]);
+        let sum = |i: usize| ((c1[i] + 2.0 * c2[i]) + 2.0 * c3[i]) + c4[i];
+        ([c1, c2, c3, c4], [z[0] + (dt / 6.0) * sum(2), z[1] + (dt / 6.0) * sum(3)])
+    }
+}
+
 /// The field of eqs 16/20 around one ellipse, with angular rate `ω`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LimitCycle {

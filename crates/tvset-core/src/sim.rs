@@ -49,6 +49,7 @@ use crate::control::{FormationController, LaneVector, Lanes, LANES};
 use crate::error::{positive, Error, Result, VehicleId};
 use crate::kinematics::Kinematics;
 use crate::lanes::Isa;
+use crate::limit_cycle::{CycleParts, LimitCycle};
 use crate::obstacle::{NearCell, ObstacleField};
 use crate::path::{LeaderPath, Path};
 use crate::supervisor::{
@@ -1064,10 +1065,9 @@ struct GatherPack {
 }
 
 /// The lanes of a [`GatherPack`] on the reference of a limit cycle ([`Reference::Cycle`]),
-/// with each one's cycle state and its cycle's centre `c`, shape matrix `Q` (eq 14) and `H`
-/// (eq 34) element by element, so that their stage kinematics ([`reference_stages`]) are
-/// computed in one loop over the lanes, which the compiler vectorizes
-/// ([`CycleLanes::fill_stages`]).
+/// with each one's cycle state and its cycle's numbers ([`CycleParts`]: centre, `Q`, `H`)
+/// element by element, so that their stage kinematics ([`reference_stages`]) are computed in
+/// one loop over the lanes, which the compiler vectorizes ([`CycleLanes::fill_stages`]).
 #[derive(Debug, Clone, Copy, Default)]
 struct CycleLanes {
     lanes: LaneBits,
@@ -1082,13 +1082,26 @@ struct CycleLanes {
 impl CycleLanes {
     /// Lane `g` on the cycle `cycle` from state `z`.
     #[inline]
-    fn set(&mut self, g: usize, z: Vector2<f64>, cycle: &crate::limit_cycle::LimitCycle) {
-        let (c, q, h) = (cycle.ellipse().center(), cycle.ellipse().shape_matrix(), cycle.h_matrix());
-        (self.z[0][g], self.z[1][g], self.c[0][g], self.c[1][g]) = (z.x, z.y, c.x, c.y);
-        for (i, (qi, hi)) in self.q.iter_mut().zip(&mut self.h).enumerate() {
-            (qi[g], hi[g]) = (q[(i / 2, i % 2)], h[(i / 2, i % 2)]);
+    fn set(&mut self, g: usize, z: Vector2<f64>, cycle: &LimitCycle) {
+        let parts = CycleParts::of(cycle);
+        (self.z[0][g], self.z[1][g]) = (z.x, z.y);
+        for (a, v) in self.c.iter_mut().zip(parts.c) {
+            a[g] = v;
+        }
+        for ((qi, hi), (q, h)) in self.q.iter_mut().zip(&mut self.h).zip(parts.q.into_iter().zip(parts.h)) {
+            (qi[g], hi[g]) = (q, h);
         }
         self.lanes |= 1 << g;
+    }
+
+    /// Lane `g`'s cycle.
+    #[inline(always)]
+    fn parts(&self, g: usize) -> CycleParts {
+        CycleParts {
+            c: [self.c[0][g], self.c[1][g]],
+            q: [self.q[0][g], self.q[1][g], self.q[2][g], self.q[3][g]],
+            h: [self.h[0][g], self.h[1][g], self.h[2][g], self.h[3][g]],
+        }
     }
 
     /// The stage kinematics and next cycle state of every lane in `self.lanes` into `targets`
@@ -1111,41 +1124,15 @@ impl CycleLanes {
     }
 }
 
-/// [`CycleLanes::fill_stages`]'s loop: for every lane, [`reference_stages`] of
-/// [`Reference::Cycle`] in scalars, the operations of
-/// [`crate::limit_cycle::LimitCycle::velocity_and_acceleration`] in the order nalgebra performs
-/// them (a 2×2 product `A·v` is `a₀₀v₀ + a₀₁v₁` row by row, a sum of two products, whichever
-/// term comes first), and the result kept where the lane is in `lanes` (a select, no branch).
+/// [`CycleLanes::fill_stages`]'s loop: every lane's [`CycleParts::rk4_stages`] (what
+/// [`reference_stages`] computes for [`Reference::Cycle`]), the result kept where the lane is
+/// in `lanes` (a select, no branch).
 #[inline(always)]
 fn cycle_stages(cy: &CycleLanes, dt: f64, targets: &mut LaneTargets<W>) {
-    let h2 = 0.5 * dt;
     for g in 0..W {
         let keep = cy.lanes >> g & 1 != 0;
-        let (cx, cy_, [q00, q01, q10, q11], [h00, h01, h10, h11]) = (
-            cy.c[0][g],
-            cy.c[1][g],
-            [cy.q[0][g], cy.q[1][g], cy.q[2][g], cy.q[3][g]],
-            [cy.h[0][g], cy.h[1][g], cy.h[2][g], cy.h[3][g]],
-        );
-        // `LimitCycle::velocity_and_acceleration` at `(px, py)`: `(f, J f)`.
-        let at = |px: f64, py: f64| {
-            let (dx, dy) = (px - cx, py - cy_);
-            let (qd0, qd1) = (q00 * dx + q01 * dy, q10 * dx + q11 * dy);
-            let l = (dx * qd0 + dy * qd1) - 1.0;
-            let (g0, g1) = (2.0 * qd0, 2.0 * qd1);
-            let (fx, fy) = ((h00 * dx + h01 * dy) - l * dx, (h10 * dx + h11 * dy) - l * dy);
-            let (j00, j01) = ((h00 - l) - dx * g0, (h01 - 0.0) - dx * g1);
-            let (j10, j11) = ((h10 - 0.0) - dy * g0, (h11 - l) - dy * g1);
-            [px, py, fx, fy, j00 * fx + j01 * fy, j10 * fx + j11 * fy]
-        };
-        let (zx, zy) = (cy.z[0][g], cy.z[1][g]);
-        let c1 = at(zx, zy);
-        let c2 = at(zx + h2 * c1[2], zy + h2 * c1[3]);
-        let c3 = at(zx + h2 * c2[2], zy + h2 * c2[3]);
-        let c4 = at(zx + dt * c3[2], zy + dt * c3[3]);
-        let sum = |i: usize| ((c1[i] + 2.0 * c2[i]) + 2.0 * c3[i]) + c4[i];
-        let z_next = [zx + (dt / 6.0) * sum(2), zy + (dt / 6.0) * sum(3)];
-        for (st, c) in targets.stages.iter_mut().zip([c1, c2, c3, c4]) {
+        let (stages, z_next) = cy.parts(g).rk4_stages([cy.z[0][g], cy.z[1][g]], dt);
+        for (st, c) in targets.stages.iter_mut().zip(stages) {
             for (a, v) in st.iter_mut().zip(c) {
                 a[g] = if keep { v } else { a[g] };
             }
@@ -2089,16 +2076,10 @@ pub(crate) fn reference_stages(
             ([q.eval(t), mid, mid, q.eval(t + dt)], None)
         }
         Reference::Cycle { z, cycle } | Reference::Blend { z, cycle, .. } => {
-            let at = |p: Vector2<f64>| {
-                let (f, a) = cycle.velocity_and_acceleration(&p);
-                Kinematics::new(p, f, a)
-            };
-            let c1 = at(z);
-            let c2 = at(z + h2 * c1.vel);
-            let c3 = at(z + h2 * c2.vel);
-            let c4 = at(z + dt * c3.vel);
-            let z_next = z + (dt / 6.0) * (c1.vel + 2.0 * c2.vel + 2.0 * c3.vel + c4.vel);
-            let mut stages = [c1, c2, c3, c4];
+            let (st, z_next) = CycleParts::of(&cycle).rk4_stages([z.x, z.y], dt);
+            let mut stages = st
+                .map(|k| Kinematics::new(Vector2::new(k[0], k[1]), Vector2::new(k[2], k[3]), Vector2::new(k[4], k[5])));
+            let z_next = Vector2::new(z_next[0], z_next[1]);
             if let Reference::Blend { t0, duration, .. } = *reference {
                 for (k, st) in stages.iter_mut().enumerate() {
                     *st = blend(st, &nominal(k), (times[k] - t0) / duration, duration);
@@ -3038,15 +3019,16 @@ mod tests {
         sim.scratch.gather.map_or(0, |g| g.pushed)
     }
 
-    /// The gathered cycle lanes' stage kinematics ([`CycleLanes::fill_stages`], vectorized) are
-    /// [`reference_stages`]' for [`Reference::Cycle`] (nalgebra's matrix arithmetic), bit for
-    /// bit, on every instruction set this processor has, for cycles of every shape, size,
+    /// The gathered cycle lanes' stage kinematics ([`CycleLanes::fill_stages`], vectorized) and
+    /// [`reference_stages`]' for [`Reference::Cycle`] (both [`CycleParts::rk4_stages`]) are
+    /// RK4 of eq 34 with nalgebra's matrix arithmetic
+    /// ([`LimitCycle::velocity_and_acceleration`]), bit for bit, on every instruction set this processor has, for cycles of every shape, size,
     /// rotation and direction and states near and far (to level 100) from them; lanes not on
     /// a cycle keep their targets.
     #[test]
     fn cycle_lanes_are_reference_stages_bit_for_bit() {
         use crate::ellipse::Ellipse;
-        use crate::limit_cycle::LimitCycle;
+
         let mut state = 3u64;
         let mut next = move || {
             state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
@@ -3081,7 +3063,22 @@ mod tests {
                 if g % 5 != 3 {
                     cy.set(g, z, &cycle);
                 }
-                want.push(reference_stages(&Reference::Cycle { z, cycle }, 0.0, dt, |_| unreachable!()));
+                // RK4 of eq 34 with nalgebra's arithmetic (`LimitCycle::velocity_and_acceleration`).
+                let at = |p: Vector2<f64>| {
+                    let (f, a) = cycle.velocity_and_acceleration(&p);
+                    Kinematics::new(p, f, a)
+                };
+                let c1 = at(z);
+                let c2 = at(z + 0.5 * dt * c1.vel);
+                let c3 = at(z + 0.5 * dt * c2.vel);
+                let c4 = at(z + dt * c3.vel);
+                let z_next = z + (dt / 6.0) * (c1.vel + 2.0 * c2.vel + 2.0 * c3.vel + c4.vel);
+                // `reference_stages` (the scalar path) gives the same.
+                let (kins, z1) = reference_stages(&Reference::Cycle { z, cycle }, 0.0, dt, |_| unreachable!());
+                let bits = |k: &Kinematics| [k.pos, k.vel, k.acc].map(|v| [v.x.to_bits(), v.y.to_bits()]);
+                assert_eq!(kins.map(|k| bits(&k)), [c1, c2, c3, c4].map(|k| bits(&k)), "case {n}, lane {g}");
+                assert_eq!(z1.map(|v| [v.x.to_bits(), v.y.to_bits()]), Some([z_next.x.to_bits(), z_next.y.to_bits()]));
+                want.push(([c1, c2, c3, c4], Some(z_next)));
             }
             for &isa in &isas {
                 let mut targets = LaneTargets::<W>::default();
