@@ -309,7 +309,12 @@ impl Grid {
         }
         // `0 <= fx < nx` (and so for `fy`): the signed conversion truncates to the same cell
         // as an unsigned one, with fewer instructions.
-        let k = fy as i64 as usize * self.nx + fx as i64 as usize;
+        self.cell_at(fy as i64 as usize * self.nx + fx as i64 as usize)
+    }
+
+    /// Cell `k` (row-major, `k < nx·ny`).
+    #[inline(always)]
+    fn cell_at(&self, k: usize) -> NearCell {
         NearCell { start: self.starts[k], end: self.starts[k + 1] }
     }
 
@@ -317,11 +322,7 @@ impl Grid {
     #[inline(always)]
     fn fill_cells(&self, idx: &[u64], keep: u32, cells: &mut [NearCell]) {
         for (i, (cell, &k)) in cells.iter_mut().zip(idx).enumerate() {
-            *cell = if keep >> i & 1 != 0 {
-                NearCell { start: self.starts[k as usize], end: self.starts[k as usize + 1] }
-            } else {
-                NearCell::default()
-            };
+            *cell = if keep >> i & 1 != 0 { self.cell_at(k as usize) } else { NearCell::default() };
         }
     }
 
@@ -334,7 +335,7 @@ impl Grid {
     /// The obstacles registered in cell `k` (row-major, `k < nx·ny`).
     #[inline]
     fn items_at(&self, k: usize) -> &[u32] {
-        self.items_of(NearCell { start: self.starts[k], end: self.starts[k + 1] })
+        self.items_of(self.cell_at(k))
     }
 }
 
@@ -925,6 +926,16 @@ pub struct LowestLevel {
 mod tests {
     use super::*;
 
+    /// Uniform numbers in `[0, 1)` from a 64-bit LCG (Knuth's MMIX constants) seeded with
+    /// `seed`: the same sequence on every platform.
+    fn uniform(seed: u64) -> impl FnMut() -> f64 {
+        let mut state = seed;
+        move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
     /// The grid stays within its memory bounds (at most 64 cells and 16 registrations per
     /// obstacle) for layouts that would break a grid sized by the reach alone: a huge span
     /// with tiny obstacles, discs far larger than their spacing, mixed sizes, one obstacle.
@@ -972,11 +983,7 @@ mod tests {
         }
         let field = ObstacleField::new(obstacles, 1.0).unwrap();
         assert!(field.far_test);
-        let mut state = 11u64;
-        let mut next = move || {
-            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = uniform(11);
         let (mut far, mut looked_up) = (0, 0);
         for n in 0..50_000 {
             let a = Vector2::new(-5.0 + 50.0 * next(), -5.0 + 40.0 * next());
@@ -1048,11 +1055,7 @@ mod tests {
         }
         let field = ObstacleField::new(obstacles, 1.0).unwrap();
         let g = &field.grid;
-        let mut state = 5u64;
-        let mut next = move || {
-            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = uniform(5);
         let (mut kept, mut non_empty) = (0, 0);
         for n in 0..4000 {
             let (mut a, mut b) = ([[0.0; 24]; 2], [[0.0; 24]; 2]);
@@ -1103,11 +1106,7 @@ mod tests {
             }
         }
         let field = ObstacleField::new(obstacles, 1.0).unwrap();
-        let mut state = 7u64;
-        let mut next = move || {
-            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = uniform(7);
         for n in 0..20_000 {
             let a = Vector2::new(-5.0 + 45.0 * next(), -5.0 + 50.0 * next());
             // Steps from tiny to longer than the grid's padding.
