@@ -933,49 +933,75 @@ impl Supervisor {
         let dt = params.dt;
         // l decays as K e^{-2t}: about 0.5 ln(1 + k) + 3.5 s from l = k to below 1e-3.
         let settle_steps = ((0.5 * (1.0 + params.cfg.safety_level).ln() + 3.5) / dt).ceil() as usize;
-        let mut n = params.in_steps;
-        let mut best: Option<InPlan> = None;
+        let ends = CycleEnds::new(cycle, now.pos, dt, params.in_steps);
         let l_start = cycle.ellipse().level(&now.pos);
-        loop {
-            let z_end = integrate_cycle(cycle, now.pos, dt, n);
+        let quintic = |n: usize, z_end: &Vector2<f64>| {
+            let (f, a) = cycle.velocity_and_acceleration(z_end);
+            Quintic::new(t, t + n as f64 * dt, now, &Kinematics::new(*z_end, f, a)).ok()
+        };
+        let samples = |q: Quintic| move |i: usize| q.eval(t + i as f64 * dt);
+        // The check of the cycle solution after the quintic, from `z_end` (see `settles_alone`).
+        let settle = |z_end: Vector2<f64>, stop_below: f64| {
+            let mut z = z_end;
+            let mut last = 0;
+            plan_min_level_from(field, dt, None, settle_steps, stop_below, |i| {
+                while last < i {
+                    z = rk4_cycle_step(cycle, &z, dt);
+                    last += 1;
+                }
+                let (f, a) = cycle.velocity_and_acceleration(&z);
+                Kinematics::new(z, f, a)
+            })
+        };
+        // Each plan's check stops at its first level below `−PLAN_TOLERANCE`: the longest clear
+        // plan is then found at the cost of the checks it needs. Only when no plan is clear does
+        // the order of their clearances decide; the stopped checks are then completed.
+        let mut checked = [Checked::Unstable; usize::BITS as usize];
+        for (k, &(n, z_end)) in ends.ends().iter().enumerate() {
             // (Guarded) a cycle solution that RK4 does not integrate stably at this `dt` is no
             // plan at all: its checks would judge positions that run off to infinity.
-            let stable = !guarded || keeps_level_identity(cycle.ellipse(), l_start, &z_end);
-            let quintic = stable.then(|| {
-                let (f, a) = cycle.velocity_and_acceleration(&z_end);
-                Quintic::new(t, t + n as f64 * dt, now, &Kinematics::new(z_end, f, a))
-            });
-            if let Some(Ok(q)) = quintic {
-                if !guarded {
-                    return Some(InPlan { clear: 0.0, quintic: q, z_end, steps: n, reversed });
-                }
-                let mut clear = plan_min_level(field, dt, n, |i| q.eval(t + i as f64 * dt));
-                // The cycle solution after the quintic matters only if it comes near another
-                // obstacle (see `settles_alone`); its approach to obstacle `j` itself never
-                // lowers a clear plan's verdict.
-                if clear >= -PLAN_TOLERANCE && !settles_alone(field, j, cycle, &z_end, dt) {
-                    let mut z = z_end;
-                    let mut last = 0;
-                    clear = clear.min(plan_min_level(field, dt, settle_steps, |i| {
-                        while last < i {
-                            z = rk4_cycle_step(cycle, &z, dt);
-                            last += 1;
-                        }
-                        let (f, a) = cycle.velocity_and_acceleration(&z);
-                        Kinematics::new(z, f, a)
-                    }));
-                }
-                if best.as_ref().is_none_or(|b| clear > b.clear) {
-                    best = Some(InPlan { clear, quintic: q, z_end, steps: n, reversed });
-                }
-                if clear >= -PLAN_TOLERANCE {
-                    break;
-                }
+            if guarded && !keeps_level_identity(cycle.ellipse(), l_start, &z_end) {
+                continue;
             }
-            if n <= 2 {
-                break;
+            let Some(q) = quintic(n, &z_end) else { continue };
+            if !guarded {
+                return Some(InPlan { clear: 0.0, quintic: q, z_end, steps: n, reversed });
             }
-            n = (n / 2).max(2);
+            let (clear, stopped) = plan_min_level_from(field, dt, None, n, -PLAN_TOLERANCE, samples(q));
+            if let Some(i) = stopped {
+                checked[k] = Checked::Stopped { quintic_min: clear, at: i };
+                continue;
+            }
+            // The cycle solution after the quintic matters only if it comes near another
+            // obstacle (see `settles_alone`); its approach to obstacle `j` itself never lowers a
+            // clear plan's verdict.
+            if settles_alone(field, j, cycle, &z_end, dt) {
+                return Some(InPlan { clear, quintic: q, z_end, steps: n, reversed });
+            }
+            let (after, stopped) = settle(z_end, -PLAN_TOLERANCE);
+            if stopped.is_none() {
+                return Some(InPlan { clear: clear.min(after), quintic: q, z_end, steps: n, reversed });
+            }
+            checked[k] = Checked::SettleStopped { quintic_min: clear };
+        }
+        // No plan is clear: the best is the first of the largest clearance, each now whole (a
+        // minimum over the same levels as the stopped check and the rest of them).
+        let mut best: Option<InPlan> = None;
+        for (k, &(n, z_end)) in ends.ends().iter().enumerate() {
+            // (The same quintic as the first pass built: the same call.)
+            let Some(q) = (!matches!(checked[k], Checked::Unstable)).then(|| quintic(n, &z_end)).flatten() else {
+                continue;
+            };
+            let clear = match checked[k] {
+                Checked::Stopped { quintic_min, at } => {
+                    quintic_min.min(plan_min_level_from(field, dt, Some(at), n, f64::NEG_INFINITY, samples(q)).0)
+                }
+                Checked::SettleStopped { quintic_min } => quintic_min.min(settle(z_end, f64::NEG_INFINITY).0),
+                Checked::Unstable => continue,
+            };
+            if best.as_ref().is_none_or(|b| clear > b.clear) {
+                best = Some(InPlan { clear, quintic: q, z_end, steps: n, reversed });
+            }
         }
         best
     }
@@ -1194,6 +1220,17 @@ struct InPlan {
     reversed: bool,
 }
 
+/// How far [`Supervisor::plan_in`] checked one plan of its first pass.
+#[derive(Debug, Clone, Copy)]
+enum Checked {
+    /// No plan of this length: its cycle solution is unstable or its quintic degenerate.
+    Unstable,
+    /// The quintic's check stopped after step `at`, its minimum so far `quintic_min`.
+    Stopped { quintic_min: f64, at: usize },
+    /// The quintic's check ran whole (`quintic_min`), the settling check's stopped.
+    SettleStopped { quintic_min: f64 },
+}
+
 /// How a vehicle leaves a cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum ExitPlan {
@@ -1342,6 +1379,47 @@ pub fn keeps_level_identity(ellipse: &Ellipse, l0: f64, z: &Vector2<f64>) -> boo
     l <= l0.max(0.0) + 1e-3 * (1.0 + l0.abs())
 }
 
+/// The states of the cycle ODE's RK4 solution from one point at the lengths a transition in is
+/// tried with: `n₀ = T_in/dt` steps, then `n_{k+1} = max(⌊n_k/2⌋, 2)` down to two
+/// ([`Supervisor::plan_in`]). One integration of `n₀` steps passes through all of them, the same
+/// steps from the same start as [`integrate_cycle`] for each length, so the same bits.
+struct CycleEnds {
+    ends: [(usize, Vector2<f64>); usize::BITS as usize],
+    len: usize,
+}
+
+impl CycleEnds {
+    fn new(cycle: &LimitCycle, z0: Vector2<f64>, dt: f64, n0: usize) -> Self {
+        let mut ends = [(0, z0); usize::BITS as usize];
+        // The lengths, longest first: at most one per bit of `n₀`, plus the final 2.
+        let mut len = 0;
+        let mut n = n0;
+        loop {
+            ends[len].0 = n;
+            len += 1;
+            if n <= 2 || len == ends.len() {
+                break;
+            }
+            n = (n / 2).max(2);
+        }
+        let mut z = z0;
+        let mut done = 0;
+        for k in (0..len).rev() {
+            while done < ends[k].0 {
+                z = rk4_cycle_step(cycle, &z, dt);
+                done += 1;
+            }
+            ends[k].1 = z;
+        }
+        CycleEnds { ends, len }
+    }
+
+    /// `(n, z_n)`, longest first.
+    fn ends(&self) -> &[(usize, Vector2<f64>)] {
+        &self.ends[..self.len]
+    }
+}
+
 /// RK4 integration of the cycle ODE from `z0` over `n` steps of `dt` (the same scheme and
 /// steps as the simulator, so the result is the state the simulator would reach).
 pub fn integrate_cycle(cycle: &LimitCycle, z0: Vector2<f64>, dt: f64, n: usize) -> Vector2<f64> {
@@ -1464,23 +1542,44 @@ pub fn cubic_min_on_unit(y0: f64, d0: f64, y1: f64, d1: f64) -> f64 {
 /// The minimum level, over every obstacle and every simulation step of a planned reference
 /// sampled on the grid (`sample(i)`, `i = 0..=n`, is its kinematics `i` steps on), each step
 /// judged by [`hermite_min_level`].
-pub fn plan_min_level(field: &ObstacleField, dt: f64, n: usize, mut sample: impl FnMut(usize) -> Kinematics) -> f64 {
-    let mut prev = sample(0);
+pub fn plan_min_level(field: &ObstacleField, dt: f64, n: usize, sample: impl FnMut(usize) -> Kinematics) -> f64 {
+    plan_min_level_from(field, dt, None, n, f64::NEG_INFINITY, sample).0
+}
+
+/// [`plan_min_level`] over the steps after `from` (`from` = `None`: all of them, from sample
+/// 0; `Some(i)`: from sample `i` on), stopped after the first step that brings the minimum
+/// below `stop_below`: then that minimum (of the steps so far, below `stop_below`) and the
+/// step's end sample `Some(i)`, from which the rest of the minimum can be taken (the minimum of
+/// both parts is the whole one's); else the minimum and `None`.
+fn plan_min_level_from(
+    field: &ObstacleField,
+    dt: f64,
+    from: Option<usize>,
+    n: usize,
+    stop_below: f64,
+    mut sample: impl FnMut(usize) -> Kinematics,
+) -> (f64, Option<usize>) {
+    let start = from.unwrap_or(0);
+    let mut prev = sample(start);
     let mut min = f64::INFINITY;
-    for i in 1..=n {
+    for i in start + 1..=n {
         let cur = sample(i);
         let len = (cur.pos - prev.pos).norm();
         field.for_each_near(&prev.pos, len, |_, obs| {
             min = min.min(hermite_min_level(obs.ellipse(), &prev, &cur, dt));
         });
+        if min < stop_below {
+            return (min, Some(i));
+        }
         prev = cur;
     }
-    min
+    (min, None)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::obstacle::Obstacle;
 
     #[test]
     fn cubic_min_matches_dense_sampling() {
@@ -1497,6 +1596,169 @@ mod tests {
             let m = cubic_min_on_unit(y0, d0, y1, d1);
             assert!((m - dense).abs() < 1e-9, "{y0} {d0} {y1} {d1}: {m} vs {dense}");
         }
+    }
+
+    /// The search of [`Supervisor::plan_in`] as first written: each length's cycle solution
+    /// integrated from the start, each plan's check whole, the best kept as it goes.
+    /// Also returns whether the settling check turned some plan's clear quintic unclear.
+    fn plan_in_whole(
+        params: &SupervisorParams,
+        field: &ObstacleField,
+        t: f64,
+        now: &Kinematics,
+        j: usize,
+        reversed: bool,
+    ) -> (Option<InPlan>, bool) {
+        let mut settle_decided = false;
+        let cycle = field.get(j).cycle_of(reversed);
+        let guarded = params.cfg.policy == Policy::Guarded;
+        let dt = params.dt;
+        let settle_steps = ((0.5 * (1.0 + params.cfg.safety_level).ln() + 3.5) / dt).ceil() as usize;
+        let mut n = params.in_steps;
+        let mut best: Option<InPlan> = None;
+        let l_start = cycle.ellipse().level(&now.pos);
+        loop {
+            let z_end = integrate_cycle(cycle, now.pos, dt, n);
+            let stable = !guarded || keeps_level_identity(cycle.ellipse(), l_start, &z_end);
+            let quintic = stable.then(|| {
+                let (f, a) = cycle.velocity_and_acceleration(&z_end);
+                Quintic::new(t, t + n as f64 * dt, now, &Kinematics::new(z_end, f, a))
+            });
+            if let Some(Ok(q)) = quintic {
+                if !guarded {
+                    return (Some(InPlan { clear: 0.0, quintic: q, z_end, steps: n, reversed }), false);
+                }
+                let mut clear = plan_min_level(field, dt, n, |i| q.eval(t + i as f64 * dt));
+                if clear >= -PLAN_TOLERANCE && !settles_alone(field, j, cycle, &z_end, dt) {
+                    let mut z = z_end;
+                    clear = clear.min(plan_min_level(field, dt, settle_steps, |i| {
+                        if i > 0 {
+                            z = rk4_cycle_step(cycle, &z, dt);
+                        }
+                        let (f, a) = cycle.velocity_and_acceleration(&z);
+                        Kinematics::new(z, f, a)
+                    }));
+                    settle_decided |= clear < -PLAN_TOLERANCE;
+                }
+                if best.as_ref().is_none_or(|b| clear > b.clear) {
+                    best = Some(InPlan { clear, quintic: q, z_end, steps: n, reversed });
+                }
+                if clear >= -PLAN_TOLERANCE {
+                    break;
+                }
+            }
+            if n <= 2 {
+                break;
+            }
+            n = (n / 2).max(2);
+        }
+        (best, settle_decided)
+    }
+
+    /// `plan_in` (one integration through every length, checks stopped at the first level
+    /// below the tolerance and completed only when no plan is clear) returns the same plan, to
+    /// the bit, as the search written out whole, on random fields of up to four obstacles and
+    /// vehicles at random states near one of them: plans clear at the first length, at a later
+    /// one and at none, with and without the settling check, each seen many times.
+    #[test]
+    fn plan_in_is_the_whole_search_bit_for_bit() {
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut uniform = move |lo: f64, hi: f64| {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
+        };
+        let (mut first, mut later, mut none, mut settled, mut paper) = (0, 0, 0, 0, 0);
+        // Plans found unclear by the settling check, where no plan is clear.
+        let mut settle_stopped = 0;
+        let mut cases = 0;
+        while cases < 3000 {
+            let m = 1 + (uniform(0.0, 4.0) as usize).min(3);
+            // Half the fields put their second obstacle just beside the first (gaps of 0.05–0.6
+            // between the discs about them), where a cycle solution settling onto one passes
+            // the other.
+            let beside = uniform(0.0, 1.0) < 0.5;
+            let mut ellipses: Vec<Ellipse> = Vec::new();
+            for i in 0..m {
+                let (a, b, phi) = (uniform(0.4, 1.4), uniform(0.3, 1.0), uniform(-3.0, 3.0));
+                let center = match ellipses.first() {
+                    Some(e0) if beside && i == 1 => {
+                        let d = e0.bounding_radius() + a + uniform(-0.5, 0.3);
+                        let w = uniform(-3.2, 3.2);
+                        e0.center() + d * Vector2::new(w.cos(), w.sin())
+                    }
+                    _ => Vector2::new(uniform(-3.0, 3.0), uniform(-3.0, 3.0)),
+                };
+                ellipses.push(Ellipse::new(center, a, b, phi).unwrap());
+            }
+            let obstacles: Vec<Obstacle> = ellipses
+                .into_iter()
+                .map(|e| Obstacle::new(e, if uniform(0.0, 1.0) < 0.5 { 0.5 } else { -0.7 }).unwrap())
+                .collect();
+            let policy = if uniform(0.0, 1.0) < 0.9 { Policy::Guarded } else { Policy::Paper };
+            let cfg = AvoidanceConfig { policy, transition_in: uniform(0.05, 1.5), ..Default::default() };
+            let dt = [0.01, 0.02, 0.05][(uniform(0.0, 3.0) as usize).min(2)];
+            let (Ok(field), Ok(params)) =
+                (ObstacleField::new(obstacles.clone(), cfg.safety_level), SupervisorParams::new(cfg, dt))
+            else {
+                continue;
+            };
+            let j = (uniform(0.0, m as f64) as usize).min(m - 1);
+            let e = *field.get(j).ellipse();
+            // A point at level 0.05–1.5 about obstacle `j`, outside every ellipse.
+            let (angle, level) = (uniform(-3.2, 3.2), uniform(0.05, 1.5));
+            let pos = e.from_unit(&(Vector2::new(angle.cos(), angle.sin()) * (1.0 + level).sqrt()));
+            if (0..m).any(|i| field.get(i).ellipse().level(&pos) <= 0.0) {
+                continue;
+            }
+            let (speed, heading) = (uniform(0.0, 12.0), uniform(-3.2, 3.2));
+            let toward = (e.center() - pos).normalize();
+            let vel = (0.7 * toward + 0.3 * Vector2::new(heading.cos(), heading.sin())) * speed;
+            let now = Kinematics::new(pos, vel, Vector2::new(uniform(-3.0, 3.0), uniform(-3.0, 3.0)));
+            let reversed = uniform(0.0, 1.0) < 0.5;
+            let t = uniform(0.0, 10.0);
+            // A third of the fields get one more, small obstacle on the cycle solution a little
+            // after the longest plan's end, which only the settling checks meet (each length's
+            // cycle solution goes on through it).
+            let mut field = field;
+            if uniform(0.0, 1.0) < 0.3 {
+                let after = params.in_steps + 3 + uniform(0.0, 40.0) as usize;
+                let p = integrate_cycle(field.get(j).cycle_of(reversed), pos, dt, after);
+                let r = 0.5 * ((1.0 + e.level(&p)).sqrt() - 1.0) * e.a().min(e.b());
+                if r.is_finite() && r > 0.01 {
+                    let mut more = obstacles.clone();
+                    more.push(Obstacle::new(Ellipse::new(p, r, 0.7 * r, 0.3).unwrap(), 0.5).unwrap());
+                    let Ok(f) = ObstacleField::new(more, cfg.safety_level) else { continue };
+                    field = f;
+                }
+            }
+            let m = field.len();
+            if (0..m).any(|i| field.get(i).ellipse().level(&pos) <= 0.0) {
+                continue;
+            }
+            let sup = Supervisor::new();
+            let got = sup.plan_in(&params, &field, t, &now, j, reversed);
+            let (want, settle_decided) = plan_in_whole(&params, &field, t, &now, j, reversed);
+            assert_eq!(format!("{got:?}"), format!("{want:?}"), "case {cases}: {now:?} j = {j}");
+            cases += 1;
+            let cycle = field.get(j).cycle_of(reversed);
+            match want {
+                _ if policy == Policy::Paper => paper += 1,
+                Some(p) if p.clear >= -PLAN_TOLERANCE && p.steps == params.in_steps => first += 1,
+                Some(p) if p.clear >= -PLAN_TOLERANCE => later += 1,
+                Some(_) => {
+                    none += 1;
+                    settle_stopped += usize::from(settle_decided);
+                }
+                None => {}
+            }
+            if want.is_some_and(|p| !settles_alone(&field, j, cycle, &p.z_end, dt)) {
+                settled += 1;
+            }
+        }
+        assert!(
+            first > 100 && later > 100 && none > 100 && settled > 100 && paper > 50 && settle_stopped > 20,
+            "{first} {later} {none} {settled} {paper} {settle_stopped}"
+        );
     }
 
     #[test]
