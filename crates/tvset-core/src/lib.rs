@@ -45,6 +45,7 @@ pub mod enclosing;
 pub mod error;
 pub mod kinematics;
 pub mod lanes;
+mod level_batch;
 pub mod limit_cycle;
 pub mod obstacle;
 pub mod onboard;

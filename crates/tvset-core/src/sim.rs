@@ -49,6 +49,7 @@ use crate::control::{FormationController, LaneVector, Lanes, LANES};
 use crate::error::{positive, Error, Result, VehicleId};
 use crate::kinematics::Kinematics;
 use crate::lanes::Isa;
+use crate::level_batch::LevelBatch;
 use crate::limit_cycle::{CycleParts, LimitCycle};
 use crate::obstacle::{NearCell, ObstacleField};
 use crate::path::{LeaderPath, Path};
@@ -820,10 +821,11 @@ impl Lane {
         c: &mut Cold,
         cx: &StepContext<'_>,
         rec: Option<RecordSlots<'_, '_>>,
-        min_row: &mut [f64],
+        lv: &mut Levels<'_>,
+        i: usize,
     ) -> bool {
         c.n_events = 0;
-        self.integrate(c, cx, rec, min_row)
+        self.integrate(c, cx, rec, lv, i)
     }
 
     /// The RK4 step toward the reference the supervisor has set, recording, metrics.
@@ -833,7 +835,8 @@ impl Lane {
         c: &mut Cold,
         cx: &StepContext<'_>,
         rec: Option<RecordSlots<'_, '_>>,
-        min_row: &mut [f64],
+        lv: &mut Levels<'_>,
+        i: usize,
     ) -> bool {
         let dt = cx.params.dt;
         let ls = cx.ls;
@@ -845,7 +848,7 @@ impl Lane {
         if let Some(r) = rec {
             r.write(c.sup.mode(), c.sup.obstacle(), &x1, &us[0], &self.nominal(ls, 0));
         }
-        self.complete(c, cx, &x1, &us, x_new, z_next, min_row)
+        self.complete(c, cx, &x1, &us, x_new, z_next, lv, i)
     }
 
     /// The rest of the step of a busy follower whose lane of the pack's
@@ -864,7 +867,8 @@ impl Lane {
         l: usize,
         z_next: Option<Vector2<f64>>,
         rec: Option<RecordSlots<'_, '_>>,
-        min_row: &mut [f64],
+        lv: &mut Levels<'_>,
+        i: usize,
     ) -> bool {
         if let Some(z) = z_next {
             c.sup.set_cycle_state(z);
@@ -879,7 +883,7 @@ impl Lane {
         self.peak_sq = out.peak_sq[l];
         self.energy = out.energy[l];
         self.acc = u4;
-        self.close(c, cx, &x1, &u1, x_new, &u4, min_row)
+        self.close(c, cx, &x1, &u1, x_new, &u4, lv, i)
     }
 
     /// Closes an integrated step from `x1` to `x_new` with stage controls `us`: the cycle
@@ -895,7 +899,8 @@ impl Lane {
         us: &[Vector2<f64>; 4],
         x_new: Vector4<f64>,
         z_next: Option<Vector2<f64>>,
-        min_row: &mut [f64],
+        lv: &mut Levels<'_>,
+        i: usize,
     ) -> bool {
         let dt = cx.params.dt;
         let t = cx.t;
@@ -918,7 +923,7 @@ impl Lane {
                 return true;
             }
         }
-        self.close(c, cx, x1, &u1, x_new, &u4, min_row)
+        self.close(c, cx, x1, &u1, x_new, &u4, lv, i)
     }
 
     /// The end of every integrated step from `x1` (control `u1`) to `x_new` (`u4`): the
@@ -934,27 +939,46 @@ impl Lane {
         u1: &Vector2<f64>,
         x_new: Vector4<f64>,
         u4: &Vector2<f64>,
-        min_row: &mut [f64],
+        lv: &mut Levels<'_>,
+        i: usize,
     ) -> bool {
         let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), *u1);
         let b = Kinematics::new(Vector2::new(x_new[0], x_new[1]), Vector2::new(x_new[2], x_new[3]), *u4);
-        let busy = if cx.field.is_empty() { false } else { level_along(cx, NearCell::default(), &a, &b, min_row) };
+        let busy = if cx.field.is_empty() { false } else { level_along(cx, NearCell::default(), &a, &b, lv, i) };
         c.prev = Some(a);
         self.x = x_new;
         busy || c.diverged.is_some() || !c.sup.is_quiescent()
     }
 }
 
-/// The minimum level of every nearby obstacle over the step `a → b` (folded into `min_row`),
-/// and whether the broad phase finds an obstacle near `b` within the step's length: the query
-/// [`Supervisor::supervise`]'s detection makes at the next step. `cell` is the broad phase's
-/// cell of `a.pos` when the caller has looked it up, else empty ([`NearCell`]).
+/// The minimum level of every nearby obstacle over follower `i`'s step `a → b` (to be folded
+/// into its row of `lv`, [`Levels`]), and whether the broad phase finds an obstacle near `b`
+/// within the step's length: the query [`Supervisor::supervise`]'s detection makes at the next
+/// step. `cell` is the broad phase's cell of `a.pos` when the caller has looked it up, else
+/// empty ([`NearCell`]).
 #[inline]
-fn level_along(cx: &StepContext<'_>, cell: NearCell, a: &Kinematics, b: &Kinematics, min_row: &mut [f64]) -> bool {
+fn level_along(
+    cx: &StepContext<'_>,
+    cell: NearCell,
+    a: &Kinematics,
+    b: &Kinematics,
+    lv: &mut Levels<'_>,
+    i: usize,
+) -> bool {
     let dt = cx.params.dt;
     let len = (b.pos - a.pos).norm();
+    let (m, row) = (lv.m, i * lv.m);
+    if lv.direct {
+        let row = &mut lv.levels[row..row + m];
+        return cx.field.for_each_near_step_in(cell, &a.pos, &b.pos, len, |j, obs| {
+            fold_level(row, j, hermite_min_level(obs.ellipse(), a, b, dt));
+        });
+    }
     cx.field.for_each_near_step_in(cell, &a.pos, &b.pos, len, |j, obs| {
-        fold_level(min_row, j, hermite_min_level(obs.ellipse(), a, b, dt));
+        // (Into the slot `fold_level` folds into.)
+        if lv.batch.push(j, obs.ellipse(), a, b, row + if m > 1 { j } else { 0 }) {
+            lv.batch.flush(dt, cx.field, lv.levels);
+        }
     })
 }
 
@@ -1040,13 +1064,28 @@ struct Extras<'a, 'b, const N: usize = PER_LANE_MAX> {
     ahead: Option<&'a mut PathAhead<'b>>,
 }
 
-/// [`step_pack`]'s scratch: the vector step's results, its lanes' own targets, and the
-/// avoiding followers of wide packs gathered for a dense step (built at the first one).
+/// [`step_pack`]'s scratch: the vector step's results, its lanes' own targets, the
+/// avoiding followers of wide packs gathered for a dense step (built at the first one), and
+/// the pairs of steps and obstacles whose minimum levels are computed together.
 #[derive(Debug, Clone, Copy, Default)]
 struct Scratch {
     step: NominalStep,
     targets: LaneTargets,
     gather: Option<Gather>,
+    levels: LevelBatch,
+}
+
+/// Where [`level_along`] puts a step's minimum levels: into `levels` (a block's rows of
+/// [`Metrics::min_level`], `m` columns each), each row's in the order they come. In a wide
+/// pack the pairs of the step and each nearby obstacle go into `batch`, whose levels are
+/// folded when it is full and when the block's step ends ([`LevelBatch::flush`]); in a pack of
+/// at most [`PER_LANE_MAX`] lanes (`direct`: the paper's preset, a few pairs a step, fewer
+/// than fill a vector) each level is computed and folded at once.
+struct Levels<'r> {
+    batch: &'r mut LevelBatch,
+    levels: &'r mut [f64],
+    m: usize,
+    direct: bool,
 }
 
 /// One dense pack of [`Gather`]: lanes gathered from many packs, their references' stage
@@ -1215,14 +1254,7 @@ impl Gather {
     /// Steps the oldest dense pack (its first `min(n, W)` lanes) and completes each of its
     /// followers' steps into its own pack, cold record and row of minimum levels, as
     /// [`step_pack`] would have.
-    fn step_oldest(
-        &mut self,
-        packs: &mut [Pack],
-        cold: &mut [Cold],
-        min_level: &mut [f64],
-        cx: &StepContext<'_>,
-        m: usize,
-    ) {
+    fn step_oldest(&mut self, packs: &mut [Pack], cold: &mut [Cold], lv: &mut Levels<'_>, cx: &StepContext<'_>) {
         let k = self.n.min(W);
         let half = &mut self.halves[self.start / W];
         if half.cycle.lanes != 0 {
@@ -1233,13 +1265,13 @@ impl Gather {
             let (p, l) = self.from[self.start + g];
             let (p, l) = (p as usize, l as usize);
             let i = p * W + l;
-            let (c, row) = (&mut cold[i], &mut min_level[i * m..(i + 1) * m]);
+            let c = &mut cold[i];
             let mut f = half.pack.lane(g);
             let b = if half.out.ok >> g & 1 != 0 {
-                f.integrate_exact(c, cx, &half.out, g, half.targets.z_next[g], None, row)
+                f.integrate_exact(c, cx, &half.out, g, half.targets.z_next[g], None, lv, i)
             } else {
                 // (Not on the controller's fast path, or diverged: the scalar step handles both.)
-                f.integrate(c, cx, None, row)
+                f.integrate(c, cx, None, lv, i)
             };
             packs[p].set_lane(l, &f);
             packs[p].busy |= LaneBits::from(b) << l;
@@ -1889,8 +1921,9 @@ fn step_pack<const EXTRAS: bool>(
     scratch: &mut Scratch,
     ahead: Option<&mut PathAhead<'_>>,
 ) {
-    let Scratch { step: out, targets, gather } = scratch;
+    let Scratch { step: out, targets, gather, levels: batch } = scratch;
     let live = cold.len().min(W);
+    let mut lv = Levels { batch, levels: min_level, m, direct: live <= PER_LANE_MAX };
     let ls = cx.ls;
     let dt = cx.params.dt;
     let busy = pack.busy;
@@ -1975,7 +2008,6 @@ fn step_pack<const EXTRAS: bool>(
         rest &= rest - 1;
         let c = &mut cold[l];
         let i = base + l;
-        let row = &mut min_level[i * m..(i + 1) * m];
         let slots = rec.as_mut().map(|r| r.slots(i));
         let was_busy = busy >> l & 1 != 0;
         let exact = out.ok >> l & 1 != 0;
@@ -1986,7 +2018,7 @@ fn step_pack<const EXTRAS: bool>(
             // reference unless that is its own and it was not given it.)
             let (mine, given) = (own >> l & 1 != 0, vec_own >> l & 1 != 0);
             let b = if was_busy && exact && mine == given {
-                f.integrate_exact(c, cx, out, l, if given { targets.z_next[l] } else { None }, slots, row)
+                f.integrate_exact(c, cx, out, l, if given { targets.z_next[l] } else { None }, slots, &mut lv, i)
             } else if mine && gathers {
                 // Stepped with the gathered lanes (its results go into the pack then, over
                 // those of `out` copied below; its busy bit too).
@@ -1994,9 +2026,9 @@ fn step_pack<const EXTRAS: bool>(
                 gather.get_or_insert_with(Gather::new).push(base / W, l, &f, &reference, cx);
                 continue;
             } else if was_busy {
-                f.integrate(c, cx, slots, row)
+                f.integrate(c, cx, slots, &mut lv, i)
             } else {
-                f.step_idle(c, cx, slots, row)
+                f.step_idle(c, cx, slots, &mut lv, i)
             };
             // (After an in-place step, `out` holds no lane's results: this one goes into the
             // pack, whose other lanes are complete.)
@@ -2022,7 +2054,7 @@ fn step_pack<const EXTRAS: bool>(
                 let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), u1);
                 let xn = Vector2::new(out.x[0][l], out.x[1][l]);
                 let b = Kinematics::new(xn, Vector2::new(out.x[2][l], out.x[3][l]), u4);
-                let near = level_along(cx, cells[l], &a, &b, row);
+                let near = level_along(cx, cells[l], &a, &b, &mut lv, i);
                 if near {
                     c.prev = Some(a);
                 }
@@ -2862,6 +2894,8 @@ fn run_block_sequential(
                 break;
             }
         }
+        // The levels still batched (slots in this pack's rows).
+        scratch.levels.flush(steps.params.dt, steps.field, min_level);
     }
     first
 }
@@ -2953,7 +2987,8 @@ fn run_sequential(
             step_pack::<true>(pack, lanes, cx, &mut rec, p * W, min_level, m, scratch, ahead.take());
             // A dense pack's worth of gathered lanes: their step.
             if let Some(g) = scratch.gather.as_mut().filter(|g| g.n >= W) {
-                g.step_oldest(packs, cold, min_level, cx, m);
+                let mut lv = Levels { batch: &mut scratch.levels, levels: min_level, m, direct: false };
+                g.step_oldest(packs, cold, &mut lv, cx);
             }
         } else {
             record_pack(pack, lanes, cx, &mut rec, p * W);
@@ -2962,9 +2997,12 @@ fn run_sequential(
     // The lanes still gathered.
     if let Some(g) = scratch.gather.as_mut() {
         while g.n > 0 {
-            g.step_oldest(packs, cold, min_level, cx, m);
+            let mut lv = Levels { batch: &mut scratch.levels, levels: min_level, m, direct: false };
+            g.step_oldest(packs, cold, &mut lv, cx);
         }
     }
+    // The levels still batched.
+    scratch.levels.flush(cx.params.dt, cx.field, min_level);
 }
 
 /// How many packs ahead of the one being stepped [`run_sequential`] prefetches: at
