@@ -13,8 +13,11 @@ use crate::ellipse::Ellipse;
 use crate::kinematics::Kinematics;
 use crate::lanes::Isa;
 use crate::obstacle::ObstacleField;
+use crate::plan_ahead::PlanAhead;
 #[cfg(doc)]
 use crate::supervisor::hermite_min_level;
+use crate::supervisor::SupervisorParams;
+use nalgebra::Vector2;
 
 /// The pairs one [`LevelBatch`] holds.
 pub(crate) const BATCH: usize = 24;
@@ -33,20 +36,39 @@ pub(crate) struct LevelBatch {
     /// The obstacle (for the chord test) and the slot of each pair.
     obstacle: [u32; BATCH],
     slot: [usize; BATCH],
+    /// The follower whose plan a level below the safety level requests
+    /// ([`PlanAhead::request`]), or `u32::MAX`.
+    ahead: [u32; BATCH],
 }
 
 impl Default for LevelBatch {
     fn default() -> Self {
-        LevelBatch { n: 0, e: [[0.0; BATCH]; 10], s: [[0.0; BATCH]; 8], obstacle: [0; BATCH], slot: [0; BATCH] }
+        LevelBatch {
+            n: 0,
+            e: [[0.0; BATCH]; 10],
+            s: [[0.0; BATCH]; 8],
+            obstacle: [0; BATCH],
+            slot: [0; BATCH],
+            ahead: [u32::MAX; BATCH],
+        }
     }
 }
 
 impl LevelBatch {
     /// Adds the pair of the step `a → b` and obstacle `j` (ellipse `e`), whose level goes into
-    /// `slot`; returns whether the batch is now full (then it must be flushed before the next
-    /// push).
+    /// `slot`, and below the safety level requests follower `ahead`'s plan onto `j` from `b`
+    /// (when given); returns whether the batch is now full (then it must be flushed before the
+    /// next push).
     #[inline]
-    pub(crate) fn push(&mut self, j: usize, e: &Ellipse, a: &Kinematics, b: &Kinematics, slot: usize) -> bool {
+    pub(crate) fn push(
+        &mut self,
+        j: usize,
+        e: &Ellipse,
+        a: &Kinematics,
+        b: &Kinematics,
+        slot: usize,
+        ahead: Option<usize>,
+    ) -> bool {
         let g = self.n;
         let c = e.center();
         let (cos, sin) = e.cos_sin();
@@ -62,6 +84,7 @@ impl LevelBatch {
         }
         self.obstacle[g] = j as u32;
         self.slot[g] = slot;
+        self.ahead[g] = ahead.and_then(|i| u32::try_from(i).ok()).unwrap_or(u32::MAX);
         self.n = g + 1;
         self.n == BATCH
     }
@@ -73,18 +96,34 @@ impl LevelBatch {
     }
 
     /// Computes every held pair's level and folds it into `levels[slot]` (kept where lower, as
-    /// the simulator's rows of minimum levels are), in the order the pairs came; empties the
-    /// batch.
+    /// the simulator's rows of minimum levels are), in the order the pairs came; a pair whose
+    /// level is below the safety level and whose obstacle turns as given (not
+    /// [`Rotation::Auto`](crate::obstacle::Rotation)) requests its follower's plan into
+    /// `plans`, when given (the detection at the next step judges the obstacle by this level
+    /// and plans onto it first, [`crate::plan_ahead`]). Empties the batch.
     #[inline]
-    pub(crate) fn flush(&mut self, dt: f64, field: &ObstacleField, levels: &mut [f64]) {
+    pub(crate) fn flush(
+        &mut self,
+        params: &SupervisorParams,
+        field: &ObstacleField,
+        levels: &mut [f64],
+        plans: Option<&mut PlanAhead>,
+    ) {
         if self.n != 0 {
-            self.flush_held(dt, field, levels);
+            self.flush_held(params, field, levels, plans);
         }
     }
 
     /// [`LevelBatch::flush`] of a batch holding some pair.
     #[inline(never)]
-    fn flush_held(&mut self, dt: f64, field: &ObstacleField, levels: &mut [f64]) {
+    fn flush_held(
+        &mut self,
+        params: &SupervisorParams,
+        field: &ObstacleField,
+        levels: &mut [f64],
+        mut plans: Option<&mut PlanAhead>,
+    ) {
+        let (dt, k) = (params.dt, params.cfg.safety_level);
         let mut out = [0.0; BATCH];
         let chord = self.levels(crate::lanes::isa(), dt, &mut out);
         for g in 0..self.n {
@@ -97,6 +136,12 @@ impl LevelBatch {
             let slot = &mut levels[self.slot[g]];
             if l < *slot {
                 *slot = l;
+            }
+            if let Some(p) = plans.as_deref_mut().filter(|_| self.ahead[g] != u32::MAX && l < k) {
+                let j = self.obstacle[g] as usize;
+                if !field.get(j).is_auto() {
+                    p.request(field, self.ahead[g] as usize, j, Vector2::new(self.s[4][g], self.s[5][g]));
+                }
             }
         }
         self.n = 0;
@@ -268,7 +313,7 @@ mod tests {
                 leaving += usize::from(d0 >= 0.0 && d1 <= 0.0);
                 *want = want.min(hermite_min_level(e, &a, &b, dt));
                 // (Into its own slot; the fold keeps the lower, from +inf.)
-                assert_eq!(batch.push(j, e, &a, &b, g), g + 1 == BATCH);
+                assert_eq!(batch.push(j, e, &a, &b, g, None), g + 1 == BATCH);
             }
             for &isa in &isas {
                 let mut out = [0.0; BATCH];
@@ -294,7 +339,7 @@ mod tests {
             }
             let mut levels = [f64::INFINITY; BATCH];
             let mut b = batch;
-            b.flush(dt, &field, &mut levels);
+            b.flush(&SupervisorParams::new(Default::default(), dt).unwrap(), &field, &mut levels, None);
             assert_eq!(b.len(), 0);
             for g in 0..BATCH {
                 assert_eq!(levels[g].to_bits(), want[g].to_bits(), "flushed, round {round}, slot {g}");

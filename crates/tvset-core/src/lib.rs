@@ -50,6 +50,7 @@ pub mod limit_cycle;
 pub mod obstacle;
 pub mod onboard;
 pub mod path;
+mod plan_ahead;
 pub mod quintic;
 pub mod scenario;
 pub mod sim;

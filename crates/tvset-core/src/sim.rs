@@ -53,9 +53,10 @@ use crate::level_batch::LevelBatch;
 use crate::limit_cycle::{CycleParts, LimitCycle};
 use crate::obstacle::{NearCell, ObstacleField};
 use crate::path::{LeaderPath, Path};
+use crate::plan_ahead::PlanAhead;
 use crate::supervisor::{
-    blend, hermite_min_level, AvoidanceConfig, Event, EventKind, ModeKind, Policy, Reference, Role, Supervisor,
-    SupervisorParams, VirtualFuture,
+    blend, hermite_min_level, AvoidanceConfig, Event, EventKind, ModeKind, PlannedEnds, Policy, Reference, Role,
+    Supervisor, SupervisorParams, VirtualFuture,
 };
 
 /// Above this magnitude a state or control counts as diverged.
@@ -778,6 +779,12 @@ impl Lane {
     /// Runs the switching rules at the start of the step.
     #[inline]
     fn supervise(&self, c: &mut Cold, cx: &StepContext<'_>) {
+        self.supervise_planned(c, cx, &());
+    }
+
+    /// [`Lane::supervise`] with the plans integrated ahead for this follower.
+    #[inline]
+    fn supervise_planned(&self, c: &mut Cold, cx: &StepContext<'_>, planned: &impl PlannedEnds) {
         let now = Kinematics::new(Vector2::new(self.x[0], self.x[1]), Vector2::new(self.x[2], self.x[3]), self.acc);
         c.n_events = 0;
         let fut = FormationFuture { ring: cx.ring, base: cx.n, offset: self.offset };
@@ -789,7 +796,18 @@ impl Lane {
                 *n_events += 1;
             }
         };
-        c.sup.supervise(cx.params, cx.field, Role::Follower, cx.n, cx.t, &now, c.prev.as_ref(), &fut, &mut emit);
+        c.sup.supervise_planned(
+            cx.params,
+            cx.field,
+            Role::Follower,
+            cx.n,
+            cx.t,
+            &now,
+            c.prev.as_ref(),
+            &fut,
+            &mut emit,
+            planned,
+        );
     }
 
     /// The final record: the switching rules (when `busy`) and the control at the current
@@ -944,7 +962,8 @@ impl Lane {
     ) -> bool {
         let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), *u1);
         let b = Kinematics::new(Vector2::new(x_new[0], x_new[1]), Vector2::new(x_new[2], x_new[3]), *u4);
-        let busy = if cx.field.is_empty() { false } else { level_along(cx, NearCell::default(), &a, &b, lv, i) };
+        let busy =
+            if cx.field.is_empty() { false } else { level_along(cx, NearCell::default(), &a, &b, lv, i, &c.sup) };
         c.prev = Some(a);
         self.x = x_new;
         busy || c.diverged.is_some() || !c.sup.is_quiescent()
@@ -956,6 +975,10 @@ impl Lane {
 /// within the step's length: the query [`Supervisor::supervise`]'s detection makes at the next
 /// step. `cell` is the broad phase's cell of `a.pos` when the caller has looked it up, else
 /// empty ([`NearCell`]).
+///
+/// `sup`: the follower's supervisor. Where its switching rules may detect an obstacle at the
+/// next step ([`Supervisor::may_detect`]), the levels that will be detected (below the safety
+/// level) request the plan's cycle solution ([`PlanAhead::request`]).
 #[inline]
 fn level_along(
     cx: &StepContext<'_>,
@@ -964,6 +987,7 @@ fn level_along(
     b: &Kinematics,
     lv: &mut Levels<'_>,
     i: usize,
+    sup: &Supervisor,
 ) -> bool {
     let dt = cx.params.dt;
     let len = (b.pos - a.pos).norm();
@@ -974,10 +998,11 @@ fn level_along(
             fold_level(row, j, hermite_min_level(obs.ellipse(), a, b, dt));
         });
     }
+    let ahead = (lv.plans.is_some() && sup.may_detect(cx.params.cfg.policy == Policy::Guarded)).then_some(i);
     cx.field.for_each_near_step_in(cell, &a.pos, &b.pos, len, |j, obs| {
         // (Into the slot `fold_level` folds into.)
-        if lv.batch.push(j, obs.ellipse(), a, b, row + if m > 1 { j } else { 0 }) {
-            lv.batch.flush(dt, cx.field, lv.levels);
+        if lv.batch.push(j, obs.ellipse(), a, b, row + if m > 1 { j } else { 0 }, ahead) {
+            lv.batch.flush(cx.params, cx.field, lv.levels, lv.plans.as_deref_mut());
         }
     })
 }
@@ -1067,12 +1092,17 @@ struct Extras<'a, 'b, const N: usize = PER_LANE_MAX> {
 /// [`step_pack`]'s scratch: the vector step's results, its lanes' own targets, the
 /// avoiding followers of wide packs gathered for a dense step (built at the first one), and
 /// the pairs of steps and obstacles whose minimum levels are computed together.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Default)]
 struct Scratch {
     step: NominalStep,
     targets: LaneTargets,
     gather: Option<Gather>,
     levels: LevelBatch,
+    /// The cycle solutions of the next step's transitions in, integrated ahead
+    /// ([`crate::plan_ahead`]): only in the scratch kept from step to step (sequential
+    /// stepping), where the next step finds them. (Boxed: 60 KB that a move of the
+    /// simulation would copy.)
+    plans: Option<Box<PlanAhead>>,
 }
 
 /// Where [`level_along`] puts a step's minimum levels: into `levels` (a block's rows of
@@ -1086,6 +1116,8 @@ struct Levels<'r> {
     levels: &'r mut [f64],
     m: usize,
     direct: bool,
+    /// Where the levels of followers that may detect at the next step request their plans.
+    plans: Option<&'r mut PlanAhead>,
 }
 
 /// One dense pack of [`Gather`]: lanes gathered from many packs, their references' stage
@@ -1859,6 +1891,7 @@ fn nominal_step_loop<const VW: usize>(
 /// `targets`, they get that reference's stages there (and their next cycle state in
 /// `targets.z_next`), the others their nominal targets when any lane has its own.
 #[inline(never)]
+#[allow(clippy::too_many_arguments)]
 fn supervise_busy(
     pack: &Pack,
     cold: &mut [Cold],
@@ -1866,6 +1899,8 @@ fn supervise_busy(
     busy: LaneBits,
     live: usize,
     mut targets: Option<&mut LaneTargets>,
+    mut plans: Option<&mut PlanAhead>,
+    base: usize,
 ) -> LaneBits {
     let (ls, dt) = (cx.ls, cx.params.dt);
     let mut own: LaneBits = 0;
@@ -1874,7 +1909,15 @@ fn supervise_busy(
         let l = rest.trailing_zeros() as usize;
         rest &= rest - 1;
         let (c, f) = (&mut cold[l], pack.lane(l));
-        f.supervise(c, cx);
+        match plans.as_deref_mut() {
+            Some(p) => {
+                let view = p.of(base + l);
+                f.supervise_planned(c, cx, &view);
+                let hits = view.hits();
+                p.hits += hits;
+            }
+            None => f.supervise(c, cx),
+        }
         let reference = c.sup.reference(cx.field);
         if matches!(reference, Reference::Nominal) {
             continue;
@@ -1921,9 +1964,8 @@ fn step_pack<const EXTRAS: bool>(
     scratch: &mut Scratch,
     ahead: Option<&mut PathAhead<'_>>,
 ) {
-    let Scratch { step: out, targets, gather, levels: batch } = scratch;
+    let Scratch { step: out, targets, gather, levels: batch, plans } = scratch;
     let live = cold.len().min(W);
-    let mut lv = Levels { batch, levels: min_level, m, direct: live <= PER_LANE_MAX };
     let ls = cx.ls;
     let dt = cx.params.dt;
     let busy = pack.busy;
@@ -1938,8 +1980,9 @@ fn step_pack<const EXTRAS: bool>(
     let per_lane = EXTRAS && live <= PER_LANE_MAX;
     let own = match busy & all {
         0 => 0,
-        b => supervise_busy(pack, cold, cx, b, live, per_lane.then_some(&mut *targets)),
+        b => supervise_busy(pack, cold, cx, b, live, per_lane.then_some(&mut *targets), plans.as_deref_mut(), base),
     };
+    let mut lv = Levels { batch, levels: min_level, m, direct: live <= PER_LANE_MAX, plans: plans.as_deref_mut() };
     let vec_own = if per_lane { own } else { 0 };
     // (Gathered only where the step records nothing: a recorded step appends each
     // follower's row in index order.)
@@ -2054,7 +2097,7 @@ fn step_pack<const EXTRAS: bool>(
                 let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), u1);
                 let xn = Vector2::new(out.x[0][l], out.x[1][l]);
                 let b = Kinematics::new(xn, Vector2::new(out.x[2][l], out.x[3][l]), u4);
-                let near = level_along(cx, cells[l], &a, &b, &mut lv, i);
+                let near = level_along(cx, cells[l], &a, &b, &mut lv, i, &c.sup);
                 if near {
                     c.prev = Some(a);
                 }
@@ -2237,6 +2280,13 @@ impl Simulation {
         let params = SupervisorParams::new(avoidance, options.dt)?;
         model.obstacles.check_rk4_cycles(options.dt)?;
         let field = model.obstacles.clone();
+        // (Only packs wider than `PER_LANE_MAX` batch their levels, which request the plans.)
+        let q = model.offsets.len();
+        let plans_ahead = if field.is_empty() || q <= PER_LANE_MAX {
+            None
+        } else {
+            PlanAhead::new(params.dt, params.in_steps).map(Box::new)
+        };
         for (i, (off, x)) in model.offsets.iter().zip(&model.initial_states).enumerate() {
             // (The names are formatted only for an error: at q = 100,000 formatting them all
             // took 4.4 ms, 29 % of a zero-step `simulate` from Python.)
@@ -2342,7 +2392,8 @@ impl Simulation {
             result,
             n_records,
             errors: vec![0.0; q],
-            scratch: Scratch::default(),
+            // (Plans integrated ahead only among obstacles, and only when the plan's lengths fit.)
+            scratch: Scratch { plans: plans_ahead, ..Scratch::default() },
         };
         // Start rayon's pool now, and wait until every worker runs, rather than in the first
         // step (which must not allocate).
@@ -2895,7 +2946,7 @@ fn run_block_sequential(
             }
         }
         // The levels still batched (slots in this pack's rows).
-        scratch.levels.flush(steps.params.dt, steps.field, min_level);
+        scratch.levels.flush(steps.params, steps.field, min_level, None);
     }
     first
 }
@@ -2987,7 +3038,13 @@ fn run_sequential(
             step_pack::<true>(pack, lanes, cx, &mut rec, p * W, min_level, m, scratch, ahead.take());
             // A dense pack's worth of gathered lanes: their step.
             if let Some(g) = scratch.gather.as_mut().filter(|g| g.n >= W) {
-                let mut lv = Levels { batch: &mut scratch.levels, levels: min_level, m, direct: false };
+                let mut lv = Levels {
+                    batch: &mut scratch.levels,
+                    levels: min_level,
+                    m,
+                    direct: false,
+                    plans: scratch.plans.as_deref_mut(),
+                };
                 g.step_oldest(packs, cold, &mut lv, cx);
             }
         } else {
@@ -2997,12 +3054,21 @@ fn run_sequential(
     // The lanes still gathered.
     if let Some(g) = scratch.gather.as_mut() {
         while g.n > 0 {
-            let mut lv = Levels { batch: &mut scratch.levels, levels: min_level, m, direct: false };
+            let mut lv = Levels {
+                batch: &mut scratch.levels,
+                levels: min_level,
+                m,
+                direct: false,
+                plans: scratch.plans.as_deref_mut(),
+            };
             g.step_oldest(packs, cold, &mut lv, cx);
         }
     }
-    // The levels still batched.
-    scratch.levels.flush(cx.params.dt, cx.field, min_level);
+    // The levels still batched, and the plans they requested.
+    scratch.levels.flush(cx.params, cx.field, min_level, scratch.plans.as_deref_mut());
+    if let Some(p) = scratch.plans.as_deref_mut() {
+        p.end_step();
+    }
 }
 
 /// How many packs ahead of the one being stepped [`run_sequential`] prefetches: at
@@ -3048,6 +3114,29 @@ mod tests {
     use crate::scenario::Scenario;
 
     /// The lanes gathered over a run of `Scenario::grid(600, 60)`.
+    /// Plans integrated ahead ([`PlanAhead`]) are what the switching rules plan with: in a
+    /// grid of 600 followers among 60 obstacles every transition in takes its cycle solution
+    /// from them, one request each (the results are the same bits either way:
+    /// `tests/determinism.rs` compares with parallel stepping, whose steps integrate every
+    /// plan themselves).
+    #[test]
+    fn plans_integrated_ahead_are_taken() {
+        let opts = SimOptions { t_end: 3.0, dt: 0.01, record_every: 0, ..Default::default() };
+        let mut sim = Simulation::new(&Scenario::grid(600, 60).model().unwrap(), &opts).unwrap();
+        while !sim.finished() {
+            sim.step().unwrap();
+        }
+        let detected = sim.events().iter().filter(|e| e.kind == EventKind::Detected).count() as u64;
+        let hits = sim.scratch.plans.as_ref().map_or(0, |p| p.hits);
+        let requests = sim.scratch.plans.as_ref().map_or(0, |p| p.requests);
+        // (Every detection here is of an obstacle below the safety level along the step, the
+        // level that requested it.)
+        assert!(
+            detected >= 60 && hits == detected && requests == detected,
+            "{detected} detected, {hits} plans taken, {requests} requested"
+        );
+    }
+
     fn gathered(record_every: usize, parallel: bool) -> u64 {
         let opts = SimOptions { t_end: 3.0, dt: 0.01, record_every, parallel, ..Default::default() };
         let mut sim = Simulation::new(&Scenario::grid(600, 60).model().unwrap(), &opts).unwrap();

@@ -491,6 +491,13 @@ impl Supervisor {
     pub fn new() -> Self {
         Supervisor::default()
     }
+    /// Whether the switching rules of the next step may detect an obstacle (and plan a
+    /// transition in): in nominal mode, or leaving a cycle under the guarded policy.
+    #[inline]
+    pub(crate) fn may_detect(&self, guarded: bool) -> bool {
+        self.kind == ModeKind::Nominal || (guarded && self.kind == ModeKind::TransitionOut)
+    }
+
     /// The current mode.
     #[inline]
     pub fn mode(&self) -> ModeKind {
@@ -585,6 +592,25 @@ impl Supervisor {
         virt: &V,
         emit: &mut impl FnMut(EventKind, usize),
     ) {
+        self.supervise_planned(params, field, role, step, t, now, prev, virt, emit, &());
+    }
+
+    /// [`Supervisor::supervise`], with the cycle solutions of transitions in that were
+    /// integrated ahead (`planned`, [`PlannedEnds`]): the same switching, the same bits.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn supervise_planned<V: VirtualFuture + ?Sized>(
+        &mut self,
+        params: &SupervisorParams,
+        field: &ObstacleField,
+        role: Role,
+        step: u64,
+        t: f64,
+        now: &Kinematics,
+        prev: Option<&Kinematics>,
+        virt: &V,
+        emit: &mut impl FnMut(EventKind, usize),
+        planned: &impl PlannedEnds,
+    ) {
         let guarded = params.cfg.policy == Policy::Guarded;
         // 1. Transitions that end now.
         match self.kind {
@@ -666,8 +692,7 @@ impl Supervisor {
             return;
         }
         // 3. Detection.
-        let may_detect = self.kind == ModeKind::Nominal || (guarded && self.kind == ModeKind::TransitionOut);
-        if !may_detect {
+        if !self.may_detect(guarded) {
             return;
         }
         let current = (self.kind == ModeKind::TransitionOut).then_some(self.obstacle);
@@ -743,7 +768,8 @@ impl Supervisor {
                 })
                 .chain(back.filter(|_| !returned));
             let try_plan = |best: &mut Option<(usize, InPlan)>, j: usize, reversed: bool| {
-                let Some(plan) = self.plan_in(params, field, t, now, j, reversed) else { return false };
+                let ends = planned.ends(j, reversed, &now.pos);
+                let Some(plan) = self.plan_in_with(params, field, t, now, j, reversed, ends) else { return false };
                 let clear = plan.clear >= -PLAN_TOLERANCE || !guarded;
                 if best.as_ref().is_none_or(|b| plan.clear > b.1.clear) {
                     *best = Some((j, plan));
@@ -928,12 +954,36 @@ impl Supervisor {
         j: usize,
         reversed: bool,
     ) -> Option<InPlan> {
+        self.plan_in_with(params, field, t, now, j, reversed, None)
+    }
+
+    /// [`Supervisor::plan_in`] from the cycle solution's states at the lengths it tries,
+    /// `planned`, when they were integrated ahead ([`CycleEnds::ends`]'s values), else
+    /// integrated here.
+    #[allow(clippy::too_many_arguments)]
+    fn plan_in_with(
+        &self,
+        params: &SupervisorParams,
+        field: &ObstacleField,
+        t: f64,
+        now: &Kinematics,
+        j: usize,
+        reversed: bool,
+        planned: Option<&[(usize, Vector2<f64>)]>,
+    ) -> Option<InPlan> {
         let cycle = field.get(j).cycle_of(reversed);
         let guarded = params.cfg.policy == Policy::Guarded;
         let dt = params.dt;
         // l decays as K e^{-2t}: about 0.5 ln(1 + k) + 3.5 s from l = k to below 1e-3.
         let settle_steps = ((0.5 * (1.0 + params.cfg.safety_level).ln() + 3.5) / dt).ceil() as usize;
-        let ends = CycleEnds::new(cycle, now.pos, dt, params.in_steps);
+        let integrated;
+        let ends = match planned {
+            Some(ends) => ends,
+            None => {
+                integrated = CycleEnds::new(cycle, now.pos, dt, params.in_steps);
+                integrated.ends()
+            }
+        };
         let l_start = cycle.ellipse().level(&now.pos);
         let quintic = |n: usize, z_end: &Vector2<f64>| {
             let (f, a) = cycle.velocity_and_acceleration(z_end);
@@ -957,7 +1007,7 @@ impl Supervisor {
         // plan is then found at the cost of the checks it needs. Only when no plan is clear does
         // the order of their clearances decide; the stopped checks are then completed.
         let mut checked = [Checked::Unstable; usize::BITS as usize];
-        for (k, &(n, z_end)) in ends.ends().iter().enumerate() {
+        for (k, &(n, z_end)) in ends.iter().enumerate() {
             // (Guarded) a cycle solution that RK4 does not integrate stably at this `dt` is no
             // plan at all: its checks would judge positions that run off to infinity.
             if guarded && !keeps_level_identity(cycle.ellipse(), l_start, &z_end) {
@@ -987,7 +1037,7 @@ impl Supervisor {
         // No plan is clear: the best is the first of the largest clearance, each now whole (a
         // minimum over the same levels as the stopped check and the rest of them).
         let mut best: Option<InPlan> = None;
-        for (k, &(n, z_end)) in ends.ends().iter().enumerate() {
+        for (k, &(n, z_end)) in ends.iter().enumerate() {
             // (The same quintic as the first pass built: the same call.)
             let Some(q) = (!matches!(checked[k], Checked::Unstable)).then(|| quintic(n, &z_end)).flatten() else {
                 continue;
@@ -1208,6 +1258,23 @@ impl<V: VirtualFuture + ?Sized> VirtualFuture for Ahead<'_, V> {
     }
 }
 
+/// Cycle solutions of transitions in integrated ahead of the switching rules that plan them
+/// ([`Supervisor::supervise_planned`]).
+pub(crate) trait PlannedEnds {
+    /// The states `(n, z_n)` at the lengths [`plan_lengths`] gives (longest first) of the RK4
+    /// solution of obstacle `j`'s cycle (turning the other way when `reversed`) from `z0`,
+    /// if they were integrated: the same bits as [`CycleEnds::new`].
+    fn ends(&self, j: usize, reversed: bool, z0: &Vector2<f64>) -> Option<&[(usize, Vector2<f64>)]>;
+}
+
+/// None integrated ahead.
+impl PlannedEnds for () {
+    #[inline]
+    fn ends(&self, _: usize, _: bool, _: &Vector2<f64>) -> Option<&[(usize, Vector2<f64>)]> {
+        None
+    }
+}
+
 /// A planned transition onto a cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct InPlan {
@@ -1383,24 +1450,36 @@ pub fn keeps_level_identity(ellipse: &Ellipse, l0: f64, z: &Vector2<f64>) -> boo
 /// tried with: `n₀ = T_in/dt` steps, then `n_{k+1} = max(⌊n_k/2⌋, 2)` down to two
 /// ([`Supervisor::plan_in`]). One integration of `n₀` steps passes through all of them, the same
 /// steps from the same start as [`integrate_cycle`] for each length, so the same bits.
-struct CycleEnds {
+pub(crate) struct CycleEnds {
     ends: [(usize, Vector2<f64>); usize::BITS as usize],
     len: usize,
 }
 
+/// The lengths of the transitions in that [`Supervisor::plan_in`] tries, longest first, into
+/// `lengths` (as many as fit); returns how many there are.
+pub(crate) fn plan_lengths(n0: usize, lengths: &mut [usize]) -> usize {
+    // At most one per bit of `n₀`, plus the final 2.
+    let mut len = 0;
+    let mut n = n0;
+    loop {
+        if let Some(slot) = lengths.get_mut(len) {
+            *slot = n;
+        }
+        len += 1;
+        if n <= 2 {
+            return len;
+        }
+        n = (n / 2).max(2);
+    }
+}
+
 impl CycleEnds {
-    fn new(cycle: &LimitCycle, z0: Vector2<f64>, dt: f64, n0: usize) -> Self {
+    pub(crate) fn new(cycle: &LimitCycle, z0: Vector2<f64>, dt: f64, n0: usize) -> Self {
         let mut ends = [(0, z0); usize::BITS as usize];
-        // The lengths, longest first: at most one per bit of `n₀`, plus the final 2.
-        let mut len = 0;
-        let mut n = n0;
-        loop {
-            ends[len].0 = n;
-            len += 1;
-            if n <= 2 || len == ends.len() {
-                break;
-            }
-            n = (n / 2).max(2);
+        let mut lengths = [0; usize::BITS as usize];
+        let len = plan_lengths(n0, &mut lengths).min(ends.len());
+        for (e, &n) in ends.iter_mut().zip(&lengths[..len]) {
+            e.0 = n;
         }
         let mut z = z0;
         let mut done = 0;
@@ -1415,7 +1494,7 @@ impl CycleEnds {
     }
 
     /// `(n, z_n)`, longest first.
-    fn ends(&self) -> &[(usize, Vector2<f64>)] {
+    pub(crate) fn ends(&self) -> &[(usize, Vector2<f64>)] {
         &self.ends[..self.len]
     }
 }
