@@ -89,12 +89,6 @@ impl LevelBatch {
         self.n == BATCH
     }
 
-    /// The pairs held.
-    #[cfg(test)]
-    pub(crate) fn len(&self) -> usize {
-        self.n
-    }
-
     /// Computes every held pair's level and folds it into `levels[slot]` (kept where lower, as
     /// the simulator's rows of minimum levels are), in the order the pairs came; a pair whose
     /// level is below the safety level and whose obstacle turns as given (not
@@ -123,16 +117,10 @@ impl LevelBatch {
         levels: &mut [f64],
         mut plans: Option<&mut PlanAhead>,
     ) {
-        let (dt, k) = (params.dt, params.cfg.safety_level);
+        let k = params.cfg.safety_level;
         let mut out = [0.0; BATCH];
-        let chord = self.levels(crate::lanes::isa(), dt, &mut out);
-        for g in 0..self.n {
-            let mut l = out[g];
-            if chord >> g & 1 != 0 {
-                let e = field.get(self.obstacle[g] as usize).ellipse();
-                let (pa, pb) = ([self.s[0][g], self.s[1][g]], [self.s[4][g], self.s[5][g]]);
-                l = l.min(e.segment_min_level(&pa.into(), &pb.into()));
-            }
+        self.hermite_levels(params.dt, field, &mut out);
+        for (g, &l) in out.iter().enumerate().take(self.n) {
             let slot = &mut levels[self.slot[g]];
             if l < *slot {
                 *slot = l;
@@ -144,6 +132,39 @@ impl LevelBatch {
                 }
             }
         }
+        self.n = 0;
+    }
+
+    /// Every held pair's level along its step into `out` ([`hermite_min_level`]'s value, the
+    /// chord test included), in the order they came; the batch is left as it is.
+    #[inline]
+    pub(crate) fn hermite_levels(&self, dt: f64, field: &ObstacleField, out: &mut [f64; BATCH]) {
+        let chord = self.levels(crate::lanes::isa(), dt, out);
+        let mut rest = chord;
+        while rest != 0 {
+            let g = rest.trailing_zeros() as usize;
+            rest &= rest - 1;
+            let e = field.get(self.obstacle[g] as usize).ellipse();
+            let (pa, pb) = ([self.s[0][g], self.s[1][g]], [self.s[4][g], self.s[5][g]]);
+            out[g] = out[g].min(e.segment_min_level(&pa.into(), &pb.into()));
+        }
+    }
+
+    /// The held pairs.
+    #[inline]
+    pub(crate) fn held(&self) -> usize {
+        self.n
+    }
+
+    /// Pair `g`'s slot.
+    #[inline]
+    pub(crate) fn slot(&self, g: usize) -> usize {
+        self.slot[g]
+    }
+
+    /// Empties the batch (its pairs dropped).
+    #[inline]
+    pub(crate) fn clear(&mut self) {
         self.n = 0;
     }
 
@@ -340,7 +361,7 @@ mod tests {
             let mut levels = [f64::INFINITY; BATCH];
             let mut b = batch;
             b.flush(&SupervisorParams::new(Default::default(), dt).unwrap(), &field, &mut levels, None);
-            assert_eq!(b.len(), 0);
+            assert_eq!(b.held(), 0);
             for g in 0..BATCH {
                 assert_eq!(levels[g].to_bits(), want[g].to_bits(), "flushed, round {round}, slot {g}");
             }

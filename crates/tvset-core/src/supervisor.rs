@@ -145,6 +145,7 @@ use nalgebra::Vector2;
 use crate::ellipse::Ellipse;
 use crate::error::{finite, positive, Error, Result, VehicleId};
 use crate::kinematics::Kinematics;
+use crate::level_batch::{LevelBatch, BATCH};
 use crate::limit_cycle::LimitCycle;
 use crate::obstacle::{ObstacleField, Rotation};
 use crate::quintic::Quintic;
@@ -1630,6 +1631,10 @@ pub fn plan_min_level(field: &ObstacleField, dt: f64, n: usize, sample: impl FnM
 /// below `stop_below`: then that minimum (of the steps so far, below `stop_below`) and the
 /// step's end sample `Some(i)`, from which the rest of the minimum can be taken (the minimum of
 /// both parts is the whole one's); else the minimum and `None`.
+///
+/// The levels are computed [`BATCH`] pairs (a step, a nearby obstacle) at a time
+/// ([`LevelBatch`], the same bits as [`hermite_min_level`]) and folded in the order of the
+/// steps; a stopped check has sampled at most a batch's worth of steps past its stop.
 fn plan_min_level_from(
     field: &ObstacleField,
     dt: f64,
@@ -1638,21 +1643,52 @@ fn plan_min_level_from(
     stop_below: f64,
     mut sample: impl FnMut(usize) -> Kinematics,
 ) -> (f64, Option<usize>) {
+    let mut batch = LevelBatch::default();
+    // The minimum so far, and the step of the last level folded into it (whose check waits
+    // until its step's levels are all in).
+    let mut min = f64::INFINITY;
+    let mut pending: Option<usize> = None;
+    let mut stopped: Option<usize> = None;
+    // Folds the batch's levels in order; a step whose levels are all in is checked.
+    let fold = |batch: &mut LevelBatch, min: &mut f64, pending: &mut Option<usize>, stopped: &mut Option<usize>| {
+        let mut out = [0.0; BATCH];
+        batch.hermite_levels(dt, field, &mut out);
+        for (g, &l) in out.iter().enumerate().take(batch.held()) {
+            let step = batch.slot(g);
+            if let Some(p) = *pending {
+                if p != step && *min < stop_below {
+                    *stopped = Some(p);
+                    break;
+                }
+            }
+            *min = min.min(l);
+            *pending = Some(step);
+        }
+        batch.clear();
+    };
     let start = from.unwrap_or(0);
     let mut prev = sample(start);
-    let mut min = f64::INFINITY;
     for i in start + 1..=n {
         let cur = sample(i);
         let len = (cur.pos - prev.pos).norm();
-        field.for_each_near(&prev.pos, len, |_, obs| {
-            min = min.min(hermite_min_level(obs.ellipse(), &prev, &cur, dt));
+        field.for_each_near(&prev.pos, len, |j, obs| {
+            if stopped.is_none() && batch.push(j, obs.ellipse(), &prev, &cur, i, None) {
+                fold(&mut batch, &mut min, &mut pending, &mut stopped);
+            }
         });
-        if min < stop_below {
-            return (min, Some(i));
+        if stopped.is_some() {
+            break;
         }
         prev = cur;
     }
-    (min, None)
+    if stopped.is_none() {
+        fold(&mut batch, &mut min, &mut pending, &mut stopped);
+    }
+    match (stopped, pending) {
+        (Some(p), _) => (min, Some(p)),
+        (None, Some(p)) if min < stop_below => (min, Some(p)),
+        _ => (min, None),
+    }
 }
 
 #[cfg(test)]
@@ -1675,6 +1711,111 @@ mod tests {
             let m = cubic_min_on_unit(y0, d0, y1, d1);
             assert!((m - dense).abs() < 1e-9, "{y0} {d0} {y1} {d1}: {m} vs {dense}");
         }
+    }
+
+    /// [`plan_min_level_from`] from sample 0 written out with the scalar
+    /// [`hermite_min_level`], one step at a time.
+    fn scalar_min_level(
+        field: &ObstacleField,
+        dt: f64,
+        n: usize,
+        stop_below: f64,
+        mut sample: impl FnMut(usize) -> Kinematics,
+    ) -> (f64, Option<usize>) {
+        let mut prev = sample(0);
+        let mut min = f64::INFINITY;
+        for i in 1..=n {
+            let cur = sample(i);
+            let len = (cur.pos - prev.pos).norm();
+            field.for_each_near(&prev.pos, len, |_, obs| {
+                min = min.min(hermite_min_level(obs.ellipse(), &prev, &cur, dt));
+            });
+            if min < stop_below {
+                return (min, Some(i));
+            }
+            prev = cur;
+        }
+        (min, None)
+    }
+
+    /// `plan_min_level_from` (levels in batches folded in order, stopped after the first step
+    /// below the threshold) against [`scalar_min_level`], to the bit: random quintics among
+    /// up to four nearby obstacles (steps with several levels, batches that fill in the middle
+    /// of a step), for thresholds at every step's running minimum and just above it (a stop at
+    /// every step that lowers the minimum) and at ±∞, and resumed from each stop.
+    #[test]
+    fn batched_plan_levels_are_the_scalar_ones() {
+        let mut state = 0x3c6e_f372_fe94_f82b_u64;
+        let mut uniform = move |lo: f64, hi: f64| {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
+        };
+        let (mut stops, mut multi) = (0, 0);
+        let mut cases = 0;
+        while cases < 300 {
+            let m = 1 + (uniform(0.0, 4.0) as usize).min(3);
+            let obstacles: Vec<Obstacle> = (0..m)
+                .map(|k| {
+                    let c = Vector2::new(k as f64, uniform(-0.3, 0.3));
+                    Obstacle::new(
+                        Ellipse::new(c, uniform(0.2, 0.45), uniform(0.15, 0.4), uniform(-3.0, 3.0)).unwrap(),
+                        0.5,
+                    )
+                    .unwrap()
+                })
+                .collect();
+            // (Safety regions of level 3: each obstacle's reaches past its neighbours' centres.)
+            let Ok(field) = ObstacleField::new(obstacles, 3.0) else { continue };
+            let dt = [0.01, 0.05][cases % 2];
+            let n = 5 + uniform(0.0, 150.0) as usize;
+            // Through the cluster of obstacles at x = 0, 1, 2, 3.
+            let now = Kinematics::new(
+                Vector2::new(uniform(-1.0, 0.0), uniform(-0.7, 0.7)),
+                Vector2::new(uniform(-1.0, 3.0), uniform(-1.0, 1.0)),
+                Vector2::new(uniform(-1.0, 1.0), uniform(-1.0, 1.0)),
+            );
+            let end = Kinematics::new(
+                Vector2::new(uniform(2.5, 4.0), uniform(-0.7, 0.7)),
+                Vector2::new(uniform(-1.0, 3.0), uniform(-1.0, 1.0)),
+                Vector2::zeros(),
+            );
+            let Ok(q) = Quintic::new(0.0, n as f64 * dt, &now, &end) else { continue };
+            let sample = |i: usize| q.eval(i as f64 * dt);
+            // Every step's running minimum (the thresholds) and how many levels it has.
+            let mut prefix = Vec::new();
+            let mut min = f64::INFINITY;
+            for i in 1..=n {
+                let (a, b) = (sample(i - 1), sample(i));
+                let mut levels = 0;
+                field.for_each_near(&a.pos, (b.pos - a.pos).norm(), |_, obs| {
+                    min = min.min(hermite_min_level(obs.ellipse(), &a, &b, dt));
+                    levels += 1;
+                });
+                multi += usize::from(levels > 1);
+                prefix.push(min);
+            }
+            let mut thresholds = vec![f64::NEG_INFINITY, f64::INFINITY];
+            for &p in &prefix {
+                thresholds.extend([p, p.next_up()]);
+            }
+            for stop_below in thresholds {
+                let want = scalar_min_level(&field, dt, n, stop_below, sample);
+                let got = plan_min_level_from(&field, dt, None, n, stop_below, sample);
+                assert_eq!(
+                    (got.0.to_bits(), got.1),
+                    (want.0.to_bits(), want.1),
+                    "case {cases}, stop below {stop_below}"
+                );
+                if let Some(at) = got.1 {
+                    stops += 1;
+                    let rest = plan_min_level_from(&field, dt, Some(at), n, f64::NEG_INFINITY, sample);
+                    let whole = scalar_min_level(&field, dt, n, f64::NEG_INFINITY, sample).0;
+                    assert_eq!(got.0.min(rest.0).to_bits(), whole.to_bits(), "case {cases}, resumed at {at}");
+                }
+            }
+            cases += 1;
+        }
+        assert!(stops > 3000 && multi > 1000, "{stops} stops, {multi} steps with several levels");
     }
 
     /// The search of [`Supervisor::plan_in`] as first written: each length's cycle solution
@@ -1707,16 +1848,19 @@ mod tests {
                 if !guarded {
                     return (Some(InPlan { clear: 0.0, quintic: q, z_end, steps: n, reversed }), false);
                 }
-                let mut clear = plan_min_level(field, dt, n, |i| q.eval(t + i as f64 * dt));
+                let mut clear = scalar_min_level(field, dt, n, f64::NEG_INFINITY, |i| q.eval(t + i as f64 * dt)).0;
                 if clear >= -PLAN_TOLERANCE && !settles_alone(field, j, cycle, &z_end, dt) {
                     let mut z = z_end;
-                    clear = clear.min(plan_min_level(field, dt, settle_steps, |i| {
-                        if i > 0 {
-                            z = rk4_cycle_step(cycle, &z, dt);
-                        }
-                        let (f, a) = cycle.velocity_and_acceleration(&z);
-                        Kinematics::new(z, f, a)
-                    }));
+                    clear = clear.min(
+                        scalar_min_level(field, dt, settle_steps, f64::NEG_INFINITY, |i| {
+                            if i > 0 {
+                                z = rk4_cycle_step(cycle, &z, dt);
+                            }
+                            let (f, a) = cycle.velocity_and_acceleration(&z);
+                            Kinematics::new(z, f, a)
+                        })
+                        .0,
+                    );
                     settle_decided |= clear < -PLAN_TOLERANCE;
                 }
                 if best.as_ref().is_none_or(|b| clear > b.clear) {
