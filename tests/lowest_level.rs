@@ -1,6 +1,7 @@
 //! The broad phase's searches against the full scans they replace, for fields large enough to
 //! use the grid: `ObstacleField::lowest_level` (the lowest level of eq 14 over every obstacle
-//! and the first obstacle, by index, containing the point, bit for bit) and
+//! and the first obstacle, by index, containing the point, bit for bit; capped,
+//! `lowest_level_below`, the same below the cap) and
 //! `ObstacleField::any_other_near` (the disc test of `for_each_near` at any distance).
 
 use nalgebra::Vector2;
@@ -87,6 +88,12 @@ proptest! {
             let (min, inside) = scan(&field, p);
             prop_assert_eq!(got.level.to_bits(), min.to_bits(), "p = {:?}", p);
             prop_assert_eq!(got.first_inside.map(|(j, l)| (j, l.to_bits())), inside.map(|(j, l)| (j, l.to_bits())));
+            // Capped: the same below the cap (caps from inside the nearest ellipse to far out).
+            for cap in [-0.5, 0.0, 0.3, 1.0, 4.0, 100.0, f64::INFINITY] {
+                let capped = field.lowest_level_below(p, cap);
+                prop_assert_eq!(capped.level.min(cap).to_bits(), min.min(cap).to_bits(), "p = {:?}, cap {}", p, cap);
+                prop_assert_eq!(capped.first_inside.map(|(j, l)| (j, l.to_bits())), inside.map(|(j, l)| (j, l.to_bits())));
+            }
         }
     }
 }

@@ -816,6 +816,15 @@ impl ObstacleField {
     /// astronomically far from the grid, are scanned in full. An empty field gives
     /// `(+∞, None)`.
     pub fn lowest_level(&self, p: &Vector2<f64>) -> LowestLevel {
+        self.lowest_level_below(p, f64::INFINITY)
+    }
+
+    /// [`ObstacleField::lowest_level`] where it is below `cap`: the same first obstacle
+    /// containing `p`, and a level whose `min(cap, ·)` is the lowest level's, bit for bit (the
+    /// search stops once every obstacle not yet seen is at a level above `cap`, so a level of
+    /// `cap` or more may be that of a nearer one than the lowest). The simulator's rows of
+    /// minimum levels start at the safety level, which caps them.
+    pub fn lowest_level_below(&self, p: &Vector2<f64>, cap: f64) -> LowestLevel {
         let mut out = LowestLevel { level: f64::INFINITY, first_inside: None };
         let g = &self.grid;
         let fx = ((p.x - g.origin.x) / g.cell).floor();
@@ -853,7 +862,7 @@ impl ObstacleField {
             }
             let d = (n - 1).max(0) as f64 * g.cell;
             let bound = (d / self.r_max) * (d / self.r_max) - 1.0;
-            if bound > out.level.max(0.0) {
+            if bound > out.level.min(cap).max(0.0) {
                 break;
             }
         }

@@ -887,6 +887,7 @@ impl Lane {
         rec: Option<RecordSlots<'_, '_>>,
         lv: &mut Levels<'_>,
         i: usize,
+        len: Option<f64>,
     ) -> bool {
         if let Some(z) = z_next {
             c.sup.set_cycle_state(z);
@@ -901,7 +902,7 @@ impl Lane {
         self.peak_sq = out.peak_sq[l];
         self.energy = out.energy[l];
         self.acc = u4;
-        self.close(c, cx, &x1, &u1, x_new, &u4, lv, i)
+        self.close(c, cx, &x1, &u1, x_new, &u4, lv, i, len)
     }
 
     /// Closes an integrated step from `x1` to `x_new` with stage controls `us`: the cycle
@@ -941,7 +942,7 @@ impl Lane {
                 return true;
             }
         }
-        self.close(c, cx, x1, &u1, x_new, &u4, lv, i)
+        self.close(c, cx, x1, &u1, x_new, &u4, lv, i, None)
     }
 
     /// The end of every integrated step from `x1` (control `u1`) to `x_new` (`u4`): the
@@ -959,38 +960,53 @@ impl Lane {
         u4: &Vector2<f64>,
         lv: &mut Levels<'_>,
         i: usize,
+        len: Option<f64>,
     ) -> bool {
         let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), *u1);
         let b = Kinematics::new(Vector2::new(x_new[0], x_new[1]), Vector2::new(x_new[2], x_new[3]), *u4);
-        let busy =
-            if cx.field.is_empty() { false } else { level_along(cx, NearCell::default(), &a, &b, lv, i, &c.sup) };
+        let busy = !cx.field.is_empty() && {
+            let len = len.unwrap_or_else(|| (b.pos - a.pos).norm());
+            level_along(cx, NearCell::default(), &a, &b, len, lv, i, &c.sup)
+        };
         c.prev = Some(a);
         self.x = x_new;
         busy || c.diverged.is_some() || !c.sup.is_quiescent()
     }
 }
 
+/// The length `|b − a|` of each lane's step from `a` to `b` (positions lane by lane), as
+/// [`level_along`] takes it: nalgebra's `(b − a).norm()`, `√(dx² + dy²)`, for all lanes in one
+/// loop (the square root off each lane's chain of dependencies).
+#[inline(always)]
+fn step_lengths(a: [&[f64; W]; 2], b: [&[f64; W]; 2]) -> [f64; W] {
+    std::array::from_fn(|l| {
+        let (dx, dy) = (b[0][l] - a[0][l], b[1][l] - a[1][l]);
+        (dx * dx + dy * dy).sqrt()
+    })
+}
+
 /// The minimum level of every nearby obstacle over follower `i`'s step `a → b` (to be folded
 /// into its row of `lv`, [`Levels`]), and whether the broad phase finds an obstacle near `b`
 /// within the step's length: the query [`Supervisor::supervise`]'s detection makes at the next
 /// step. `cell` is the broad phase's cell of `a.pos` when the caller has looked it up, else
-/// empty ([`NearCell`]).
+/// empty ([`NearCell`]); `len` is the step's length `(b.pos − a.pos).norm()`.
 ///
 /// `sup`: the follower's supervisor. Where its switching rules may detect an obstacle at the
 /// next step ([`Supervisor::may_detect`]), the levels that will be detected (below the safety
 /// level) request the plan's cycle solution ([`PlanAhead::request`]).
+#[allow(clippy::too_many_arguments)]
 #[inline]
 fn level_along(
     cx: &StepContext<'_>,
     cell: NearCell,
     a: &Kinematics,
     b: &Kinematics,
+    len: f64,
     lv: &mut Levels<'_>,
     i: usize,
     sup: &Supervisor,
 ) -> bool {
     let dt = cx.params.dt;
-    let len = (b.pos - a.pos).norm();
     let (m, row) = (lv.m, i * lv.m);
     if lv.direct {
         let row = &mut lv.levels[row..row + m];
@@ -1267,20 +1283,33 @@ impl Gather {
     /// ([`CycleLanes`]). At most `2·W` are held.
     #[inline]
     fn push(&mut self, p: usize, l: usize, f: &Lane, reference: &Reference, cx: &StepContext<'_>) {
+        if let Reference::Cycle { z, cycle } = reference {
+            return self.push_cycle(p, l, f, *z, cycle);
+        }
+        let (h, g) = self.slot_for(p, l, f);
+        let (kins, z) = reference_stages(reference, cx.t, cx.params.dt, |k| f.nominal(cx.ls, k));
+        h.targets.set(g, &kins, (-0.0, -0.0));
+        h.targets.z_next[g] = z;
+    }
+
+    /// [`Gather::push`] of a lane on a limit cycle ([`Reference::Cycle`]: cycle state `z`).
+    #[inline]
+    fn push_cycle(&mut self, p: usize, l: usize, f: &Lane, z: Vector2<f64>, cycle: &LimitCycle) {
+        let (h, g) = self.slot_for(p, l, f);
+        h.cycle.set(g, z, cycle);
+    }
+
+    /// The next slot, given to lane `l` of pack `p` (state `f`): its dense pack and lane.
+    #[inline]
+    fn slot_for(&mut self, p: usize, l: usize, f: &Lane) -> (&mut GatherPack, usize) {
         debug_assert!(self.n < 2 * W);
         let s = (self.start + self.n) % (2 * W);
-        let (h, g) = (&mut self.halves[s / W], s % W);
-        h.pack.set_lane(g, f);
-        if let Reference::Cycle { z, cycle } = reference {
-            h.cycle.set(g, *z, cycle);
-        } else {
-            let (kins, z) = reference_stages(reference, cx.t, cx.params.dt, |k| f.nominal(cx.ls, k));
-            h.targets.set(g, &kins, (-0.0, -0.0));
-            h.targets.z_next[g] = z;
-        }
         self.from[s] = (p as u32, l as u8);
         self.n += 1;
         self.pushed += 1;
+        let (h, g) = (&mut self.halves[s / W], s % W);
+        h.pack.set_lane(g, f);
+        (h, g)
     }
 
     /// Steps the oldest dense pack (its first `min(n, W)` lanes) and completes each of its
@@ -1293,14 +1322,15 @@ impl Gather {
             half.cycle.fill_stages(cx.params.dt, &mut half.targets);
         }
         gathered_step(half, k, cx);
-        for g in 0..k {
+        let lens = step_lengths([&half.pack.x[0], &half.pack.x[1]], [&half.out.x[0], &half.out.x[1]]);
+        for (g, &len) in lens.iter().enumerate().take(k) {
             let (p, l) = self.from[self.start + g];
             let (p, l) = (p as usize, l as usize);
             let i = p * W + l;
             let c = &mut cold[i];
             let mut f = half.pack.lane(g);
             let b = if half.out.ok >> g & 1 != 0 {
-                f.integrate_exact(c, cx, &half.out, g, half.targets.z_next[g], None, lv, i)
+                f.integrate_exact(c, cx, &half.out, g, half.targets.z_next[g], None, lv, i, Some(len))
             } else {
                 // (Not on the controller's fast path, or diverged: the scalar step handles both.)
                 f.integrate(c, cx, None, lv, i)
@@ -1918,12 +1948,12 @@ fn supervise_busy(
             }
             None => f.supervise(c, cx),
         }
-        let reference = c.sup.reference(cx.field);
-        if matches!(reference, Reference::Nominal) {
+        if !c.sup.tracks_own_reference() {
             continue;
         }
         own |= 1 << l;
         if let Some(targets) = targets.as_deref_mut() {
+            let reference = c.sup.reference(cx.field);
             let (kins, z) = reference_stages(&reference, cx.t, dt, |k| f.nominal(ls, k));
             targets.set(l, &kins, (-0.0, -0.0));
             targets.z_next[l] = z;
@@ -2044,6 +2074,9 @@ fn step_pack<const EXTRAS: bool>(
         return;
     }
     let (mut next_busy, mut slow): (LaneBits, LaneBits) = (0, 0);
+    // The exact lanes' step lengths, for their levels ([`level_along`]), at the first that
+    // needs them.
+    let mut lens: Option<[f64; W]> = None;
     // The other live lanes, in order (a loop over set bits: most lanes are fast).
     let mut rest = all & !fast;
     while rest != 0 {
@@ -2061,12 +2094,17 @@ fn step_pack<const EXTRAS: bool>(
             // reference unless that is its own and it was not given it.)
             let (mine, given) = (own >> l & 1 != 0, vec_own >> l & 1 != 0);
             let b = if was_busy && exact && mine == given {
-                f.integrate_exact(c, cx, out, l, if given { targets.z_next[l] } else { None }, slots, &mut lv, i)
+                let lens = lens.get_or_insert_with(|| step_lengths([&pack.x[0], &pack.x[1]], [&out.x[0], &out.x[1]]));
+                let z_next = if given { targets.z_next[l] } else { None };
+                f.integrate_exact(c, cx, out, l, z_next, slots, &mut lv, i, Some(lens[l]))
             } else if mine && gathers {
                 // Stepped with the gathered lanes (its results go into the pack then, over
                 // those of `out` copied below; its busy bit too).
-                let reference = c.sup.reference(cx.field);
-                gather.get_or_insert_with(Gather::new).push(base / W, l, &f, &reference, cx);
+                let g = gather.get_or_insert_with(Gather::new);
+                match c.sup.cycle_reference(cx.field) {
+                    Some((z, cycle)) => g.push_cycle(base / W, l, &f, z, cycle),
+                    None => g.push(base / W, l, &f, &c.sup.reference(cx.field), cx),
+                }
                 continue;
             } else if was_busy {
                 f.integrate(c, cx, slots, &mut lv, i)
@@ -2097,7 +2135,8 @@ fn step_pack<const EXTRAS: bool>(
                 let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), u1);
                 let xn = Vector2::new(out.x[0][l], out.x[1][l]);
                 let b = Kinematics::new(xn, Vector2::new(out.x[2][l], out.x[3][l]), u4);
-                let near = level_along(cx, cells[l], &a, &b, &mut lv, i, &c.sup);
+                let lens = lens.get_or_insert_with(|| step_lengths([&pack.x[0], &pack.x[1]], [&out.x[0], &out.x[1]]));
+                let near = level_along(cx, cells[l], &a, &b, lens[l], &mut lv, i, &c.sup);
                 if near {
                     c.prev = Some(a);
                 }
@@ -2314,7 +2353,8 @@ impl Simulation {
                     fold_level(row, j, l);
                 }
             } else {
-                let lowest = field.lowest_level(&p);
+                // (The row starts at the safety level: levels above it fold to nothing.)
+                let lowest = field.lowest_level_below(&p, params.cfg.safety_level);
                 if let Some((j, l)) = lowest.first_inside {
                     return Err(Self::starts_inside(v, j, l));
                 }

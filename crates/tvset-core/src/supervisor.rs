@@ -547,6 +547,25 @@ impl Supervisor {
         self.quintic.as_ref()
     }
 
+    /// Whether [`Supervisor::reference`] is a reference of the vehicle's own (not
+    /// [`Reference::Nominal`]), without building it (a cycle's or a blend's copies its
+    /// [`LimitCycle`]).
+    #[inline]
+    pub(crate) fn tracks_own_reference(&self) -> bool {
+        match self.kind {
+            ModeKind::Nominal => false,
+            ModeKind::TransitionIn => self.quintic.is_some(),
+            ModeKind::TransitionOut | ModeKind::OnCycle => true,
+        }
+    }
+
+    /// On a cycle: the cycle solution's state and the cycle ([`Reference::Cycle`] without
+    /// copying the cycle).
+    #[inline]
+    pub(crate) fn cycle_reference<'f>(&self, field: &'f ObstacleField) -> Option<(Vector2<f64>, &'f LimitCycle)> {
+        (self.kind == ModeKind::OnCycle).then(|| (self.z, field.get(self.obstacle).cycle_of(self.reversed)))
+    }
+
     /// The reference for the next step.
     #[inline]
     pub fn reference(&self, field: &ObstacleField) -> Reference {
@@ -1982,6 +2001,28 @@ mod tests {
             first > 100 && later > 100 && none > 100 && settled > 100 && paper > 50 && settle_stopped > 20,
             "{first} {later} {none} {settled} {paper} {settle_stopped}"
         );
+    }
+
+    /// `tracks_own_reference` is whether `reference` is not the nominal one, and
+    /// `cycle_reference` its cycle's, in every mode, with and without a quintic.
+    #[test]
+    fn tracks_own_reference_is_reference_not_nominal() {
+        let e = Ellipse::new(Vector2::new(0.0, 0.0), 1.0, 0.5, 0.3).unwrap();
+        let field = ObstacleField::new(vec![Obstacle::new(e, 0.5).unwrap()], 1.0).unwrap();
+        let k = |x: f64| Kinematics::new(Vector2::new(x, 0.0), Vector2::zeros(), Vector2::zeros());
+        let q = Quintic::new(0.0, 1.0, &k(3.0), &k(2.0)).unwrap();
+        for kind in [ModeKind::Nominal, ModeKind::TransitionIn, ModeKind::OnCycle, ModeKind::TransitionOut] {
+            for quintic in [None, Some(q)] {
+                let sup = Supervisor { kind, quintic, obstacle: 0, ..Supervisor::new() };
+                let own = !matches!(sup.reference(&field), Reference::Nominal);
+                assert_eq!(sup.tracks_own_reference(), own, "{kind:?}, quintic {}", quintic.is_some());
+                let cycle = match sup.reference(&field) {
+                    Reference::Cycle { z, cycle } => Some((z, cycle)),
+                    _ => None,
+                };
+                assert_eq!(sup.cycle_reference(&field).map(|(z, c)| (z, *c)), cycle, "{kind:?}");
+            }
+        }
     }
 
     #[test]
