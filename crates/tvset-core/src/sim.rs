@@ -2075,7 +2075,7 @@ fn step_pack<const EXTRAS: bool>(
     }
     let (mut next_busy, mut slow): (LaneBits, LaneBits) = (0, 0);
     // The exact lanes' step lengths, for their levels ([`level_along`]), at the first that
-    // needs them.
+    // needs them (in a wide pack; a narrow one's lanes take theirs one by one).
     let mut lens: Option<[f64; W]> = None;
     // The other live lanes, in order (a loop over set bits: most lanes are fast).
     let mut rest = all & !fast;
@@ -2094,9 +2094,11 @@ fn step_pack<const EXTRAS: bool>(
             // reference unless that is its own and it was not given it.)
             let (mine, given) = (own >> l & 1 != 0, vec_own >> l & 1 != 0);
             let b = if was_busy && exact && mine == given {
-                let lens = lens.get_or_insert_with(|| step_lengths([&pack.x[0], &pack.x[1]], [&out.x[0], &out.x[1]]));
+                let len = (!lv.direct).then(|| {
+                    lens.get_or_insert_with(|| step_lengths([&pack.x[0], &pack.x[1]], [&out.x[0], &out.x[1]]))[l]
+                });
                 let z_next = if given { targets.z_next[l] } else { None };
-                f.integrate_exact(c, cx, out, l, z_next, slots, &mut lv, i, Some(lens[l]))
+                f.integrate_exact(c, cx, out, l, z_next, slots, &mut lv, i, len)
             } else if mine && gathers {
                 // Stepped with the gathered lanes (its results go into the pack then, over
                 // those of `out` copied below; its busy bit too).
@@ -2135,8 +2137,12 @@ fn step_pack<const EXTRAS: bool>(
                 let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), u1);
                 let xn = Vector2::new(out.x[0][l], out.x[1][l]);
                 let b = Kinematics::new(xn, Vector2::new(out.x[2][l], out.x[3][l]), u4);
-                let lens = lens.get_or_insert_with(|| step_lengths([&pack.x[0], &pack.x[1]], [&out.x[0], &out.x[1]]));
-                let near = level_along(cx, cells[l], &a, &b, lens[l], &mut lv, i, &c.sup);
+                let len = if lv.direct {
+                    (b.pos - a.pos).norm()
+                } else {
+                    lens.get_or_insert_with(|| step_lengths([&pack.x[0], &pack.x[1]], [&out.x[0], &out.x[1]]))[l]
+                };
+                let near = level_along(cx, cells[l], &a, &b, len, &mut lv, i, &c.sup);
                 if near {
                     c.prev = Some(a);
                 }
