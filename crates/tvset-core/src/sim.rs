@@ -1033,6 +1033,36 @@ fn fold_level(row: &mut [f64], j: usize, l: f64) {
     }
 }
 
+/// [`NominalStep::copy_live_into`] of a full pack: its results into the pack, a row (one
+/// quantity of all [`W`] lanes, 192 bytes) at a time, which the compiler copies with the
+/// instruction set's widest registers in line where it may (a libc `memcpy` call per array
+/// was 3 % of a step among 1,000 obstacles).
+#[inline(always)]
+fn copy_rows(out: &NominalStep, pack: &mut Pack) {
+    for (to, from) in pack.x.iter_mut().zip(&out.x) {
+        *to = *from;
+    }
+    for (to, from) in pack.acc.iter_mut().zip(&out.u4) {
+        *to = *from;
+    }
+    pack.peak_sq = out.peak_sq;
+    pack.energy = out.energy;
+}
+
+/// [`copy_rows`] compiled for AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn copy_rows_avx512(out: &NominalStep, pack: &mut Pack) {
+    copy_rows(out, pack)
+}
+
+/// [`copy_rows`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn copy_rows_avx2(out: &NominalStep, pack: &mut Pack) {
+    copy_rows(out, pack)
+}
+
 /// Each lane's own stage targets for [`nominal_step`], where some lane of the pack tracks a
 /// reference of its own (a cycle, a quintic, a blend: [`reference_stages`]) rather than its
 /// nominal formation target: in a pack of at most [`PER_LANE_MAX`] lanes the vector step then
@@ -1438,10 +1468,18 @@ impl NominalStep {
     #[inline]
     fn copy_live_into(&self, pack: &mut Pack, live: usize) {
         if live == W {
-            pack.x = self.x;
-            pack.acc = self.u4;
-            pack.peak_sq = self.peak_sq;
-            pack.energy = self.energy;
+            match crate::lanes::isa() {
+                // SAFETY: `isa()` returns `Avx512` only where the processor has AVX-512F, the one
+                // feature `copy_rows_avx512` is compiled for.
+                #[cfg(target_arch = "x86_64")]
+                #[allow(unsafe_code)]
+                Isa::Avx512 => unsafe { copy_rows_avx512(self, pack) },
+                // SAFETY: as above, with AVX2.
+                #[cfg(target_arch = "x86_64")]
+                #[allow(unsafe_code)]
+                Isa::Avx2 => unsafe { copy_rows_avx2(self, pack) },
+                _ => copy_rows(self, pack),
+            }
         } else {
             for l in 0..live.min(W) {
                 for k in 0..4 {
