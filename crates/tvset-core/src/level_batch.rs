@@ -283,11 +283,7 @@ mod tests {
     /// batches. Fails when a select takes the wrong path or an operation is reordered.
     #[test]
     fn batch_levels_are_hermite_min_level_bit_for_bit() {
-        let mut state = 0x2545_f491_4f6c_dd1d_u64;
-        let mut uniform = move |lo: f64, hi: f64| {
-            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-            lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
-        };
+        let mut uniform = crate::lcg::uniform_in(0x2545_f491_4f6c_dd1d_u64);
         let ellipses: Vec<Ellipse> = (0..8)
             .map(|i| {
                 let c = Vector2::new(5.0 * i as f64, uniform(-1.0, 1.0));

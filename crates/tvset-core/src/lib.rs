@@ -45,6 +45,8 @@ pub mod enclosing;
 pub mod error;
 pub mod kinematics;
 pub mod lanes;
+#[cfg(test)]
+mod lcg;
 mod level_batch;
 pub mod limit_cycle;
 pub mod obstacle;

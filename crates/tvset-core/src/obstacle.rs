@@ -934,16 +934,7 @@ pub struct LowestLevel {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// Uniform numbers in `[0, 1)` from a 64-bit LCG (Knuth's MMIX constants) seeded with
-    /// `seed`: the same sequence on every platform.
-    fn uniform(seed: u64) -> impl FnMut() -> f64 {
-        let mut state = seed;
-        move || {
-            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        }
-    }
+    use crate::lcg::uniform;
 
     /// The grid stays within its memory bounds (at most 64 cells and 16 registrations per
     /// obstacle) for layouts that would break a grid sized by the reach alone: a huge span

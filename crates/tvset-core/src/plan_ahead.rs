@@ -324,11 +324,7 @@ mod tests {
     /// off; and a kept plan is found only by its own follower, obstacle, direction and start.
     #[test]
     fn integrated_ahead_is_cycle_ends_bit_for_bit() {
-        let mut state = 0x6a09_e667_f3bc_c909_u64;
-        let mut uniform = move |lo: f64, hi: f64| {
-            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-            lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
-        };
+        let mut uniform = crate::lcg::uniform_in(0x6a09_e667_f3bc_c909_u64);
         let obstacles: Vec<Obstacle> = (0..6)
             .map(|i| {
                 let e = Ellipse::new(

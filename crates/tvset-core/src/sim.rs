@@ -1166,6 +1166,19 @@ struct Levels<'r> {
     plans: Option<&'r mut PlanAhead>,
 }
 
+impl<'r> Levels<'r> {
+    /// Into `batch` (not `direct`), the plans requested into `plans` where there are any.
+    #[inline]
+    fn batched(
+        batch: &'r mut LevelBatch,
+        levels: &'r mut [f64],
+        m: usize,
+        plans: &'r mut Option<Box<PlanAhead>>,
+    ) -> Self {
+        Levels { batch, levels, m, direct: false, plans: plans.as_deref_mut() }
+    }
+}
+
 /// One dense pack of [`Gather`]: lanes gathered from many packs, their references' stage
 /// kinematics, and their vector step's results.
 #[derive(Debug, Clone, Copy)]
@@ -3122,14 +3135,12 @@ fn run_sequential(
             step_pack::<true>(pack, lanes, cx, &mut rec, p * W, min_level, m, scratch, ahead.take());
             // A dense pack's worth of gathered lanes: their step.
             if let Some(g) = scratch.gather.as_mut().filter(|g| g.n >= W) {
-                let mut lv = Levels {
-                    batch: &mut scratch.levels,
-                    levels: min_level,
-                    m,
-                    direct: false,
-                    plans: scratch.plans.as_deref_mut(),
-                };
-                g.step_oldest(packs, cold, &mut lv, cx);
+                g.step_oldest(
+                    packs,
+                    cold,
+                    &mut Levels::batched(&mut scratch.levels, min_level, m, &mut scratch.plans),
+                    cx,
+                );
             }
         } else {
             record_pack(pack, lanes, cx, &mut rec, p * W);
@@ -3138,14 +3149,7 @@ fn run_sequential(
     // The lanes still gathered.
     if let Some(g) = scratch.gather.as_mut() {
         while g.n > 0 {
-            let mut lv = Levels {
-                batch: &mut scratch.levels,
-                levels: min_level,
-                m,
-                direct: false,
-                plans: scratch.plans.as_deref_mut(),
-            };
-            g.step_oldest(packs, cold, &mut lv, cx);
+            g.step_oldest(packs, cold, &mut Levels::batched(&mut scratch.levels, min_level, m, &mut scratch.plans), cx);
         }
     }
     // The levels still batched, and the plans they requested.

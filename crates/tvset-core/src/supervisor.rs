@@ -1764,11 +1764,7 @@ mod tests {
     /// every step that lowers the minimum) and at ±∞, and resumed from each stop.
     #[test]
     fn batched_plan_levels_are_the_scalar_ones() {
-        let mut state = 0x3c6e_f372_fe94_f82b_u64;
-        let mut uniform = move |lo: f64, hi: f64| {
-            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-            lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
-        };
+        let mut uniform = crate::lcg::uniform_in(0x3c6e_f372_fe94_f82b_u64);
         let (mut stops, mut multi) = (0, 0);
         let mut cases = 0;
         while cases < 300 {
@@ -1904,11 +1900,7 @@ mod tests {
     /// one and at none, with and without the settling check, each seen many times.
     #[test]
     fn plan_in_is_the_whole_search_bit_for_bit() {
-        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut uniform = move |lo: f64, hi: f64| {
-            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-            lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
-        };
+        let mut uniform = crate::lcg::uniform_in(0x9e37_79b9_7f4a_7c15_u64);
         let (mut first, mut later, mut none, mut settled, mut paper) = (0, 0, 0, 0, 0);
         // Plans found unclear by the settling check, where no plan is clear.
         let mut settle_stopped = 0;
