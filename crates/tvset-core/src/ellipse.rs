@@ -130,8 +130,15 @@ impl Ellipse {
     /// The point `p` in the ellipse's unit-circle frame: `(u, v)` with `u² + v² = l + 1`.
     #[inline]
     pub fn to_unit(&self, p: &Vector2<f64>) -> Vector2<f64> {
-        let d = p - self.center;
-        Vector2::new((d.x * self.cos + d.y * self.sin) / self.a, (-d.x * self.sin + d.y * self.cos) / self.b)
+        let (u, v) = to_unit_of(&self.unit_frame(), p.x, p.y);
+        Vector2::new(u, v)
+    }
+
+    /// The numbers of the unit-circle frame as plain `f64`s: centre `x, y`, `cos φ`, `sin φ`,
+    /// `a`, `b` ([`to_unit_of`], [`level_of`]).
+    #[inline(always)]
+    pub(crate) fn unit_frame(&self) -> [f64; 6] {
+        [self.center.x, self.center.y, self.cos, self.sin, self.a, self.b]
     }
 
     /// The point of the unit-circle frame `u` back in absolute coordinates.
@@ -144,8 +151,7 @@ impl Ellipse {
     /// The level function `l` of eq 14 at the absolute position `p`.
     #[inline]
     pub fn level(&self, p: &Vector2<f64>) -> f64 {
-        let u = self.to_unit(p);
-        u.x * u.x + u.y * u.y - 1.0
+        level_of(&self.unit_frame(), p.x, p.y)
     }
 
     /// The gradient `∇l = 2 Rᵀ D R x̃` at the absolute position `p`.
@@ -283,6 +289,24 @@ impl Ellipse {
         }
         other.level(&boundary(0.5 * (lo + hi))).min(best.0) < 0.0
     }
+}
+
+/// `(x, y)` in the unit-circle frame `f` ([`Ellipse::unit_frame`]): the one implementation of
+/// [`Ellipse::to_unit`], on plain `f64`s so that loops over many ellipses vectorize it
+/// (`((dx cos φ + dy sin φ)/a, (−dx sin φ + dy cos φ)/b)`).
+#[inline(always)]
+pub(crate) fn to_unit_of(f: &[f64; 6], x: f64, y: f64) -> (f64, f64) {
+    let [cx, cy, cos, sin, a, b] = *f;
+    let (dx, dy) = (x - cx, y - cy);
+    ((dx * cos + dy * sin) / a, (-dx * sin + dy * cos) / b)
+}
+
+/// The level `l = u² + v² − 1` of eq 14 at `(x, y)`, through the unit-circle frame `f`: the one
+/// implementation of [`Ellipse::level`].
+#[inline(always)]
+pub(crate) fn level_of(f: &[f64; 6], x: f64, y: f64) -> f64 {
+    let (u, v) = to_unit_of(f, x, y);
+    u * u + v * v - 1.0
 }
 
 #[cfg(test)]

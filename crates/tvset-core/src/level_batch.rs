@@ -9,7 +9,7 @@
 //! whose displacement its end velocities do not explain also takes (SPEC §8) is left to the
 //! scalar [`Ellipse::segment_min_level`] for those pairs alone.
 
-use crate::ellipse::Ellipse;
+use crate::ellipse::{level_of, Ellipse};
 use crate::kinematics::Kinematics;
 use crate::lanes::Isa;
 use crate::obstacle::ObstacleField;
@@ -70,11 +70,8 @@ impl LevelBatch {
         ahead: Option<usize>,
     ) -> bool {
         let g = self.n;
-        let c = e.center();
-        let (cos, sin) = e.cos_sin();
-        let q = e.shape_matrix();
-        let parts =
-            [c.x, c.y, cos, sin, e.a(), e.b(), 2.0 * q[(0, 0)], 2.0 * q[(0, 1)], 2.0 * q[(1, 0)], 2.0 * q[(1, 1)]];
+        let ([cx, cy, cos, sin, ea, eb], q) = (e.unit_frame(), e.shape_matrix());
+        let parts = [cx, cy, cos, sin, ea, eb, 2.0 * q[(0, 0)], 2.0 * q[(0, 1)], 2.0 * q[(1, 0)], 2.0 * q[(1, 1)]];
         for (row, v) in self.e.iter_mut().zip(parts) {
             row[g] = v;
         }
@@ -216,9 +213,8 @@ fn levels_of(batch: &LevelBatch, dt: f64, out: &mut [f64; BATCH]) -> u32 {
 #[inline(always)]
 fn level_and_slope(e: &[f64; 10], x: f64, y: f64, vx: f64, vy: f64, dt: f64) -> (f64, f64) {
     let [cx, cy, cos, sin, a, b, q00, q01, q10, q11] = *e;
+    let l = level_of(&[cx, cy, cos, sin, a, b], x, y);
     let (dx, dy) = (x - cx, y - cy);
-    let (ux, uy) = ((dx * cos + dy * sin) / a, (-dx * sin + dy * cos) / b);
-    let l = ux * ux + uy * uy - 1.0;
     let (gx, gy) = (q00 * dx + q01 * dy, q10 * dx + q11 * dy);
     (l, (gx * vx + gy * vy) * dt)
 }

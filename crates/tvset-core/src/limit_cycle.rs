@@ -194,9 +194,17 @@ impl LimitCycle {
     /// The velocity `f` of eqs 16/20 at the absolute position `p`.
     #[inline]
     pub fn field(&self, p: &Vector2<f64>) -> Vector2<f64> {
-        let d = p - self.ellipse.center();
-        let l = self.ellipse.level(p);
-        self.h * d - l * d
+        let (fx, fy) = field_of(&self.field_parts(), p.x, p.y);
+        Vector2::new(fx, fy)
+    }
+
+    /// The numbers of [`LimitCycle::field`] as plain `f64`s: the ellipse's unit-circle frame
+    /// ([`Ellipse::unit_frame`]), then `H` row by row ([`field_of`], [`rk4_step_of`]).
+    #[inline(always)]
+    pub(crate) fn field_parts(&self) -> [f64; 10] {
+        let [cx, cy, cos, sin, a, b] = self.ellipse.unit_frame();
+        let h = &self.h;
+        [cx, cy, cos, sin, a, b, h[(0, 0)], h[(0, 1)], h[(1, 0)], h[(1, 1)]]
     }
 
     /// The Jacobian `J = H − l I − x̃ ∇lᵀ` of the field at `p`.
@@ -243,6 +251,33 @@ impl LimitCycle {
         let e = (-2.0 * t).exp();
         k * e / (1.0 - k * e)
     }
+}
+
+/// The field `H x̃ − l(x̃) x̃` of eqs 16/20 at `(x, y)` for the cycle `c`
+/// ([`LimitCycle::field_parts`]), the level through the unit-circle frame
+/// ([`crate::ellipse::level_of`]): the one implementation of [`LimitCycle::field`], on plain
+/// `f64`s so that loops over many cycles vectorize it (the products `H·x̃` as nalgebra forms
+/// them, `h₀₀x̃ + h₀₁ỹ` row by row).
+#[inline(always)]
+pub(crate) fn field_of(c: &[f64; 10], x: f64, y: f64) -> (f64, f64) {
+    let [cx, cy, cos, sin, a, b, h00, h01, h10, h11] = *c;
+    let l = crate::ellipse::level_of(&[cx, cy, cos, sin, a, b], x, y);
+    let (dx, dy) = (x - cx, y - cy);
+    ((h00 * dx + h01 * dy) - l * dx, (h10 * dx + h11 * dy) - l * dy)
+}
+
+/// One classical RK4 step of `dt` of the cycle ODE (eq 34) from `(x, y)` ([`field_of`]): the one
+/// implementation of [`crate::supervisor::rk4_cycle_step`] (`z + (dt/6)(k₁ + 2k₂ + 2k₃ + k₄)`,
+/// summed left to right).
+#[inline(always)]
+pub(crate) fn rk4_step_of(c: &[f64; 10], x: f64, y: f64, dt: f64) -> (f64, f64) {
+    let h2 = 0.5 * dt;
+    let k1 = field_of(c, x, y);
+    let k2 = field_of(c, x + h2 * k1.0, y + h2 * k1.1);
+    let k3 = field_of(c, x + h2 * k2.0, y + h2 * k2.1);
+    let k4 = field_of(c, x + dt * k3.0, y + dt * k3.1);
+    let sum = |a: f64, b: f64, c: f64, d: f64| a + 2.0 * b + 2.0 * c + d;
+    (x + (dt / 6.0) * sum(k1.0, k2.0, k3.0, k4.0), y + (dt / 6.0) * sum(k1.1, k2.1, k3.1, k4.1))
 }
 
 #[cfg(test)]

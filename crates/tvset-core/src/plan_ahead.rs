@@ -11,16 +11,17 @@
 //! ([`crate::level_batch`]). So the end of a step already knows which followers will detect
 //! which obstacle at the next: there each such follower's first plan is requested
 //! ([`PlanAhead::request`]), [`W`] requests are integrated together in one loop over
-//! lanes that the compiler vectorizes ([`PlanAhead::integrate`]: the operations of
-//! [`rk4_cycle_step`] in its order, so the same bits on every instruction set), and the
-//! states at every length the plan tries are kept, keyed by follower, obstacle and start
-//! ([`PlanAhead::ends`]). The switching rules then take them instead of integrating
+//! lanes that the compiler vectorizes ([`PlanAhead::integrate`]: lane by lane, the
+//! implementation of [`rk4_cycle_step`] itself, `crate::limit_cycle::rk4_step_of`, so the same
+//! bits on every instruction set), and the states at every length the plan tries are kept,
+//! keyed by follower, obstacle and start ([`PlanAhead::of`]). The switching rules then take them instead of integrating
 //! ([`PlannedEnds`]); a request that no plan uses costs one lane of one loop, a plan that
 //! finds nothing kept integrates as before.
 
 use nalgebra::Vector2;
 
 use crate::lanes::Isa;
+use crate::limit_cycle::rk4_step_of;
 use crate::obstacle::ObstacleField;
 use crate::supervisor::{plan_lengths, PlannedEnds};
 #[cfg(doc)]
@@ -111,11 +112,7 @@ impl PlanAhead {
         }
         let g = self.n;
         self.requests += 1;
-        let cycle = field.get(j).cycle_of(false);
-        let e = cycle.ellipse();
-        let (c, (cos, sin), h) = (e.center(), e.cos_sin(), cycle.h_matrix());
-        let parts = [c.x, c.y, cos, sin, e.a(), e.b(), h[(0, 0)], h[(0, 1)], h[(1, 0)], h[(1, 1)]];
-        for (row, v) in self.cycle.iter_mut().zip(parts) {
+        for (row, v) in self.cycle.iter_mut().zip(field.get(j).cycle_of(false).field_parts()) {
             row[g] = v;
         }
         (self.z[0][g], self.z[1][g]) = (z0.x, z0.y);
@@ -253,36 +250,12 @@ fn integrate_lanes(
         while done < mark {
             for g in 0..W {
                 let c: [f64; 10] = std::array::from_fn(|r| cycle[r][g]);
-                (x[g], y[g]) = rk4_step(&c, x[g], y[g], dt);
+                (x[g], y[g]) = rk4_step_of(&c, x[g], y[g], dt);
             }
             done += 1;
         }
         out[k] = [x, y];
     }
-}
-
-/// [`rk4_cycle_step`] for the cycle `c` (centre, `cos φ`, `sin φ`, `a`, `b`, `H`): nalgebra's
-/// operations in its order.
-#[inline(always)]
-fn rk4_step(c: &[f64; 10], x: f64, y: f64, dt: f64) -> (f64, f64) {
-    let h2 = 0.5 * dt;
-    let k1 = field(c, x, y);
-    let k2 = field(c, x + h2 * k1.0, y + h2 * k1.1);
-    let k3 = field(c, x + h2 * k2.0, y + h2 * k2.1);
-    let k4 = field(c, x + dt * k3.0, y + dt * k3.1);
-    let sum = |a: f64, b: f64, c: f64, d: f64| a + 2.0 * b + 2.0 * c + d;
-    (x + (dt / 6.0) * sum(k1.0, k2.0, k3.0, k4.0), y + (dt / 6.0) * sum(k1.1, k2.1, k3.1, k4.1))
-}
-
-/// [`crate::limit_cycle::LimitCycle::field`]: `H x̃ − l(x̃) x̃` (eqs 16, 20), the level through
-/// the unit-circle frame ([`crate::ellipse::Ellipse::level`]).
-#[inline(always)]
-fn field(c: &[f64; 10], x: f64, y: f64) -> (f64, f64) {
-    let [cx, cy, cos, sin, a, b, h00, h01, h10, h11] = *c;
-    let (dx, dy) = (x - cx, y - cy);
-    let (ux, uy) = ((dx * cos + dy * sin) / a, (-dx * sin + dy * cos) / b);
-    let l = ux * ux + uy * uy - 1.0;
-    ((h00 * dx + h01 * dy) - l * dx, (h10 * dx + h11 * dy) - l * dy)
 }
 
 /// [`integrate_lanes`] compiled for AVX-512F.

@@ -1532,12 +1532,8 @@ pub fn integrate_cycle(cycle: &LimitCycle, z0: Vector2<f64>, dt: f64, n: usize) 
 /// One RK4 step of the cycle ODE (eq 34).
 #[inline]
 pub fn rk4_cycle_step(cycle: &LimitCycle, z: &Vector2<f64>, dt: f64) -> Vector2<f64> {
-    let h2 = 0.5 * dt;
-    let k1 = cycle.field(z);
-    let k2 = cycle.field(&(z + h2 * k1));
-    let k3 = cycle.field(&(z + h2 * k2));
-    let k4 = cycle.field(&(z + dt * k3));
-    z + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    let (x, y) = crate::limit_cycle::rk4_step_of(&cycle.field_parts(), z.x, z.y, dt);
+    Vector2::new(x, y)
 }
 
 /// Whether the obstacle lies on the vehicle's way: the ray along its velocity, or the parabola
