@@ -118,10 +118,7 @@ impl LevelBatch {
         let mut out = [0.0; BATCH];
         self.hermite_levels(params.dt, field, &mut out);
         for (g, &l) in out.iter().enumerate().take(self.n) {
-            let slot = &mut levels[self.slot[g]];
-            if l < *slot {
-                *slot = l;
-            }
+            fold_min(&mut levels[self.slot[g]], l);
             if let Some(p) = plans.as_deref_mut().filter(|_| self.ahead[g] != u32::MAX && l < k) {
                 let j = self.obstacle[g] as usize;
                 if !field.get(j).is_auto() {
@@ -185,6 +182,15 @@ impl LevelBatch {
             _ => levels_of(self, dt, out),
         };
         chord & ((1u64 << self.n) - 1) as u32
+    }
+}
+
+/// Folds the level `l` into `slot`, kept where lower (a NaN is never kept, and of two equal
+/// levels the first stays): the rule of every minimum level the simulator keeps.
+#[inline(always)]
+pub(crate) fn fold_min(slot: &mut f64, l: f64) {
+    if l < *slot {
+        *slot = l;
     }
 }
 

@@ -49,7 +49,7 @@ use crate::control::{FormationController, LaneVector, Lanes, LANES};
 use crate::error::{positive, Error, Result, VehicleId};
 use crate::kinematics::Kinematics;
 use crate::lanes::Isa;
-use crate::level_batch::LevelBatch;
+use crate::level_batch::{fold_min, LevelBatch};
 use crate::limit_cycle::{CycleParts, LimitCycle};
 use crate::obstacle::{NearCell, ObstacleField};
 use crate::path::{LeaderPath, Path};
@@ -1017,19 +1017,27 @@ fn level_along(
     let ahead = (lv.plans.is_some() && sup.may_detect(cx.params.cfg.policy == Policy::Guarded)).then_some(i);
     cx.field.for_each_near_step_in(cell, &a.pos, &b.pos, len, |j, obs| {
         // (Into the slot `fold_level` folds into.)
-        if lv.batch.push(j, obs.ellipse(), a, b, row + if m > 1 { j } else { 0 }, ahead) {
+        if lv.batch.push(j, obs.ellipse(), a, b, row + level_column(m, j), ahead) {
             lv.batch.flush(cx.params, cx.field, lv.levels, lv.plans.as_deref_mut());
         }
     })
 }
 
-/// Folds the level `l` of obstacle `j` into a vehicle's row of [`Metrics::min_level`]: into
-/// column `j` when the row has one per obstacle, into its only column otherwise.
+/// Folds the level `l` of obstacle `j` into a vehicle's row of [`Metrics::min_level`]
+/// ([`level_column`], [`fold_min`]).
 #[inline]
 fn fold_level(row: &mut [f64], j: usize, l: f64) {
-    let k = if row.len() > 1 { j } else { 0 };
-    if l < row[k] {
-        row[k] = l;
+    fold_min(&mut row[level_column(row.len(), j)], l);
+}
+
+/// The column of obstacle `j` in a row of `m` columns of [`Metrics::min_level`]: `j` when the
+/// row has one per obstacle, its only column otherwise.
+#[inline]
+fn level_column(m: usize, j: usize) -> usize {
+    if m > 1 {
+        j
+    } else {
+        0
     }
 }
 
@@ -1321,14 +1329,12 @@ impl Gather {
     }
 
     /// Adds follower `f` (lane `l` of pack `p`) on `reference` (its own, not nominal), with
-    /// its reference's stage kinematics and next cycle state ([`reference_stages`]): computed
-    /// here, or for a limit cycle's, with the other cycle lanes just before the step
-    /// ([`CycleLanes`]). At most `2·W` are held.
+    /// its reference's stage kinematics and next cycle state ([`reference_stages`]), computed
+    /// here. (A follower on a limit cycle goes in by [`Gather::push_cycle`] instead, whose
+    /// stages are computed with the other cycle lanes' just before the step, [`CycleLanes`]:
+    /// the same bits.) At most `2·W` are held.
     #[inline]
     fn push(&mut self, p: usize, l: usize, f: &Lane, reference: &Reference, cx: &StepContext<'_>) {
-        if let Reference::Cycle { z, cycle } = reference {
-            return self.push_cycle(p, l, f, *z, cycle);
-        }
         let (h, g) = self.slot_for(p, l, f);
         let (kins, z) = reference_stages(reference, cx.t, cx.params.dt, |k| f.nominal(cx.ls, k));
         h.targets.set(g, &kins, (-0.0, -0.0));
