@@ -788,6 +788,16 @@ impl ObstacleField {
         near_b
     }
 
+    /// Whether [`ObstacleField::for_each_near_step_in`] over the step `a → b` of length `len`
+    /// from `cell` visits no obstacle and returns `false`: that query itself, its answer
+    /// discarded (the same disc tests, bit for bit).
+    #[inline]
+    pub(crate) fn step_misses_cell(&self, cell: NearCell, a: &Vector2<f64>, b: &Vector2<f64>, len: f64) -> bool {
+        let mut visited = false;
+        let near_b = self.for_each_near_step_in(cell, a, b, len, |_, _| visited = true);
+        !visited && !near_b
+    }
+
     /// The distance by which every obstacle's registration in the grid exceeds its safety
     /// region: queries with `extra <= pad` are answered from one cell.
     #[inline]

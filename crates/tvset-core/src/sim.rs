@@ -887,7 +887,7 @@ impl Lane {
         rec: Option<RecordSlots<'_, '_>>,
         lv: &mut Levels<'_>,
         i: usize,
-        len: Option<f64>,
+        along: Option<(f64, NearCell)>,
     ) -> bool {
         if let Some(z) = z_next {
             c.sup.set_cycle_state(z);
@@ -902,7 +902,7 @@ impl Lane {
         self.peak_sq = out.peak_sq[l];
         self.energy = out.energy[l];
         self.acc = u4;
-        self.close(c, cx, &x1, &u1, x_new, &u4, lv, i, len)
+        self.close(c, cx, &x1, &u1, x_new, &u4, lv, i, along)
     }
 
     /// Closes an integrated step from `x1` to `x_new` with stage controls `us`: the cycle
@@ -960,13 +960,13 @@ impl Lane {
         u4: &Vector2<f64>,
         lv: &mut Levels<'_>,
         i: usize,
-        len: Option<f64>,
+        along: Option<(f64, NearCell)>,
     ) -> bool {
         let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), *u1);
         let b = Kinematics::new(Vector2::new(x_new[0], x_new[1]), Vector2::new(x_new[2], x_new[3]), *u4);
         let busy = !cx.field.is_empty() && {
-            let len = len.unwrap_or_else(|| (b.pos - a.pos).norm());
-            level_along(cx, NearCell::default(), &a, &b, len, lv, i, &c.sup)
+            let (len, cell) = along.unwrap_or_else(|| ((b.pos - a.pos).norm(), NearCell::default()));
+            level_along(cx, cell, &a, &b, len, lv, i, &c.sup)
         };
         c.prev = Some(a);
         self.x = x_new;
@@ -979,10 +979,15 @@ impl Lane {
 /// loop (the square root off each lane's chain of dependencies).
 #[inline(always)]
 fn step_lengths(a: [&[f64; W]; 2], b: [&[f64; W]; 2]) -> [f64; W] {
-    std::array::from_fn(|l| {
-        let (dx, dy) = (b[0][l] - a[0][l], b[1][l] - a[1][l]);
-        (dx * dx + dy * dy).sqrt()
-    })
+    std::array::from_fn(|l| step_length(a[0][l], a[1][l], b[0][l], b[1][l]))
+}
+
+/// One step's length `|b − a|` from `a = (ax, ay)` to `b = (bx, by)`, as nalgebra's
+/// `(b − a).norm()` computes it: `√(dx² + dy²)` ([`step_lengths`] lane by lane).
+#[inline(always)]
+fn step_length(ax: f64, ay: f64, bx: f64, by: f64) -> f64 {
+    let (dx, dy) = (bx - ax, by - ay);
+    (dx * dx + dy * dy).sqrt()
 }
 
 /// The minimum level of every nearby obstacle over follower `i`'s step `a → b` (to be folded
@@ -1371,7 +1376,13 @@ impl Gather {
             half.cycle.fill_stages(cx.params.dt, &mut half.targets);
         }
         gathered_step(half, k, cx);
-        let lens = step_lengths([&half.pack.x[0], &half.pack.x[1]], [&half.out.x[0], &half.out.x[1]]);
+        let (a, b) = ([&half.pack.x[0], &half.pack.x[1]], [&half.out.x[0], &half.out.x[1]]);
+        let lens = step_lengths(a, b);
+        // Their cells for [`level_along`], looked up together.
+        let mut cells = [NearCell::default(); W];
+        if !cx.field.is_empty() {
+            cx.field.short_step_cells(a, b, half.out.ok & ((1u64 << k) - 1) as LaneBits, &mut cells);
+        }
         for (g, &len) in lens.iter().enumerate().take(k) {
             let (p, l) = self.from[self.start + g];
             let (p, l) = (p as usize, l as usize);
@@ -1379,7 +1390,7 @@ impl Gather {
             let c = &mut cold[i];
             let mut f = half.pack.lane(g);
             let b = if half.out.ok >> g & 1 != 0 {
-                f.integrate_exact(c, cx, &half.out, g, half.targets.z_next[g], None, lv, i, Some(len))
+                f.integrate_exact(c, cx, &half.out, g, half.targets.z_next[g], None, lv, i, Some((len, cells[g])))
             } else {
                 // (Not on the controller's fast path, or diverged: the scalar step handles both.)
                 f.integrate(c, cx, None, lv, i)
@@ -2077,8 +2088,12 @@ fn step_pack<const EXTRAS: bool>(
     // Idle lanes whose step meets no obstacle's reach (`ObstacleField::step_is_clear`: the
     // broad phase would visit nothing, so there is no level to fold and the lane stays idle).
     let mut clear: LaneBits = 0;
-    // The cells that test looked up, for the other idle lanes' [`level_along`].
+    // The cells that test looked up, for the other idle lanes' [`level_along`] (and, in a wide
+    // pack, for the busy lanes stepped by the vector step).
     let mut cells = [NearCell::default(); W];
+    // The exact lanes' step lengths, for their levels ([`level_along`]), at the first that
+    // needs them (in a wide pack; a narrow one's lanes take theirs one by one).
+    let mut lens: Option<[f64; W]> = None;
     // The vector step serves the idle lanes, the busy ones that the supervisor leaves on
     // their nominal target (near an obstacle, not avoiding it) and those given a reference of
     // their own (`targets`): it runs unless every lane has its own and was not given it.
@@ -2105,9 +2120,11 @@ fn step_pack<const EXTRAS: bool>(
         if cx.field.is_empty() {
             clear = all;
         } else {
-            let todo = out.ok & !busy & all;
+            // (The busy lanes that the vector step took toward their own reference.)
+            let busy_exact = if lv.direct { 0 } else { busy & !(own & !vec_own) };
+            let todo = out.ok & (!busy | busy_exact) & all;
             let short = cx.field.short_step_cells([&pack.x[0], &pack.x[1]], [&out.x[0], &out.x[1]], todo, &mut cells);
-            let mut rest = short;
+            let mut rest = short & !busy;
             while rest != 0 {
                 let l = rest.trailing_zeros() as usize;
                 rest &= rest - 1;
@@ -2115,6 +2132,21 @@ fn step_pack<const EXTRAS: bool>(
                 // (A step far from its cell's obstacles meets none of them either.)
                 let far = cell.is_empty() || cx.field.far_from_cell(cell, &Vector2::new(pack.x[0][l], pack.x[1][l]));
                 clear |= LaneBits::from(far) << l;
+            }
+            // In a wide pack, the other short steps with their lengths: those that the broad phase of
+            // [`level_along`] would find clear (`ObstacleField::step_misses_cell`, the same disc
+            // tests) are clear too. (Most of them: an approaching follower is within its
+            // obstacle's padded reach for a few dozen steps before it is within its reach.)
+            // (Each lane's length as `step_lengths` computes it: a few lanes' square roots cost
+            // less than the pack's.)
+            let mut rest = if lv.direct { 0 } else { short & !busy & !clear };
+            while rest != 0 {
+                let l = rest.trailing_zeros() as usize;
+                rest &= rest - 1;
+                let a = Vector2::new(pack.x[0][l], pack.x[1][l]);
+                let b = Vector2::new(out.x[0][l], out.x[1][l]);
+                let len = step_length(a.x, a.y, b.x, b.y);
+                clear |= LaneBits::from(cx.field.step_misses_cell(cells[l], &a, &b, len)) << l;
             }
         }
     }
@@ -2131,9 +2163,6 @@ fn step_pack<const EXTRAS: bool>(
         return;
     }
     let (mut next_busy, mut slow): (LaneBits, LaneBits) = (0, 0);
-    // The exact lanes' step lengths, for their levels ([`level_along`]), at the first that
-    // needs them (in a wide pack; a narrow one's lanes take theirs one by one).
-    let mut lens: Option<[f64; W]> = None;
     // The other live lanes, in order (a loop over set bits: most lanes are fast).
     let mut rest = all & !fast;
     while rest != 0 {
@@ -2151,11 +2180,14 @@ fn step_pack<const EXTRAS: bool>(
             // reference unless that is its own and it was not given it.)
             let (mine, given) = (own >> l & 1 != 0, vec_own >> l & 1 != 0);
             let b = if was_busy && exact && mine == given {
-                let len = (!lv.direct).then(|| {
-                    lens.get_or_insert_with(|| step_lengths([&pack.x[0], &pack.x[1]], [&out.x[0], &out.x[1]]))[l]
+                let along = (!lv.direct).then(|| {
+                    (
+                        lens.get_or_insert_with(|| step_lengths([&pack.x[0], &pack.x[1]], [&out.x[0], &out.x[1]]))[l],
+                        cells[l],
+                    )
                 });
                 let z_next = if given { targets.z_next[l] } else { None };
-                f.integrate_exact(c, cx, out, l, z_next, slots, &mut lv, i, len)
+                f.integrate_exact(c, cx, out, l, z_next, slots, &mut lv, i, along)
             } else if mine && gathers {
                 // Stepped with the gathered lanes (its results go into the pack then, over
                 // those of `out` copied below; its busy bit too).
