@@ -193,7 +193,13 @@ const REGISTRATIONS_PER_OBSTACLE: usize = 16;
 #[derive(Debug, Clone, PartialEq)]
 struct Grid {
     origin: Vector2<f64>,
+    /// The cells' side: a power of two, so that a coordinate's cell `(v − origin)/cell` is
+    /// `(v − origin)·inv_cell` bit for bit (both are the correctly rounded value of the same
+    /// exact quotient, a product by a power of two being exact), which the lookups compute
+    /// (a multiplication where a division was on each lookup's chain).
     cell: f64,
+    /// `1 / cell`, exact.
+    inv_cell: f64,
     nx: usize,
     ny: usize,
     /// `nx` and `ny` as `f64` (exact), for the bounds test of a query.
@@ -209,6 +215,7 @@ impl Grid {
         Grid {
             origin: Vector2::zeros(),
             cell: 1.0,
+            inv_cell: 1.0,
             nx: 0,
             ny: 0,
             nx_f: 0.0,
@@ -258,9 +265,12 @@ impl Grid {
             }
             total
         };
-        let mut cell = (2.0 * mean_reach).max(1e-9);
+        // (The power of two nearest that, in ratio, doubled while there are too many: between
+        // 0.71 and 1.41 times the size at the start, or at most twice the size at which the
+        // bounds first hold.)
+        let mut cell = pow2_near((2.0 * mean_reach).max(1e-9));
         while (span.x / cell).ceil() * (span.y / cell).ceil() > max_cells || registrations(cell) > max_items {
-            cell *= 1.5;
+            cell *= 2.0;
         }
         let (nx, ny) = dims(cell);
         let mut counts = vec![0u32; nx * ny + 1];
@@ -289,7 +299,7 @@ impl Grid {
                 }
             }
         }
-        Grid { origin: lo, cell, nx, ny, nx_f: nx as f64, ny_f: ny as f64, starts, items }
+        Grid { origin: lo, cell, inv_cell: 1.0 / cell, nx, ny, nx_f: nx as f64, ny_f: ny as f64, starts, items }
     }
 
     /// The obstacles registered in `p`'s cell (none outside the grid).
@@ -302,8 +312,9 @@ impl Grid {
     #[inline]
     fn cell(&self, p: &Vector2<f64>) -> NearCell {
         // (An empty grid has `nx_f = 0`: every point is outside.)
-        let fx = (p.x - self.origin.x) / self.cell;
-        let fy = (p.y - self.origin.y) / self.cell;
+        // (`(p − origin)/cell`, bit for bit: `cell` is a power of two.)
+        let fx = (p.x - self.origin.x) * self.inv_cell;
+        let fy = (p.y - self.origin.y) * self.inv_cell;
         if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx_f && fy < self.ny_f) {
             return NearCell::default();
         }
@@ -342,7 +353,7 @@ impl Grid {
 /// [`ObstacleField::short_step_cells`] in AVX-512F registers, eight lanes at a time (every
 /// lane of a register that holds one asked for; the result is masked by `lanes` afterwards):
 /// the same operations
-/// on each lane (`vsubpd`, `vmulpd`, `vaddpd`, `vdivpd` and ordered comparisons, correctly
+/// on each lane (`vsubpd`, `vmulpd`, `vaddpd` and ordered comparisons, correctly
 /// rounded as the scalars'), the cell's index truncated to `i32` where the lane lies inside
 /// the grid (`0 <= fx < nx`, where that truncation is `fx as i64`'s), and the cell's range
 /// loaded where the lane also steps short (none elsewhere). Falls back on the lane-by-lane
@@ -357,7 +368,7 @@ fn short_step_cells_avx512<const N: usize>(
     cells: &mut [NearCell; N],
 ) -> u32 {
     use core::arch::x86_64::{
-        _mm512_add_epi64, _mm512_add_pd, _mm512_cmp_pd_mask, _mm512_cvtepi32_epi64, _mm512_cvttpd_epi32, _mm512_div_pd,
+        _mm512_add_epi64, _mm512_add_pd, _mm512_cmp_pd_mask, _mm512_cvtepi32_epi64, _mm512_cvttpd_epi32,
         _mm512_loadu_pd, _mm512_mul_epu32, _mm512_mul_pd, _mm512_set1_epi64, _mm512_set1_pd, _mm512_storeu_si512,
         _mm512_sub_pd, _CMP_GE_OQ, _CMP_LE_OQ, _CMP_LT_OQ,
     };
@@ -368,7 +379,7 @@ fn short_step_cells_avx512<const N: usize>(
         return field.short_step_cells_of(a, b, lanes, cells);
     }
     let mut short = 0;
-    let (ox, oy, cell) = (_mm512_set1_pd(g.origin.x), _mm512_set1_pd(g.origin.y), _mm512_set1_pd(g.cell));
+    let (ox, oy, inv) = (_mm512_set1_pd(g.origin.x), _mm512_set1_pd(g.origin.y), _mm512_set1_pd(g.inv_cell));
     let (nx_f, ny_f, zero) = (_mm512_set1_pd(g.nx_f), _mm512_set1_pd(g.ny_f), _mm512_set1_pd(0.0));
     let (nine, pad2) = (_mm512_set1_pd(9.0), _mm512_set1_pd(field.pad * field.pad));
     let nx = _mm512_set1_epi64(g.nx as i64);
@@ -382,8 +393,8 @@ fn short_step_cells_avx512<const N: usize>(
         let (dx, dy) = (_mm512_sub_pd(bx, ax), _mm512_sub_pd(by, ay));
         let n2 = _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy));
         let is_short = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(_mm512_mul_pd(nine, n2), pad2);
-        let fx = _mm512_div_pd(_mm512_sub_pd(ax, ox), cell);
-        let fy = _mm512_div_pd(_mm512_sub_pd(ay, oy), cell);
+        let fx = _mm512_mul_pd(_mm512_sub_pd(ax, ox), inv);
+        let fy = _mm512_mul_pd(_mm512_sub_pd(ay, oy), inv);
         let inside = _mm512_cmp_pd_mask::<_CMP_GE_OQ>(fx, zero)
             & _mm512_cmp_pd_mask::<_CMP_GE_OQ>(fy, zero)
             & _mm512_cmp_pd_mask::<_CMP_LT_OQ>(fx, nx_f)
@@ -419,9 +430,9 @@ fn short_step_cells_avx2<const N: usize>(
     cells: &mut [NearCell; N],
 ) -> u32 {
     use core::arch::x86_64::{
-        _mm256_add_epi64, _mm256_add_pd, _mm256_cmp_pd, _mm256_cvtepi32_epi64, _mm256_cvttpd_epi32, _mm256_div_pd,
-        _mm256_loadu_pd, _mm256_movemask_pd, _mm256_mul_epu32, _mm256_mul_pd, _mm256_set1_epi64x, _mm256_set1_pd,
-        _mm256_storeu_si256, _mm256_sub_pd, _CMP_GE_OQ, _CMP_LE_OQ, _CMP_LT_OQ,
+        _mm256_add_epi64, _mm256_add_pd, _mm256_cmp_pd, _mm256_cvtepi32_epi64, _mm256_cvttpd_epi32, _mm256_loadu_pd,
+        _mm256_movemask_pd, _mm256_mul_epu32, _mm256_mul_pd, _mm256_set1_epi64x, _mm256_set1_pd, _mm256_storeu_si256,
+        _mm256_sub_pd, _CMP_GE_OQ, _CMP_LE_OQ, _CMP_LT_OQ,
     };
     let g = &field.grid;
     const { assert!(N <= 32, "the result holds a bit per lane") };
@@ -429,7 +440,7 @@ fn short_step_cells_avx2<const N: usize>(
         return field.short_step_cells_of(a, b, lanes, cells);
     }
     let mut short = 0;
-    let (ox, oy, cell) = (_mm256_set1_pd(g.origin.x), _mm256_set1_pd(g.origin.y), _mm256_set1_pd(g.cell));
+    let (ox, oy, inv) = (_mm256_set1_pd(g.origin.x), _mm256_set1_pd(g.origin.y), _mm256_set1_pd(g.inv_cell));
     let (nx_f, ny_f, zero) = (_mm256_set1_pd(g.nx_f), _mm256_set1_pd(g.ny_f), _mm256_set1_pd(0.0));
     let (nine, pad2) = (_mm256_set1_pd(9.0), _mm256_set1_pd(field.pad * field.pad));
     let nx = _mm256_set1_epi64x(g.nx as i64);
@@ -444,8 +455,8 @@ fn short_step_cells_avx2<const N: usize>(
         let (dx, dy) = (_mm256_sub_pd(bx, ax), _mm256_sub_pd(by, ay));
         let n2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
         let is_short = bits(_mm256_cmp_pd::<_CMP_LE_OQ>(_mm256_mul_pd(nine, n2), pad2));
-        let fx = _mm256_div_pd(_mm256_sub_pd(ax, ox), cell);
-        let fy = _mm256_div_pd(_mm256_sub_pd(ay, oy), cell);
+        let fx = _mm256_mul_pd(_mm256_sub_pd(ax, ox), inv);
+        let fy = _mm256_mul_pd(_mm256_sub_pd(ay, oy), inv);
         let inside = bits(_mm256_cmp_pd::<_CMP_GE_OQ>(fx, zero))
             & bits(_mm256_cmp_pd::<_CMP_GE_OQ>(fy, zero))
             & bits(_mm256_cmp_pd::<_CMP_LT_OQ>(fx, nx_f))
@@ -472,6 +483,11 @@ fn short_step_cells_avx2<const N: usize>(
 /// with it finds a cell the obstacle is registered in (monotone in `v`: the centre's cell lies
 /// between those of its extent's ends).
 #[inline]
+/// The power of two nearest `x > 0` in ratio (`2^round(log₂ x)`), within the normal range.
+fn pow2_near(x: f64) -> f64 {
+    2f64.powi((x.log2().round() as i32).clamp(-1022, 1023))
+}
+
 fn axis_cell(v: f64, origin: f64, cell: f64, n: usize) -> usize {
     (((v - origin) / cell).floor().max(0.0) as usize).min(n.max(1) - 1)
 }
@@ -975,6 +991,30 @@ mod tests {
             for (j, c) in centers.iter().enumerate() {
                 assert!(g.cell_items(c).contains(&(j as u32)), "layout {n}: obstacle {j} not in its centre's cell");
             }
+            grid_cells_divide_by_multiplying(&g, &format!("layout {n}"));
+        }
+        for (n, size) in [1e-300, 1e-9, 0.37, 3.0, 1e5, 1e150, 1e300].into_iter().enumerate() {
+            let (centers, reach) = line(30, size, size / 3.0);
+            grid_cells_divide_by_multiplying(&Grid::build(&centers, &reach), &format!("size {size:e} ({n})"));
+        }
+    }
+
+    /// The grid's cell is a power of two, and so `(v − origin)·inv_cell`, which the lookups
+    /// compute, is `(v − origin)/cell` bit for bit: at random offsets from tiny to huge (and
+    /// subnormal quotients), and on and either side of cell boundaries.
+    fn grid_cells_divide_by_multiplying(g: &Grid, what: &str) {
+        let mantissa = g.cell.to_bits() & ((1 << 52) - 1);
+        assert!(g.cell.is_normal() && mantissa == 0, "{what}: cell {:e} is not a power of two", g.cell);
+        assert_eq!(g.inv_cell, 1.0 / g.cell, "{what}");
+        let mut next = uniform(0x9e37);
+        for k in 0..2000 {
+            let d = match k % 4 {
+                0 => (next() - 0.5) * g.cell * 1e3,
+                1 => (next() - 0.5) * g.cell * 1e-300,
+                2 => ((k / 4) as f64 - 200.0) * g.cell,
+                _ => f64::from_bits((((k / 4) as f64 - 200.0) * g.cell).to_bits().wrapping_add(1)),
+            };
+            assert_eq!((d * g.inv_cell).to_bits(), (d / g.cell).to_bits(), "{what}: offset {d:e}");
         }
     }
 
