@@ -119,10 +119,11 @@ impl LevelBatch {
         self.hermite_levels(params.dt, field, &mut out);
         for (g, &l) in out.iter().enumerate().take(self.n) {
             fold_min(&mut levels[self.slot[g]], l);
-            if let Some(p) = plans.as_deref_mut().filter(|_| self.ahead[g] != u32::MAX && l < k) {
-                let j = self.obstacle[g] as usize;
-                if !field.get(j).is_auto() {
-                    p.request(field, self.ahead[g] as usize, j, Vector2::new(self.s[4][g], self.s[5][g]));
+            if let Some(p) = plans.as_deref_mut().filter(|_| self.ahead[g] != u32::MAX) {
+                let (i, j) = (self.ahead[g], self.obstacle[g] as usize);
+                p.keep_level(i, j, [self.s[0][g], self.s[1][g]], [self.s[4][g], self.s[5][g]], l);
+                if l < k && !field.get(j).is_auto() {
+                    p.request(field, i as usize, j, Vector2::new(self.s[4][g], self.s[5][g]));
                 }
             }
         }

@@ -23,9 +23,9 @@ use nalgebra::Vector2;
 use crate::lanes::Isa;
 use crate::limit_cycle::rk4_step_of;
 use crate::obstacle::ObstacleField;
-use crate::supervisor::{plan_lengths, PlannedEnds};
 #[cfg(doc)]
-use crate::supervisor::{rk4_cycle_step, Supervisor};
+use crate::supervisor::{hermite_min_level, rk4_cycle_step, Supervisor};
+use crate::supervisor::{plan_lengths, PlannedEnds};
 
 /// The requests integrated together.
 pub(crate) const W: usize = 24;
@@ -35,6 +35,23 @@ const LENGTHS: usize = 8;
 /// The plans kept from one step for the next: the requests of a step beyond it are not
 /// integrated ahead (their plans integrate as before).
 const KEPT: usize = 144;
+/// The levels kept from one step for the next ([`PlanAhead::keep_level`]): beyond them the
+/// detection computes its own.
+const LEVELS: usize = 2048;
+/// How far past the last level read the next is looked for ([`PlanAhead::step_level`]): the
+/// levels come in the order their followers were stepped, the detection asks in the order of
+/// the followers, so the one asked for is usually the next; past this many it is computed.
+const LEVEL_WINDOW: usize = 8;
+
+/// The minimum level along one follower's step and one obstacle ([`PlanAhead::keep_level`]).
+#[derive(Debug, Clone, Copy)]
+struct StepLevel {
+    follower: u32,
+    obstacle: u32,
+    /// The step's start and end positions, bit for bit.
+    ends: [u64; 4],
+    level: f64,
+}
 
 /// One plan's cycle solution integrated ahead.
 #[derive(Debug, Clone, Copy)]
@@ -72,10 +89,19 @@ pub(crate) struct PlanAhead {
     /// Where the last plan read was found (the next one is usually the one after it: plans are
     /// read in the order of their followers, mostly that of their requests).
     cursor: std::cell::Cell<usize>,
+    /// The levels along this step of the followers that may detect at the next
+    /// (`levels[1 - read]`, `levels_held[1 - read]` of them), and the previous step's, which
+    /// this step's detection reads; where the last one read was found.
+    levels: [[StepLevel; LEVELS]; 2],
+    levels_held: [usize; 2],
+    level_cursor: std::cell::Cell<usize>,
     /// Plans taken from the kept ones ([`PlannedEnds::ends`] answered), for the tests.
     pub(crate) hits: u64,
     /// Requests made, for the tests.
     pub(crate) requests: u64,
+    /// Levels asked for ([`PlannedEnds::step_level`]) and answered, for the tests.
+    pub(crate) level_asks: std::cell::Cell<u64>,
+    pub(crate) level_hits: std::cell::Cell<u64>,
 }
 
 impl PlanAhead {
@@ -84,6 +110,7 @@ impl PlanAhead {
         let mut lengths = [0; LENGTHS];
         let len = plan_lengths(n0, &mut lengths);
         let none = Kept { follower: u32::MAX, obstacle: u32::MAX, z0: [0; 2], ends: [(0, Vector2::zeros()); LENGTHS] };
+        let no_level = StepLevel { follower: u32::MAX, obstacle: u32::MAX, ends: [0; 4], level: f64::NAN };
         (len <= LENGTHS).then_some(PlanAhead {
             dt,
             lengths,
@@ -97,8 +124,13 @@ impl PlanAhead {
             held: [0; 2],
             read: 0,
             cursor: Default::default(),
+            levels: [[no_level; LEVELS]; 2],
+            levels_held: [0; 2],
+            level_cursor: Default::default(),
             hits: 0,
             requests: 0,
+            level_asks: Default::default(),
+            level_hits: Default::default(),
         })
     }
 
@@ -158,8 +190,39 @@ impl PlanAhead {
     pub(crate) fn end_step(&mut self) {
         self.integrate();
         self.held[self.read] = 0;
+        self.levels_held[self.read] = 0;
         self.read = 1 - self.read;
         self.cursor.set(0);
+        self.level_cursor.set(0);
+    }
+
+    /// Keeps follower `i`'s level `level` along its step `a → b` (positions) and obstacle `j`
+    /// (as [`crate::level_batch`] computed it, [`hermite_min_level`]'s value) for its
+    /// detection at the next step ([`PlannedEnds::step_level`]).
+    #[inline]
+    pub(crate) fn keep_level(&mut self, i: u32, j: usize, a: [f64; 2], b: [f64; 2], level: f64) {
+        let (w, Ok(j)) = (1 - self.read, u32::try_from(j)) else { return };
+        let n = self.levels_held[w];
+        if n < LEVELS {
+            let ends = [a[0].to_bits(), a[1].to_bits(), b[0].to_bits(), b[1].to_bits()];
+            self.levels[w][n] = StepLevel { follower: i, obstacle: j, ends, level };
+            self.levels_held[w] = n + 1;
+        }
+    }
+
+    /// The level kept for follower `i` and obstacle `j` along the step `a → b`, in this step's
+    /// list, looked for among the [`LEVEL_WINDOW`] after the last one read.
+    #[inline]
+    fn step_level(&self, i: u32, j: u32, a: &Vector2<f64>, b: &Vector2<f64>) -> Option<f64> {
+        let list = &self.levels[self.read][..self.levels_held[self.read]];
+        let ends = [a.x.to_bits(), a.y.to_bits(), b.x.to_bits(), b.y.to_bits()];
+        let start = self.level_cursor.get().min(list.len());
+        self.level_asks.set(self.level_asks.get() + 1);
+        let k = (start..list.len().min(start + LEVEL_WINDOW))
+            .find(|&k| list[k].follower == i && list[k].obstacle == j && list[k].ends == ends)?;
+        self.level_cursor.set(k + 1);
+        self.level_hits.set(self.level_hits.get() + 1);
+        Some(list[k].level)
     }
 
     /// Follower `i`'s view of the plans kept ([`PlannedEnds`]).
@@ -198,6 +261,11 @@ impl PlannedEnds for FollowerPlans<'_> {
         let kept = self.ahead.find(self.follower, u32::try_from(j).ok()?, z0)?;
         self.hits.set(self.hits.get() + 1);
         Some(&kept.ends[..self.ahead.len])
+    }
+
+    #[inline]
+    fn step_level(&self, j: usize, a: &Vector2<f64>, b: &Vector2<f64>) -> Option<f64> {
+        self.ahead.step_level(self.follower, u32::try_from(j).ok()?, a, b)
     }
 }
 

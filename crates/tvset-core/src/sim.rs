@@ -3263,6 +3263,21 @@ mod tests {
         );
     }
 
+    /// The detection takes the levels along the step just taken from those its end computed
+    /// (`PlanAhead::keep_level`, the same bits: `tests/follower_alone.rs` compares with
+    /// followers stepped alone, whose detection computes its own), all but a few.
+    #[test]
+    fn detections_take_the_levels_of_the_step_s_end() {
+        let opts = SimOptions { t_end: 3.0, dt: 0.01, record_every: 0, ..Default::default() };
+        let mut sim = Simulation::new(&Scenario::grid(600, 60).model().unwrap(), &opts).unwrap();
+        while !sim.finished() {
+            sim.step().unwrap();
+        }
+        let p = sim.scratch.plans.as_ref().expect("a wide formation among obstacles plans ahead");
+        let (asks, hits) = (p.level_asks.get(), p.level_hits.get());
+        assert!(asks >= 1000 && hits * 100 >= asks * 95, "{hits} of {asks} levels taken");
+    }
+
     fn gathered(record_every: usize, parallel: bool) -> u64 {
         let opts = SimOptions { t_end: 3.0, dt: 0.01, record_every, parallel, ..Default::default() };
         let mut sim = Simulation::new(&Scenario::grid(600, 60).model().unwrap(), &opts).unwrap();
