@@ -2374,6 +2374,47 @@ pub struct Simulation {
     /// Scratch of the sequential step ([`step_pack`]'s `scratch`), kept from step to step
     /// rather than zeroed at each.
     scratch: Scratch,
+    /// The parallel step's, one per thread.
+    #[cfg(feature = "parallel")]
+    threads: ThreadScratch,
+}
+
+/// The scratch of parallel stepping's leaves ([`run_parallel`], [`run_block_parallel`]), kept
+/// from step to step as the sequential step's is: one per thread of the pool the simulation
+/// was built on, taken by the leaf that thread runs (a thread runs one leaf at a time: it
+/// steals work only while it waits in `rayon::join`, between leaves). A leaf on a thread
+/// beyond them (a simulation stepped on a larger pool) steps with a fresh one, as every leaf
+/// did before: 40 leaves of a step of 10,000 followers among 1,000 obstacles zeroed a
+/// gathering scratch each (about 27 KB), and the step on two threads took longer than on one.
+/// Scratch holds no result from one step to the next, so which leaf uses which does not
+/// change a bit.
+#[cfg(feature = "parallel")]
+#[derive(Debug, Default)]
+struct ThreadScratch(Vec<std::sync::Mutex<Scratch>>);
+
+#[cfg(feature = "parallel")]
+impl ThreadScratch {
+    /// One for each thread of the current pool (the global one outside every pool).
+    fn for_pool() -> Self {
+        ThreadScratch((0..rayon::current_num_threads()).map(|_| Default::default()).collect())
+    }
+
+    /// Runs `f` with the current thread's scratch (a fresh one where it has none).
+    #[inline]
+    fn with<R>(&self, f: impl FnOnce(&mut Scratch) -> R) -> R {
+        match rayon::current_thread_index().and_then(|t| self.0.get(t)).and_then(|s| s.try_lock().ok()) {
+            Some(mut s) => f(&mut s),
+            None => f(&mut Scratch::default()),
+        }
+    }
+}
+
+#[cfg(feature = "parallel")]
+impl Clone for ThreadScratch {
+    /// As many, fresh.
+    fn clone(&self) -> Self {
+        ThreadScratch((0..self.0.len()).map(|_| Default::default()).collect())
+    }
 }
 
 impl Simulation {
@@ -2529,6 +2570,12 @@ impl Simulation {
             errors: vec![0.0; q],
             // (Plans integrated ahead only among obstacles, and only when the plan's lengths fit.)
             scratch: Scratch { plans: plans_ahead, ..Scratch::default() },
+            #[cfg(feature = "parallel")]
+            threads: if options.parallel && q >= PARALLEL_MIN_FOLLOWERS {
+                ThreadScratch::for_pool()
+            } else {
+                ThreadScratch::default()
+            },
         };
         // Start rayon's pool now, and wait until every worker runs, rather than in the first
         // step (which must not allocate).
@@ -2749,7 +2796,12 @@ impl Simulation {
             let (dt, tn) = (self.params.dt, self.leader.next as f64 * self.params.dt);
             let mut ahead =
                 PathAhead { path: &self.leader.path, slots: &mut self.leader.ahead, times: [tn + 0.5 * dt, tn + dt] };
-            run_followers(parallel, block, &cx, cols, &mut self.scratch, Some(&mut ahead));
+            let scratch = Scratches {
+                main: &mut self.scratch,
+                #[cfg(feature = "parallel")]
+                threads: &self.threads,
+            };
+            run_followers(parallel, block, &cx, cols, scratch, Some(&mut ahead));
             if record {
                 // The formation error: a maximum reduced in index order, whatever the threads did.
                 res.formation_error.push(self.errors.iter().fold(0.0f64, |acc, &e| acc.max(e)));
@@ -2896,7 +2948,12 @@ impl Simulation {
             min_level: &mut self.result.metrics.min_level[cols..],
             rec: None,
         };
-        let first = run_block(parallel, block, &steps, cols, &mut self.scratch);
+        let scratch = Scratches {
+            main: &mut self.scratch,
+            #[cfg(feature = "parallel")]
+            threads: &self.threads,
+        };
+        let first = run_block(parallel, block, &steps, cols, scratch);
         // The steps taken: all `b`, or up to the first divergence (whose step reports it).
         let done = first.map_or(b, |d| d.step);
         let dt = self.params.dt;
@@ -3013,19 +3070,24 @@ fn run_block(
     block: Block<'_>,
     steps: &BlockSteps<'_>,
     m: usize,
-    scratch: &mut Scratch,
+    scratch: Scratches<'_>,
 ) -> Option<BlockDivergence> {
     #[cfg(feature = "parallel")]
     if parallel {
-        return run_block_parallel(block, steps, m);
+        return run_block_parallel(block, steps, m, scratch.threads);
     }
     let _ = parallel;
-    run_block_sequential(block, steps, m, scratch)
+    run_block_sequential(block, steps, m, scratch.main)
 }
 
 #[cfg(feature = "parallel")]
-fn run_block_parallel(block: Block<'_>, steps: &BlockSteps<'_>, m: usize) -> Option<BlockDivergence> {
-    split_join(block, m, &|b| run_block_sequential(b, steps, m, &mut Scratch::default()), &|da, db, k| {
+fn run_block_parallel(
+    block: Block<'_>,
+    steps: &BlockSteps<'_>,
+    m: usize,
+    threads: &ThreadScratch,
+) -> Option<BlockDivergence> {
+    split_join(block, m, &|b| threads.with(|s| run_block_sequential(b, steps, m, s)), &|da, db, k| {
         BlockDivergence::first(da, db.map(|d| BlockDivergence { follower: d.follower + k, ..d }))
     })
 }
@@ -3111,21 +3173,28 @@ fn run_followers(
     block: Block<'_>,
     cx: &StepContext<'_>,
     m: usize,
-    scratch: &mut Scratch,
+    scratch: Scratches<'_>,
     ahead: Option<&mut PathAhead<'_>>,
 ) {
     #[cfg(feature = "parallel")]
     if parallel {
-        run_parallel(block, cx, m);
+        run_parallel(block, cx, m, scratch.threads);
         return;
     }
     let _ = parallel;
-    run_sequential(block, cx, m, scratch, ahead);
+    run_sequential(block, cx, m, scratch.main, ahead);
 }
 
 #[cfg(feature = "parallel")]
-fn run_parallel(block: Block<'_>, cx: &StepContext<'_>, m: usize) {
-    split_join(block, m, &|b| run_sequential(b, cx, m, &mut Scratch::default(), None), &|(), (), _| ());
+fn run_parallel(block: Block<'_>, cx: &StepContext<'_>, m: usize, threads: &ThreadScratch) {
+    split_join(block, m, &|b| threads.with(|s| run_sequential(b, cx, m, s, None)), &|(), (), _| ());
+}
+
+/// The scratch of a step: the sequential step's, and the parallel step's threads'.
+struct Scratches<'a> {
+    main: &'a mut Scratch,
+    #[cfg(feature = "parallel")]
+    threads: &'a ThreadScratch,
 }
 
 /// Halves `block` recursively with `rayon::join` (stack-allocated jobs on the worker's own
