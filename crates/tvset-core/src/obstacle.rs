@@ -239,8 +239,8 @@ impl Grid {
         }
         mean_reach /= reach.len() as f64;
         let span = hi - lo;
-        // Cells about twice the typical reach, coarsened (by 1.5 at a time) until there are at
-        // most `CELLS_PER_OBSTACLE` cells and `REGISTRATIONS_PER_OBSTACLE` registrations per
+        // Cells about twice the typical reach (a power of two), coarsened (doubled) until there
+        // are at most `CELLS_PER_OBSTACLE` cells and `REGISTRATIONS_PER_OBSTACLE` registrations per
         // obstacle: memory stays O(m) however the obstacles are spread or sized. (Fine cells
         // keep a dense field's cells mostly empty: in `Scenario::grid(2000, 200)` 59 % of the
         // followers' steps looked up a cell holding an obstacle that was not near them (and
