@@ -46,3 +46,41 @@ fn below_the_threshold_parallel_is_the_sequential_path() {
     let s = Scenario::grid(100, 8);
     assert_eq!(run(&s, false, Policy::Guarded, 5), run(&s, true, Policy::Guarded, 5));
 }
+
+/// A simulation built for parallel stepping steps sequentially where `step` is called outside
+/// every rayon pool and in parallel inside one: switching between the two, step by step in
+/// runs of different lengths, gives the sequential run's `SimResult` bit for bit (what each
+/// mode keeps from step to step, such as the levels and plans kept for the next step's
+/// detection in sequential stepping, stays valid across the other's steps).
+#[test]
+fn switching_between_sequential_and_parallel_steps_is_bit_identical() {
+    let s = Scenario::grid(PARALLEL_MIN_FOLLOWERS.max(300), 30);
+    let opts = SimOptions {
+        t_end: 6.0,
+        dt: 0.01,
+        record_every: 0,
+        parallel: true,
+        policy: Some(Policy::Guarded),
+        ..Default::default()
+    };
+    let model = s.model().unwrap();
+    let seq = run(&s, false, Policy::Guarded, 0);
+    let mut sim = tvset::sim::Simulation::new(&model, &opts).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    let mut k = 0usize;
+    while !sim.finished() {
+        // Runs of 1 to 37 steps, alternately on this thread (sequential) and on the pool.
+        let len = 1 + (k * 7) % 37;
+        for _ in 0..len {
+            if k.is_multiple_of(2) {
+                sim.step().unwrap();
+            } else {
+                pool.install(|| sim.step()).unwrap();
+            }
+        }
+        k += 1;
+    }
+    let mixed = sim.finish().unwrap();
+    assert!(mixed.events.iter().filter(|e| e.kind == EventKind::Detected).count() >= 10);
+    assert!(mixed == seq, "switching between sequential and parallel steps changed the result");
+}

@@ -13,7 +13,7 @@ use crate::ellipse::{level_of, Ellipse};
 use crate::kinematics::Kinematics;
 use crate::lanes::Isa;
 use crate::obstacle::ObstacleField;
-use crate::plan_ahead::PlanAhead;
+use crate::plan_ahead::{step_ends, PlanAhead};
 #[cfg(doc)]
 use crate::supervisor::hermite_min_level;
 use crate::supervisor::SupervisorParams;
@@ -121,7 +121,11 @@ impl LevelBatch {
             fold_min(&mut levels[self.slot[g]], l);
             if let Some(p) = plans.as_deref_mut().filter(|_| self.ahead[g] != u32::MAX) {
                 let (i, j) = (self.ahead[g], self.obstacle[g] as usize);
-                p.keep_level(i, j, [self.s[0][g], self.s[1][g]], [self.s[4][g], self.s[5][g]], l);
+                let ends = step_ends(
+                    [self.s[0][g], self.s[1][g], self.s[2][g], self.s[3][g]],
+                    [self.s[4][g], self.s[5][g], self.s[6][g], self.s[7][g]],
+                );
+                p.keep_level(i, j, ends, l);
                 if l < k && !field.get(j).is_auto() {
                     p.request(field, i as usize, j, Vector2::new(self.s[4][g], self.s[5][g]));
                 }

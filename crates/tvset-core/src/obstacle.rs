@@ -477,17 +477,17 @@ fn short_step_cells_avx2<const N: usize>(
     short & lanes
 }
 
+/// The power of two nearest `x > 0` in ratio (`2^round(log₂ x)`), within the normal range.
+fn pow2_near(x: f64) -> f64 {
+    2f64.powi((x.log2().round() as i32).clamp(-1022, 1023))
+}
+
 /// The cell index along one axis of the coordinate `v` (grid origin `origin`, cell size
 /// `cell`, `n` cells), clamped to `0..n` (`0` when `n = 0`): the rule by which
 /// [`Grid::build`] registers each obstacle, so a query that finds an obstacle's centre cell
 /// with it finds a cell the obstacle is registered in (monotone in `v`: the centre's cell lies
 /// between those of its extent's ends).
 #[inline]
-/// The power of two nearest `x > 0` in ratio (`2^round(log₂ x)`), within the normal range.
-fn pow2_near(x: f64) -> f64 {
-    2f64.powi((x.log2().round() as i32).clamp(-1022, 1023))
-}
-
 fn axis_cell(v: f64, origin: f64, cell: f64, n: usize) -> usize {
     (((v - origin) / cell).floor().max(0.0) as usize).min(n.max(1) - 1)
 }

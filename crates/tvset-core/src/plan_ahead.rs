@@ -20,6 +20,7 @@
 
 use nalgebra::Vector2;
 
+use crate::kinematics::Kinematics;
 use crate::lanes::Isa;
 use crate::limit_cycle::rk4_step_of;
 use crate::obstacle::ObstacleField;
@@ -48,9 +49,24 @@ const LEVEL_WINDOW: usize = 8;
 struct StepLevel {
     follower: u32,
     obstacle: u32,
-    /// The step's start and end positions, bit for bit.
-    ends: [u64; 4],
+    /// The step's start and end positions and velocities, bit for bit: everything the level
+    /// is a function of besides the obstacle and `dt` ([`StepEnds`]).
+    ends: StepEnds,
     level: f64,
+}
+
+/// A step's start `a` and end `b`, positions and velocities by bits: `a.pos`, `a.vel`, `b.pos`,
+/// `b.vel`.
+pub(crate) type StepEnds = [u64; 8];
+
+/// The [`StepEnds`] of `a → b`.
+#[inline]
+pub(crate) fn step_ends(a: [f64; 4], b: [f64; 4]) -> StepEnds {
+    let mut e = [0; 8];
+    for (e, v) in e.iter_mut().zip(a.into_iter().chain(b)) {
+        *e = v.to_bits();
+    }
+    e
 }
 
 /// One plan's cycle solution integrated ahead.
@@ -90,10 +106,11 @@ pub(crate) struct PlanAhead {
     /// read in the order of their followers, mostly that of their requests).
     cursor: std::cell::Cell<usize>,
     /// The levels along this step of the followers that may detect at the next
-    /// (`levels[1 - read]`, `levels_held[1 - read]` of them), and the previous step's, which
-    /// this step's detection reads; where the last one read was found.
-    levels: [[StepLevel; LEVELS]; 2],
-    levels_held: [usize; 2],
+    /// (`levels[1 - read]`), and the previous step's, which this step's detection reads
+    /// (`levels[read]`), each at most [`LEVELS`] (allocated once); where the last one read was
+    /// found. (A list older than the previous step's, where steps ran in parallel in between,
+    /// answers only for a step with the same ends: the same level.)
+    levels: [Vec<StepLevel>; 2],
     level_cursor: std::cell::Cell<usize>,
     /// Plans taken from the kept ones ([`PlannedEnds::ends`] answered), for the tests.
     pub(crate) hits: u64,
@@ -110,7 +127,6 @@ impl PlanAhead {
         let mut lengths = [0; LENGTHS];
         let len = plan_lengths(n0, &mut lengths);
         let none = Kept { follower: u32::MAX, obstacle: u32::MAX, z0: [0; 2], ends: [(0, Vector2::zeros()); LENGTHS] };
-        let no_level = StepLevel { follower: u32::MAX, obstacle: u32::MAX, ends: [0; 4], level: f64::NAN };
         (len <= LENGTHS).then_some(PlanAhead {
             dt,
             lengths,
@@ -124,8 +140,7 @@ impl PlanAhead {
             held: [0; 2],
             read: 0,
             cursor: Default::default(),
-            levels: [[no_level; LEVELS]; 2],
-            levels_held: [0; 2],
+            levels: [Vec::with_capacity(LEVELS), Vec::with_capacity(LEVELS)],
             level_cursor: Default::default(),
             hits: 0,
             requests: 0,
@@ -190,36 +205,32 @@ impl PlanAhead {
     pub(crate) fn end_step(&mut self) {
         self.integrate();
         self.held[self.read] = 0;
-        self.levels_held[self.read] = 0;
+        self.levels[self.read].clear();
         self.read = 1 - self.read;
         self.cursor.set(0);
         self.level_cursor.set(0);
     }
 
-    /// Keeps follower `i`'s level `level` along its step `a → b` (positions) and obstacle `j`
-    /// (as [`crate::level_batch`] computed it, [`hermite_min_level`]'s value) for its
+    /// Keeps follower `i`'s level `level` along its step (`ends`, [`step_ends`]) and obstacle
+    /// `j` (as [`crate::level_batch`] computed it, [`hermite_min_level`]'s value) for its
     /// detection at the next step ([`PlannedEnds::step_level`]).
     #[inline]
-    pub(crate) fn keep_level(&mut self, i: u32, j: usize, a: [f64; 2], b: [f64; 2], level: f64) {
-        let (w, Ok(j)) = (1 - self.read, u32::try_from(j)) else { return };
-        let n = self.levels_held[w];
-        if n < LEVELS {
-            let ends = [a[0].to_bits(), a[1].to_bits(), b[0].to_bits(), b[1].to_bits()];
-            self.levels[w][n] = StepLevel { follower: i, obstacle: j, ends, level };
-            self.levels_held[w] = n + 1;
+    pub(crate) fn keep_level(&mut self, i: u32, j: usize, ends: StepEnds, level: f64) {
+        let (list, Ok(j)) = (&mut self.levels[1 - self.read], u32::try_from(j)) else { return };
+        if list.len() < LEVELS {
+            list.push(StepLevel { follower: i, obstacle: j, ends, level });
         }
     }
 
-    /// The level kept for follower `i` and obstacle `j` along the step `a → b`, in this step's
+    /// The level kept for follower `i` and obstacle `j` along the step `ends`, in this step's
     /// list, looked for among the [`LEVEL_WINDOW`] after the last one read.
     #[inline]
-    fn step_level(&self, i: u32, j: u32, a: &Vector2<f64>, b: &Vector2<f64>) -> Option<f64> {
-        let list = &self.levels[self.read][..self.levels_held[self.read]];
-        let ends = [a.x.to_bits(), a.y.to_bits(), b.x.to_bits(), b.y.to_bits()];
+    fn step_level(&self, i: u32, j: u32, ends: &StepEnds) -> Option<f64> {
+        let list = &self.levels[self.read];
         let start = self.level_cursor.get().min(list.len());
         self.level_asks.set(self.level_asks.get() + 1);
         let k = (start..list.len().min(start + LEVEL_WINDOW))
-            .find(|&k| list[k].follower == i && list[k].obstacle == j && list[k].ends == ends)?;
+            .find(|&k| list[k].follower == i && list[k].obstacle == j && list[k].ends == *ends)?;
         self.level_cursor.set(k + 1);
         self.level_hits.set(self.level_hits.get() + 1);
         Some(list[k].level)
@@ -264,8 +275,9 @@ impl PlannedEnds for FollowerPlans<'_> {
     }
 
     #[inline]
-    fn step_level(&self, j: usize, a: &Vector2<f64>, b: &Vector2<f64>) -> Option<f64> {
-        self.ahead.step_level(self.follower, u32::try_from(j).ok()?, a, b)
+    fn step_level(&self, j: usize, a: &Kinematics, b: &Kinematics) -> Option<f64> {
+        let ends = step_ends([a.pos.x, a.pos.y, a.vel.x, a.vel.y], [b.pos.x, b.pos.y, b.vel.x, b.vel.y]);
+        self.ahead.step_level(self.follower, u32::try_from(j).ok()?, &ends)
     }
 }
 

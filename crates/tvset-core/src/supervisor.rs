@@ -726,9 +726,7 @@ impl Supervisor {
             }
             let e = obs.ellipse();
             let mut l = match prev {
-                Some(p) => {
-                    planned.step_level(j, &p.pos, &now.pos).unwrap_or_else(|| hermite_min_level(e, p, now, params.dt))
-                }
+                Some(p) => planned.step_level(j, p, now).unwrap_or_else(|| hermite_min_level(e, p, now, params.dt)),
                 None => e.level(&now.pos),
             };
             if l >= k {
@@ -1288,9 +1286,9 @@ pub(crate) trait PlannedEnds {
     /// if they were integrated: the same bits as [`CycleEnds::new`].
     fn ends(&self, j: usize, reversed: bool, z0: &Vector2<f64>) -> Option<&[(usize, Vector2<f64>)]>;
 
-    /// [`hermite_min_level`] of obstacle `j` along the step from `a` to `b` (positions) that
-    /// the vehicle just took, if it was computed at that step's end: the same bits.
-    fn step_level(&self, _j: usize, _a: &Vector2<f64>, _b: &Vector2<f64>) -> Option<f64> {
+    /// [`hermite_min_level`] of obstacle `j` along the step from `a` to `b` that the vehicle
+    /// just took, if it was computed at that step's end: the same bits.
+    fn step_level(&self, _j: usize, _a: &Kinematics, _b: &Kinematics) -> Option<f64> {
         None
     }
 }
