@@ -3308,7 +3308,16 @@ mod tests {
     use super::*;
     use crate::scenario::Scenario;
 
-    /// The lanes gathered over a run of `Scenario::grid(600, 60)`.
+    /// `Scenario::grid(600, 60)` run for 3 s.
+    fn grid_run(record_every: usize, parallel: bool) -> Simulation {
+        let opts = SimOptions { t_end: 3.0, dt: 0.01, record_every, parallel, ..Default::default() };
+        let mut sim = Simulation::new(&Scenario::grid(600, 60).model().unwrap(), &opts).unwrap();
+        while !sim.finished() {
+            sim.step().unwrap();
+        }
+        sim
+    }
+
     /// Plans integrated ahead ([`PlanAhead`]) are what the switching rules plan with: in a
     /// grid of 600 followers among 60 obstacles every transition in takes its cycle solution
     /// from them, one request each (the results are the same bits either way:
@@ -3316,11 +3325,7 @@ mod tests {
     /// plan themselves).
     #[test]
     fn plans_integrated_ahead_are_taken() {
-        let opts = SimOptions { t_end: 3.0, dt: 0.01, record_every: 0, ..Default::default() };
-        let mut sim = Simulation::new(&Scenario::grid(600, 60).model().unwrap(), &opts).unwrap();
-        while !sim.finished() {
-            sim.step().unwrap();
-        }
+        let sim = grid_run(0, false);
         let detected = sim.events().iter().filter(|e| e.kind == EventKind::Detected).count() as u64;
         let hits = sim.scratch.plans.as_ref().map_or(0, |p| p.hits);
         let requests = sim.scratch.plans.as_ref().map_or(0, |p| p.requests);
@@ -3337,23 +3342,15 @@ mod tests {
     /// followers stepped alone, whose detection computes its own), all but a few.
     #[test]
     fn detections_take_the_levels_of_the_step_s_end() {
-        let opts = SimOptions { t_end: 3.0, dt: 0.01, record_every: 0, ..Default::default() };
-        let mut sim = Simulation::new(&Scenario::grid(600, 60).model().unwrap(), &opts).unwrap();
-        while !sim.finished() {
-            sim.step().unwrap();
-        }
+        let sim = grid_run(0, false);
         let p = sim.scratch.plans.as_ref().expect("a wide formation among obstacles plans ahead");
         let (asks, hits) = (p.level_asks.get(), p.level_hits.get());
         assert!(asks >= 1000 && hits * 100 >= asks * 95, "{hits} of {asks} levels taken");
     }
 
+    /// The lanes gathered over a run of `Scenario::grid(600, 60)`.
     fn gathered(record_every: usize, parallel: bool) -> u64 {
-        let opts = SimOptions { t_end: 3.0, dt: 0.01, record_every, parallel, ..Default::default() };
-        let mut sim = Simulation::new(&Scenario::grid(600, 60).model().unwrap(), &opts).unwrap();
-        while !sim.finished() {
-            sim.step().unwrap();
-        }
-        sim.scratch.gather.map_or(0, |g| g.pushed)
+        grid_run(record_every, parallel).scratch.gather.map_or(0, |g| g.pushed)
     }
 
     /// The gathered cycle lanes' stage kinematics ([`CycleLanes::fill_stages`], vectorized) and
