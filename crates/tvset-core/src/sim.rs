@@ -982,6 +982,19 @@ fn step_lengths(a: [&[f64; W]; 2], b: [&[f64; W]; 2]) -> [f64; W] {
     std::array::from_fn(|l| step_length(a[0][l], a[1][l], b[0][l], b[1][l]))
 }
 
+/// Lane `l`'s step length from `a` to `b` (positions lane by lane, [`step_length`]): in a
+/// `wide` pack from all its lanes' lengths, computed into `lens` at the first lane that needs
+/// one ([`step_lengths`]); in a narrow one on its own (a pack's square roots cost more than
+/// its few lanes').
+#[inline(always)]
+fn lane_length(lens: &mut Option<[f64; W]>, wide: bool, a: [&[f64; W]; 2], b: [&[f64; W]; 2], l: usize) -> f64 {
+    if wide {
+        lens.get_or_insert_with(|| step_lengths(a, b))[l]
+    } else {
+        step_length(a[0][l], a[1][l], b[0][l], b[1][l])
+    }
+}
+
 /// One step's length `|b − a|` from `a = (ax, ay)` to `b = (bx, by)`, as nalgebra's
 /// `(b − a).norm()` computes it: `√(dx² + dy²)` ([`step_lengths`] lane by lane).
 #[inline(always)]
@@ -2121,7 +2134,7 @@ fn step_pack<const EXTRAS: bool>(
             clear = all;
         } else {
             // (The busy lanes that the vector step took toward their own reference.)
-            let busy_exact = if lv.direct { 0 } else { busy & !(own & !vec_own) };
+            let busy_exact = busy & !(own & !vec_own);
             let todo = out.ok & (!busy | busy_exact) & all;
             let short = cx.field.short_step_cells([&pack.x[0], &pack.x[1]], [&out.x[0], &out.x[1]], todo, &mut cells);
             let mut rest = short & !busy;
@@ -2133,13 +2146,13 @@ fn step_pack<const EXTRAS: bool>(
                 let far = cell.is_empty() || cx.field.far_from_cell(cell, &Vector2::new(pack.x[0][l], pack.x[1][l]));
                 clear |= LaneBits::from(far) << l;
             }
-            // In a wide pack, the other short steps with their lengths: those that the broad phase of
+            // The other short steps with their lengths: those that the broad phase of
             // [`level_along`] would find clear (`ObstacleField::step_misses_cell`, the same disc
             // tests) are clear too. (Most of them: an approaching follower is within its
             // obstacle's padded reach for a few dozen steps before it is within its reach.)
             // (Each lane's length as `step_lengths` computes it: a few lanes' square roots cost
             // less than the pack's.)
-            let mut rest = if lv.direct { 0 } else { short & !busy & !clear };
+            let mut rest = short & !busy & !clear;
             while rest != 0 {
                 let l = rest.trailing_zeros() as usize;
                 rest &= rest - 1;
@@ -2180,12 +2193,10 @@ fn step_pack<const EXTRAS: bool>(
             // reference unless that is its own and it was not given it.)
             let (mine, given) = (own >> l & 1 != 0, vec_own >> l & 1 != 0);
             let b = if was_busy && exact && mine == given {
-                let along = (!lv.direct).then(|| {
-                    (
-                        lens.get_or_insert_with(|| step_lengths([&pack.x[0], &pack.x[1]], [&out.x[0], &out.x[1]]))[l],
-                        cells[l],
-                    )
-                });
+                let along = Some((
+                    lane_length(&mut lens, !lv.direct, [&pack.x[0], &pack.x[1]], [&out.x[0], &out.x[1]], l),
+                    cells[l],
+                ));
                 let z_next = if given { targets.z_next[l] } else { None };
                 f.integrate_exact(c, cx, out, l, z_next, slots, &mut lv, i, along)
             } else if mine && gathers {
@@ -2226,11 +2237,7 @@ fn step_pack<const EXTRAS: bool>(
                 let a = Kinematics::new(Vector2::new(x1[0], x1[1]), Vector2::new(x1[2], x1[3]), u1);
                 let xn = Vector2::new(out.x[0][l], out.x[1][l]);
                 let b = Kinematics::new(xn, Vector2::new(out.x[2][l], out.x[3][l]), u4);
-                let len = if lv.direct {
-                    (b.pos - a.pos).norm()
-                } else {
-                    lens.get_or_insert_with(|| step_lengths([&pack.x[0], &pack.x[1]], [&out.x[0], &out.x[1]]))[l]
-                };
+                let len = lane_length(&mut lens, !lv.direct, [&pack.x[0], &pack.x[1]], [&out.x[0], &out.x[1]], l);
                 let near = level_along(cx, cells[l], &a, &b, len, &mut lv, i, &c.sup);
                 if near {
                     c.prev = Some(a);
