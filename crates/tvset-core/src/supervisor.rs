@@ -1152,8 +1152,21 @@ impl Supervisor {
             prev = p;
             k += stride;
         }
-        // T_out first; then longer (gentler, and catching up with a virtual reference that has
-        // run ahead while the vehicle circled) and shorter ones, within the horizon.
+        self.exit_blend(params, field, t, now, virt)
+    }
+
+    /// The guarded exit's blend, its line-of-sight tests passed: the first calm clear blend
+    /// with a gentle handover, of `T_out` first, then longer (gentler, and catching up with a
+    /// virtual reference that has run ahead while the vehicle circled) and shorter ones within
+    /// the horizon; failing that, the slowest clear one (below).
+    fn exit_blend<V: VirtualFuture + ?Sized>(
+        &self,
+        params: &SupervisorParams,
+        field: &ObstacleField,
+        t: f64,
+        now: &Kinematics,
+        virt: &V,
+    ) -> Option<ExitPlan> {
         let cycle = field.get(self.obstacle).cycle_of(self.reversed);
         let dt = params.dt;
         let out = params.out_steps;
@@ -1168,92 +1181,208 @@ impl Supervisor {
         // carries a leader's followers through safety bands in a step. A flagged vehicle keeps
         // circulating safely instead (safety before liveness).
         let over = self.past_max_revolutions(params);
-        let mut slowest: Option<(f64, bool, usize, usize)> = None;
-        let mut first_calm: Option<(usize, usize)> = None;
-        for n in [out, 2 * out, 3 * out, (out / 2).max(1)] {
+        let ctx = BlendContext { cycle, field, virt, obstacle: j, dt, safety_level: params.cfg.safety_level };
+        let lengths = [out, 2 * out, 3 * out, (out / 2).max(1)];
+        // A blend faster than `calm` (its peak speed above it) cannot be taken outright, only
+        // ranked as the slowest should no calm one be taken. So each candidate is sampled
+        // while it is calm; one whose peak passes `calm` is paused there, its state kept.
+        // `ranked[c]`: candidate `c`'s `(peak, gentle, verified)` once sampled whole (none if
+        // it failed a test); `calm[c]`: it was sampled whole within `calm`.
+        let mut paused: [Option<ExitBlend>; 4] = [None; 4];
+        let mut ranked: [Option<(f64, bool, usize)>; 4] = [None; 4];
+        let mut calm = [false; 4];
+        for (c, &n) in lengths.iter().enumerate() {
             if n > params.horizon_steps {
                 continue;
             }
-            let duration = n as f64 * dt;
-            let mut z = self.z;
-            let mut peak = 0.0f64;
-            // The blend must stay out of obstacle j all along, and out of every other obstacle
-            // until it first enters that obstacle's safety region: from there on, detection of
-            // that obstacle takes over (it is active during a transition out).
-            let mut sample = |i: usize, z: &mut Vector2<f64>| {
-                if i > 0 {
-                    *z = rk4_cycle_step(cycle, z, dt);
+            let bound = 2.0 * now.vel.norm().max(virt.at_step(n).vel.norm()) + 1.0;
+            let mut b = ExitBlend::new(&ctx, self.z, n);
+            if b.run(&ctx, bound) {
+                ranked[c] = self.rank_blend(params, &ctx, t, hold, &b);
+                calm[c] = true;
+                if let Some((_, true, verified)) = ranked[c] {
+                    return Some(ExitPlan::Blend(n, verified));
                 }
-                let (f, a) = cycle.velocity_and_acceleration(z);
-                let r = blend(&Kinematics::new(*z, f, a), &virt.at_step(i), i as f64 / n as f64, duration);
-                peak = peak.max(r.vel.norm());
-                r
-            };
-            let k = params.cfg.safety_level;
-            let mut prev = sample(0, &mut z);
-            let mut clear = f64::INFINITY;
-            let mut verified = n;
-            // The obstacle whose safety region the blend enters first (the most deeply, if
-            // several at once), and the blend's kinematics there: the handover to detection.
-            let mut handover: Option<(usize, Kinematics)> = None;
-            let mut chord_peak = 0.0f64;
-            for i in 1..=n {
-                let cur = sample(i, &mut z);
-                let len = (cur.pos - prev.pos).norm();
-                // The blend's speed within the step is at least its chord's: the samples alone
-                // would call a blend of one step that jumps metres calm (both its ends are slow).
-                chord_peak = chord_peak.max(len / dt);
-                let others = verified == n;
-                let mut entered: Option<(usize, f64)> = None;
-                field.for_each_near(&prev.pos, len, |m, obs| {
-                    if m == j || others {
-                        let l = hermite_min_level(obs.ellipse(), &prev, &cur, dt);
-                        clear = clear.min(l);
-                        if m != j && l < k && entered.is_none_or(|(_, le)| l < le) {
-                            entered = Some((m, l));
-                        }
-                    }
-                });
-                if let (true, Some((m, _))) = (others, entered) {
-                    verified = i;
-                    handover = Some((m, cur));
-                }
-                prev = cur;
+            } else if !over {
+                // (Past `max_revolutions` a blend faster than `calm` is out altogether.)
+                paused[c] = Some(b);
             }
-            let peak = peak.max(chord_peak);
-            // Entering another obstacle's safety region right away leaves no room to plan onto
-            // its cycle: the blend must run clear of the others for at least `T_in`.
-            // Holding (the returns are used up): only a blend that needs no further switch before
-            // it rejoins, clear of every other obstacle's safety region all along.
-            if clear < -PLAN_TOLERANCE || verified < n.min(params.in_steps) || (hold && verified < n) {
-                continue;
-            }
-            // The handover: where the blend enters another obstacle's safety region, detection
-            // should find a gentle clear plan onto that obstacle's cycle (module docs, **Exit**).
-            let calm = 2.0 * now.vel.norm().max(virt.at_step(n).vel.norm()) + 1.0;
-            if over && peak > calm {
-                continue;
-            }
-            let gentle = handover.is_none_or(|(m, at)| {
-                self.gentle_handover(params, field, t + verified as f64 * dt, &at, m, verified, virt)
-            });
-            if peak <= calm && gentle {
-                return Some(ExitPlan::Blend(n, verified));
-            }
-            let rank = |p: f64, g: bool| (!g, p);
-            if slowest.is_none_or(|(p, g, _, _)| rank(peak, gentle) < rank(p, g)) {
-                slowest = Some((peak, gentle, n, verified));
-            }
-            if peak <= calm && first_calm.is_none() {
-                first_calm = Some((n, verified));
+        }
+        // None taken outright: the paused candidates are sampled on as far as they may still
+        // rank first (rank `(!gentle, peak)`, the first of equals in order). Once a gentle
+        // candidate is ranked, one whose peak exceeds its peak cannot (gentle or not: its peak
+        // only grows); before that, all are sampled whole. Each candidate's numbers are the
+        // same whenever they are computed, so the choice is the one of the candidates sampled
+        // whole one after the other, in whatever order they are taken up: those sampled whole
+        // first (nothing left to sample), then the longest (a blend's speed goes roughly as
+        // the distance it closes over its duration: the longest is the likeliest to rank
+        // first, which bounds the others soonest).
+        while let Some((c, _)) = paused
+            .iter()
+            .enumerate()
+            .filter_map(|(c, p)| p.map(|p| (c, (p.i < p.n, std::cmp::Reverse(p.n)))))
+            .min_by_key(|&(_, key)| key)
+        {
+            let Some(mut b) = paused[c].take() else { break };
+            let bound = ranked.iter().flatten().filter(|r| r.1).map(|r| r.0).fold(f64::INFINITY, f64::min);
+            if b.run(&ctx, bound) {
+                ranked[c] = self.rank_blend(params, &ctx, t, hold, &b);
             }
         }
         // No calm blend with a gentle handover: the slowest with one; else, as before, the first
         // calm blend, or the slowest of all.
+        let mut slowest: Option<(f64, bool, usize, usize)> = None;
+        let mut first_calm: Option<(usize, usize)> = None;
+        for (c, &n) in lengths.iter().enumerate() {
+            let Some((peak, gentle, verified)) = ranked[c] else { continue };
+            let rank = |p: f64, g: bool| (!g, p);
+            if slowest.is_none_or(|(p, g, _, _)| rank(peak, gentle) < rank(p, g)) {
+                slowest = Some((peak, gentle, n, verified));
+            }
+            if calm[c] && first_calm.is_none() {
+                first_calm = Some((n, verified));
+            }
+        }
         match slowest {
             Some((_, true, n, v)) => Some(ExitPlan::Blend(n, v)),
             _ => first_calm.or(slowest.map(|(_, _, n, v)| (n, v))).map(|(n, v)| ExitPlan::Blend(n, v)),
         }
+    }
+
+    /// An exit blend sampled whole, as the guarded exit ranks it: `(peak, gentle, verified)`,
+    /// or none if it fails a test. It must stay clear of its own obstacle all along and run
+    /// clear of the others for at least `T_in` (entering another obstacle's safety region right
+    /// away leaves no room to plan onto its cycle); holding (the returns are used up), clear
+    /// of every other obstacle's safety region all along (no further switch before it
+    /// rejoins). `gentle`: where it enters another obstacle's safety region, detection should
+    /// find a gentle clear plan onto that obstacle's cycle (module docs, **Exit**).
+    fn rank_blend<V: VirtualFuture + ?Sized>(
+        &self,
+        params: &SupervisorParams,
+        ctx: &BlendContext<'_, V>,
+        t: f64,
+        hold: bool,
+        b: &ExitBlend,
+    ) -> Option<(f64, bool, usize)> {
+        let (n, verified) = (b.n, b.verified);
+        if b.clear < -PLAN_TOLERANCE || verified < n.min(params.in_steps) || (hold && verified < n) {
+            return None;
+        }
+        let gentle = b.handover.is_none_or(|(m, at)| {
+            self.gentle_handover(params, ctx.field, t + verified as f64 * ctx.dt, &at, m, verified, ctx.virt)
+        });
+        Some((b.peak(), gentle, verified))
+    }
+}
+
+/// What the samples of the guarded exit's blends depend on, besides each blend's own state.
+struct BlendContext<'a, V: ?Sized> {
+    /// The cycle the vehicle leaves.
+    cycle: &'a LimitCycle,
+    field: &'a ObstacleField,
+    virt: &'a V,
+    /// The obstacle of that cycle.
+    obstacle: usize,
+    dt: f64,
+    safety_level: f64,
+}
+
+/// One candidate blend of the guarded exit ([`blend`] of `n` steps from the cycle solution to
+/// the virtual reference), sampled step by step: its state after sample `i`, so that sampling
+/// can pause and go on later with the same numbers.
+#[derive(Debug, Clone, Copy)]
+struct ExitBlend {
+    n: usize,
+    i: usize,
+    /// The cycle solution at sample `i`.
+    z: Vector2<f64>,
+    /// Sample `i`.
+    prev: Kinematics,
+    /// The largest speed of the samples so far.
+    speed_peak: f64,
+    /// The largest chord speed (chord length over `dt`) so far: the blend's speed within a step
+    /// is at least its chord's, and the samples alone would call a blend of one step that
+    /// jumps metres calm (both its ends are slow).
+    chord_peak: f64,
+    /// The least level along the steps so far, of obstacle `j` and, until `verified`, of the
+    /// others.
+    clear: f64,
+    /// `n`, or the sample where the blend first entered another obstacle's safety region.
+    verified: usize,
+    /// The obstacle whose safety region the blend enters first (the most deeply, if several at
+    /// once), and the blend's kinematics there: the handover to detection.
+    handover: Option<(usize, Kinematics)>,
+}
+
+impl ExitBlend {
+    /// Sample 0.
+    fn new<V: VirtualFuture + ?Sized>(ctx: &BlendContext<'_, V>, z: Vector2<f64>, n: usize) -> Self {
+        let mut b = ExitBlend {
+            n,
+            i: 0,
+            z,
+            prev: Kinematics::default(),
+            speed_peak: 0.0,
+            chord_peak: 0.0,
+            clear: f64::INFINITY,
+            verified: n,
+            handover: None,
+        };
+        b.prev = b.sample(ctx, 0);
+        b
+    }
+
+    /// The blend's peak speed so far: of its samples and its chords.
+    fn peak(&self) -> f64 {
+        self.speed_peak.max(self.chord_peak)
+    }
+
+    /// Sample `i` (the cycle solution stepped once more for `i > 0`).
+    fn sample<V: VirtualFuture + ?Sized>(&mut self, ctx: &BlendContext<'_, V>, i: usize) -> Kinematics {
+        if i > 0 {
+            self.z = rk4_cycle_step(ctx.cycle, &self.z, ctx.dt);
+        }
+        let (f, a) = ctx.cycle.velocity_and_acceleration(&self.z);
+        let duration = self.n as f64 * ctx.dt;
+        let r = blend(&Kinematics::new(self.z, f, a), &ctx.virt.at_step(i), i as f64 / self.n as f64, duration);
+        self.speed_peak = self.speed_peak.max(r.vel.norm());
+        r
+    }
+
+    /// Samples on while the peak speed is at most `bound`: whether the blend is then sampled
+    /// whole within it (false: paused where the peak passed `bound`, or whole above it).
+    fn run<V: VirtualFuture + ?Sized>(&mut self, ctx: &BlendContext<'_, V>, bound: f64) -> bool {
+        let (j, k) = (ctx.obstacle, ctx.safety_level);
+        while self.i < self.n && self.peak() <= bound {
+            let i = self.i + 1;
+            let cur = self.sample(ctx, i);
+            let prev = self.prev;
+            let len = (cur.pos - prev.pos).norm();
+            self.chord_peak = self.chord_peak.max(len / ctx.dt);
+            // The blend must stay out of obstacle j all along, and out of every other obstacle
+            // until it first enters that obstacle's safety region: from there on, detection of
+            // that obstacle takes over (it is active during a transition out).
+            let others = self.verified == self.n;
+            let mut entered: Option<(usize, f64)> = None;
+            let mut clear = self.clear;
+            ctx.field.for_each_near(&prev.pos, len, |m, obs| {
+                if m == j || others {
+                    let l = hermite_min_level(obs.ellipse(), &prev, &cur, ctx.dt);
+                    clear = clear.min(l);
+                    if m != j && l < k && entered.is_none_or(|(_, le)| l < le) {
+                        entered = Some((m, l));
+                    }
+                }
+            });
+            self.clear = clear;
+            if let (true, Some((m, _))) = (others, entered) {
+                self.verified = i;
+                self.handover = Some((m, cur));
+            }
+            self.prev = cur;
+            self.i = i;
+        }
+        self.i == self.n && self.peak() <= bound
     }
 }
 
@@ -2017,6 +2146,208 @@ mod tests {
                 assert_eq!(sup.cycle_reference(&field).map(|(z, c)| (z, *c)), cycle, "{kind:?}");
             }
         }
+    }
+
+    /// A virtual reference at constant acceleration.
+    struct Drift {
+        p0: Vector2<f64>,
+        v0: Vector2<f64>,
+        a: Vector2<f64>,
+        dt: f64,
+    }
+
+    impl VirtualFuture for Drift {
+        fn at_step(&self, k: usize) -> Kinematics {
+            let t = k as f64 * self.dt;
+            Kinematics::new(self.p0 + self.v0 * t + self.a * (0.5 * t * t), self.v0 + self.a * t, self.a)
+        }
+    }
+
+    /// How the whole ranking chose.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+    enum Chosen {
+        /// Candidate `c` (0: `T_out`, 1: `2 T_out`, 2: `3 T_out`, 3: `T_out/2`) taken outright,
+        /// calm and gentle.
+        Outright(usize),
+        /// The slowest gentle one, none calm and gentle.
+        SlowestGentle,
+        /// The first calm one, none gentle.
+        FirstCalm,
+        /// The slowest of all, none gentle nor calm.
+        Slowest,
+        /// None clear.
+        None,
+    }
+
+    /// [`Supervisor::exit_blend`] as written before candidates were paused: each candidate
+    /// sampled whole, one after the other, and ranked in that order.
+    fn exit_blend_whole<V: VirtualFuture>(
+        sup: &Supervisor,
+        params: &SupervisorParams,
+        field: &ObstacleField,
+        t: f64,
+        now: &Kinematics,
+        virt: &V,
+    ) -> (Option<ExitPlan>, Chosen) {
+        let cycle = field.get(sup.obstacle).cycle_of(sup.reversed);
+        let ctx = BlendContext {
+            cycle,
+            field,
+            virt,
+            obstacle: sup.obstacle,
+            dt: params.dt,
+            safety_level: params.cfg.safety_level,
+        };
+        let (hold, over, out) = (sup.returns >= MAX_RETURNS, sup.past_max_revolutions(params), params.out_steps);
+        let mut slowest: Option<(f64, bool, usize, usize)> = None;
+        let mut first_calm: Option<(usize, usize)> = None;
+        for (c, n) in [out, 2 * out, 3 * out, (out / 2).max(1)].into_iter().enumerate() {
+            if n > params.horizon_steps {
+                continue;
+            }
+            let mut b = ExitBlend::new(&ctx, sup.z, n);
+            assert!(b.run(&ctx, f64::INFINITY));
+            let Some((peak, gentle, verified)) = sup.rank_blend(params, &ctx, t, hold, &b) else { continue };
+            let calm = 2.0 * now.vel.norm().max(virt.at_step(n).vel.norm()) + 1.0;
+            if over && peak > calm {
+                continue;
+            }
+            if peak <= calm && gentle {
+                return (Some(ExitPlan::Blend(n, verified)), Chosen::Outright(c));
+            }
+            let rank = |p: f64, g: bool| (!g, p);
+            if slowest.is_none_or(|(p, g, _, _)| rank(peak, gentle) < rank(p, g)) {
+                slowest = Some((peak, gentle, n, verified));
+            }
+            if peak <= calm && first_calm.is_none() {
+                first_calm = Some((n, verified));
+            }
+        }
+        match (slowest, first_calm) {
+            (Some((_, true, n, v)), _) => (Some(ExitPlan::Blend(n, v)), Chosen::SlowestGentle),
+            (_, Some((n, v))) => (Some(ExitPlan::Blend(n, v)), Chosen::FirstCalm),
+            (Some((_, _, n, v)), None) => (Some(ExitPlan::Blend(n, v)), Chosen::Slowest),
+            (None, None) => (None, Chosen::None),
+        }
+    }
+
+    /// [`Supervisor::exit_blend`], which pauses a candidate once its peak speed passes `calm`
+    /// and samples it on only while it may still rank first, chooses as
+    /// [`exit_blend_whole`] (every candidate sampled whole, in order) does, bit for bit: over
+    /// random fields (an obstacle beside the cycle's in most of them, for handovers), states
+    /// on the cycle, virtual references near and far, slow and fast, with and without hold
+    /// and past `max_revolutions`. Every way of choosing is seen many times. And a blend
+    /// paused at random bounds, then sampled on, ends in the state of one sampled whole.
+    #[test]
+    fn exit_blend_is_the_whole_ranking_bit_for_bit() {
+        let mut uniform = crate::lcg::uniform_in(0x2545_f491_4f6c_dd1d_u64);
+        let mut seen: std::collections::HashMap<Chosen, usize> = std::collections::HashMap::new();
+        let (mut cases, mut paused) = (0, 0);
+        while cases < 8000 {
+            let m = 1 + (uniform(0.0, 3.0) as usize).min(2);
+            let beside = uniform(0.0, 1.0) < 0.7;
+            let mut ellipses: Vec<Ellipse> = Vec::new();
+            for i in 0..m {
+                let (a, b, phi) = (uniform(0.4, 1.4), uniform(0.3, 1.0), uniform(-3.0, 3.0));
+                let center = match ellipses.first() {
+                    Some(e0) if beside && i == 1 => {
+                        let d = e0.bounding_radius() + a + uniform(-0.3, 0.4);
+                        let w = uniform(-3.2, 3.2);
+                        e0.center() + d * Vector2::new(w.cos(), w.sin())
+                    }
+                    _ => Vector2::new(uniform(-4.0, 4.0), uniform(-4.0, 4.0)),
+                };
+                ellipses.push(Ellipse::new(center, a, b, phi).unwrap());
+            }
+            let obstacles: Vec<Obstacle> = ellipses
+                .into_iter()
+                .map(|e| Obstacle::new(e, if uniform(0.0, 1.0) < 0.5 { 0.5 } else { -0.7 }).unwrap())
+                .collect();
+            let cfg = AvoidanceConfig {
+                transition_in: uniform(0.1, 1.5),
+                transition_out: uniform(0.1, 2.5),
+                lookahead: uniform(1.0, 8.0),
+                ..Default::default()
+            };
+            let dt = [0.01, 0.02, 0.05][(uniform(0.0, 3.0) as usize).min(2)];
+            let (Ok(field), Ok(params)) =
+                (ObstacleField::new(obstacles, cfg.safety_level), SupervisorParams::new(cfg, dt))
+            else {
+                continue;
+            };
+            let j = (uniform(0.0, m as f64) as usize).min(m - 1);
+            let e = *field.get(j).ellipse();
+            let reversed = uniform(0.0, 1.0) < 0.5;
+            let w = uniform(-3.2, 3.2);
+            let z = e.from_unit(&Vector2::new(w.cos(), w.sin()));
+            if (0..m).any(|i| i != j && field.get(i).ellipse().level(&z) <= 0.0) {
+                continue;
+            }
+            let (f, a) = field.get(j).cycle_of(reversed).velocity_and_acceleration(&z);
+            let now = Kinematics::new(z, f * uniform(0.5, 1.5), a);
+            // The virtual reference 0.5–15 away, at 0–8 m/s, accelerating a little.
+            let (r, wr, speed, heading) =
+                (uniform(0.5, 15.0), uniform(-3.2, 3.2), uniform(0.0, 8.0), uniform(-3.2, 3.2));
+            let virt = Drift {
+                p0: z + r * Vector2::new(wr.cos(), wr.sin()),
+                v0: speed * Vector2::new(heading.cos(), heading.sin()),
+                a: Vector2::new(uniform(-0.5, 0.5), uniform(-0.5, 0.5)),
+                dt,
+            };
+            // (As the guarded exit's first test: the virtual reference in sight.)
+            if e.contains(&virt.p0) || blocks_line_of_sight(&e, &z, &virt.p0) {
+                continue;
+            }
+            let sup = Supervisor {
+                kind: ModeKind::OnCycle,
+                obstacle: j,
+                z,
+                reversed,
+                returns: if uniform(0.0, 1.0) < 0.2 { MAX_RETURNS } else { 0 },
+                angle: if uniform(0.0, 1.0) < 0.2 { TAU * params.cfg.max_revolutions } else { 1.0 },
+                ..Supervisor::new()
+            };
+            let t = uniform(0.0, 10.0);
+            let got = sup.exit_blend(&params, &field, t, &now, &virt);
+            let (want, chosen) = exit_blend_whole(&sup, &params, &field, t, &now, &virt);
+            assert_eq!(got, want, "case {cases}: {chosen:?}, {now:?}, j = {j}");
+            // A blend paused at any bounds and sampled on ends as one sampled whole, by bits.
+            let ctx = BlendContext {
+                cycle: field.get(j).cycle_of(reversed),
+                field: &field,
+                virt: &virt,
+                obstacle: j,
+                dt,
+                safety_level: params.cfg.safety_level,
+            };
+            let n = 1 + uniform(0.0, params.horizon_steps as f64) as usize;
+            let mut whole = ExitBlend::new(&ctx, z, n);
+            assert!(whole.run(&ctx, f64::INFINITY));
+            let mut bounds = [0.0; 3].map(|_| whole.peak() * uniform(0.0, 1.1));
+            bounds.sort_by(f64::total_cmp);
+            let mut parts = ExitBlend::new(&ctx, z, n);
+            for bound in bounds {
+                let done = parts.run(&ctx, bound);
+                assert_eq!(done, parts.i == n && parts.peak() <= bound);
+                paused += usize::from(parts.i < n);
+            }
+            parts.run(&ctx, f64::INFINITY);
+            assert_eq!(format!("{parts:?}"), format!("{whole:?}"), "case {cases}: n = {n}");
+            *seen.entry(chosen).or_default() += 1;
+            cases += 1;
+        }
+        for c in [
+            Chosen::Outright(0),
+            Chosen::Outright(1),
+            Chosen::Outright(2),
+            Chosen::SlowestGentle,
+            Chosen::FirstCalm,
+            Chosen::Slowest,
+            Chosen::None,
+        ] {
+            assert!(seen.get(&c).copied().unwrap_or(0) >= 15, "{c:?} seen too rarely: {seen:?}");
+        }
+        assert!(paused > 8000, "{paused} pauses");
     }
 
     #[test]
