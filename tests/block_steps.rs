@@ -1,16 +1,21 @@
 //! `Simulation::step_to_end` (and so `simulate`) steps the followers in blocks of up to
-//! `BLOCK_STEPS` steps, pack by pack, while no obstacle is in the field, every follower is idle
-//! and nothing is recorded. Checked here against `Simulation::step` called step by step: the
-//! same result bit for bit (every recorded value, metric and event, compared through `Debug`,
-//! which prints each `f64` so that it reads back to the same bits and tells −0 from +0), over
-//! random formations, run lengths, `record_every` (blocks end at each recorded step) and
-//! paths, sequentially and in parallel; and the same error, at the same step, with the diverged
-//! follower at the same last good state, when a follower diverges inside a block.
+//! `BLOCK_STEPS` steps, pack by pack, while every follower is idle and nothing is recorded:
+//! with no obstacle in the field, or among obstacles with at most one pack of followers (a
+//! block then ends after the first step that brings a follower near an obstacle). Checked
+//! here against `Simulation::step` called step by step: the same result bit for bit (every
+//! recorded value, metric and event, compared through `Debug`, which prints each `f64` so
+//! that it reads back to the same bits and tells −0 from +0), over random formations, run
+//! lengths, `record_every` (blocks end at each recorded step) and paths, sequentially and in
+//! parallel, with and without obstacles; and the same error, at the same step, with the
+//! diverged follower at the same last good state, when a follower diverges inside a block.
+
+mod common;
 
 use proptest::prelude::*;
 use tvset::path::Path;
 use tvset::scenario::{FollowerSpec, PathSpec, Scenario};
 use tvset::sim::{simulate, SimOptions, SimResult, Simulation, BLOCK_STEPS};
+use tvset::supervisor::Policy;
 use tvset::Error;
 
 /// The run taken step by step with [`Simulation::step`] (no blocks), and the simulation as it
@@ -193,5 +198,29 @@ fn a_divergence_in_a_parallel_block_names_the_right_follower() {
     match blocked(&s, &o).0 {
         Err(Error::Diverged { vehicle: tvset::VehicleId::Follower(450), .. }) => {}
         e => panic!("expected follower 450: {e:?}"),
+    }
+}
+
+/// Among obstacles, small formations (one pack) take blocks while every follower is idle:
+/// the paper preset under both policies, random scenarios of 3–20 followers among 1–8
+/// obstacles (`common::random_scenario`, both policies, the run cut at a random step), and
+/// grids of 24 followers (one pack) and 25 (two: no blocks among obstacles) among obstacles.
+/// Every run ends as it does step by step, bit for bit.
+#[test]
+fn blocks_among_obstacles_equal_step_by_step() {
+    for policy in [Policy::Guarded, Policy::Paper] {
+        let o = SimOptions { t_end: 80.0, dt: 0.01, record_every: 0, policy: Some(policy), ..Default::default() };
+        assert_same(&Scenario::paper(), &o, &format!("paper preset, {policy:?}"));
+        for seed in 0..12u64 {
+            let g = common::random_scenario(1000 + seed);
+            let mut rng = common::Rng::new(seed);
+            let t_end = (rng.range(0.3, 1.0) * g.t_end / g.dt).round() * g.dt;
+            let o = SimOptions { t_end, dt: g.dt, record_every: 0, policy: Some(policy), ..Default::default() };
+            assert_same(&g.scenario, &o, &format!("random scenario {}, {policy:?}, t_end = {t_end}", 1000 + seed));
+        }
+        for (q, m) in [(24, 6), (25, 6), (7, 3)] {
+            let o = SimOptions { t_end: 12.0, dt: 0.01, record_every: 0, policy: Some(policy), ..Default::default() };
+            assert_same(&Scenario::grid(q, m), &o, &format!("grid({q}, {m}), {policy:?}"));
+        }
     }
 }

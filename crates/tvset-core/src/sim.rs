@@ -2061,7 +2061,7 @@ fn supervise_busy(
 /// writes first. With `EXTRAS` the step may
 /// give lanes their own targets and sample the leader's path ahead (`ahead`, [`PathAhead`],
 /// for a pack of at most two lanes); without, it is compiled without either (the blocks of
-/// [`Simulation::advance_block`], whose packs have no busy lane).
+/// [`Simulation::advance_block`], whose packs have no busy lane at a step's start).
 #[inline]
 #[allow(clippy::too_many_arguments)]
 fn step_pack<const EXTRAS: bool>(
@@ -2732,20 +2732,12 @@ impl Simulation {
         let cols = self.result.metrics.min_level_columns;
         let record = self.should_record(n);
         let li = self.ring_index(n);
-        // `(n + 1) % len` from `n % len`, without a second division.
-        let next_li = if li + 1 == self.leader.ring.len() { 0 } else { li + 1 };
-        let ls = &self.leader.ring[li];
         // Leader bookkeeping: events, metrics, recording.
-        push_leader_events(&mut self.result.events, ls, t);
-        if integrate && !self.field.is_empty() {
-            let next = self.leader.ring[next_li].stages[0];
-            let a = ls.stages[0];
-            let len = (next.pos - a.pos).norm();
-            let row = &mut self.result.metrics.min_level[..cols];
-            self.field.for_each_near(&a.pos, len, |j, obs| {
-                fold_level(row, j, hermite_min_level(obs.ellipse(), &a, &next, self.params.dt));
-            });
+        push_leader_events(&mut self.result.events, &self.leader.ring[li], t);
+        if integrate {
+            self.fold_leader_levels(li);
         }
+        let ls = &self.leader.ring[li];
         let r = self.n_records;
         let rec_index = if record { Some(self.result.t.len()) } else { None };
         if let Some(ri) = rec_index {
@@ -2842,6 +2834,24 @@ impl Simulation {
         Ok(())
     }
 
+    /// Folds the leader's levels along its step from ring slot `li` to the next into the
+    /// metrics' leader row (each obstacle near the step, [`hermite_min_level`]).
+    fn fold_leader_levels(&mut self, li: usize) {
+        if self.field.is_empty() {
+            return;
+        }
+        // `(n + 1) % len` from `n % len`, without a second division.
+        let next_li = if li + 1 == self.leader.ring.len() { 0 } else { li + 1 };
+        let (a, next) = (self.leader.ring[li].stages[0], self.leader.ring[next_li].stages[0]);
+        let len = (next.pos - a.pos).norm();
+        let cols = self.result.metrics.min_level_columns;
+        let row = &mut self.result.metrics.min_level[..cols];
+        let dt = self.params.dt;
+        self.field.for_each_near(&a.pos, len, |j, obs| {
+            fold_level(row, j, hermite_min_level(obs.ellipse(), &a, &next, dt));
+        });
+    }
+
     /// Whether this step runs the followers in parallel ([`run_followers`]): with
     /// [`SimOptions::parallel`], at least [`PARALLEL_MIN_FOLLOWERS`] followers, on a rayon
     /// worker thread.
@@ -2867,9 +2877,12 @@ impl Simulation {
     }
 
     /// Steps to `t_end` ([`Simulation::step`] until [`Simulation::finished`], with the same
-    /// results bit for bit). While no obstacle is in the field, every follower is idle and
-    /// nothing is recorded, the followers are stepped up to [`BLOCK_STEPS`] steps at a time,
-    /// each one's steps in a row; when one of them then diverges, the error is the one
+    /// results bit for bit). While every follower is idle and nothing is recorded, with no
+    /// obstacle in the field or with at most 24 followers (one pack) among obstacles, the
+    /// followers are stepped up to [`BLOCK_STEPS`] steps at a time, each one's steps in a row
+    /// (among obstacles up to the first step that brings one near an obstacle: its switching
+    /// rules, and their events, come at the next step, taken alone); when one of them then
+    /// diverges, the error is the one
     /// [`Simulation::step`] would return (the first divergence by time, then by follower),
     /// [`Simulation::steps_taken`] is the step of the divergence and the diverged follower is
     /// at its last good state, but other followers may have been stepped up to
@@ -2901,11 +2914,13 @@ impl Simulation {
     }
 
     /// How many steps from the current one [`Simulation::advance_block`] may take: up to
-    /// [`BLOCK_STEPS`], none recorded, and only while no follower can meet anything but its
-    /// nominal step (no obstacle, every follower idle), so that the followers are independent
-    /// of one another and of everything but the leader's planned steps. 0 otherwise.
+    /// [`BLOCK_STEPS`], none recorded, and only while every follower is idle, so that the
+    /// followers are independent of one another and of everything but the leader's planned
+    /// steps: with no obstacle in the field, or with obstacles in a single pack (at most `W`
+    /// followers), whose block ends after the first step that brings a follower near one
+    /// (its switching rules run at the next step, which logs their events). 0 otherwise.
     fn block_len(&self) -> u64 {
-        if !self.field.is_empty() || self.packs.iter().any(|p| p.busy != 0) {
+        if (!self.field.is_empty() && self.packs.len() > 1) || self.packs.iter().any(|p| p.busy != 0) {
             return 0;
         }
         let mut b = BLOCK_STEPS.min(self.n_steps - self.n);
@@ -2960,13 +2975,19 @@ impl Simulation {
             #[cfg(feature = "parallel")]
             threads: &self.threads,
         };
-        let first = run_block(parallel, block, &steps, cols, scratch);
-        // The steps taken: all `b`, or up to the first divergence (whose step reports it).
-        let done = first.map_or(b, |d| d.step);
+        let (first, taken) = run_block(parallel, block, &steps, cols, scratch);
+        // The steps taken: `taken` (all `b`, or fewer where a follower came near an obstacle),
+        // or up to the first divergence (whose step reports it, with the leader's events and
+        // levels of that step, as `Simulation::advance` has them before the followers' step).
+        let (done, last) = match first {
+            Some(d) => (d.step, n + d.step),
+            None => (taken, n + taken - 1),
+        };
         let dt = self.params.dt;
-        for k in n..=(n + done).min(n + b - 1) {
+        for k in n..=last {
             let li = self.ring_index(k);
             push_leader_events(&mut self.result.events, &self.leader.ring[li], k as f64 * dt);
+            self.fold_leader_levels(li);
         }
         self.n = n + done;
         match first {
@@ -3071,14 +3092,15 @@ impl BlockDivergence {
 
 /// Steps every pack of `block` through the steps of `steps`, sequentially or (with
 /// `parallel`, as [`run_followers`]) with rayon, and returns the first divergence (the
-/// block's follower indices). A pack stops at its first divergence.
+/// block's follower indices) and the steps taken: all of them, or, among obstacles (one
+/// pack), up to the first that leaves a follower busy. A pack stops at its first divergence.
 fn run_block(
     parallel: bool,
     block: Block<'_>,
     steps: &BlockSteps<'_>,
     m: usize,
     scratch: Scratches<'_>,
-) -> Option<BlockDivergence> {
+) -> (Option<BlockDivergence>, u64) {
     #[cfg(feature = "parallel")]
     if parallel {
         return run_block_parallel(block, steps, m, scratch.threads);
@@ -3093,9 +3115,10 @@ fn run_block_parallel(
     steps: &BlockSteps<'_>,
     m: usize,
     threads: &ThreadScratch,
-) -> Option<BlockDivergence> {
-    split_join(block, m, &|b| threads.with(|s| run_block_sequential(b, steps, m, s)), &|da, db, k| {
-        BlockDivergence::first(da, db.map(|d| BlockDivergence { follower: d.follower + k, ..d }))
+) -> (Option<BlockDivergence>, u64) {
+    split_join(block, m, &|b| threads.with(|s| run_block_sequential(b, steps, m, s)), &|(da, ta), (db, tb), k| {
+        let db = db.map(|d| BlockDivergence { follower: d.follower + k, ..d });
+        (BlockDivergence::first(da, db), ta.min(tb))
     })
 }
 
@@ -3105,11 +3128,16 @@ fn run_block_sequential(
     steps: &BlockSteps<'_>,
     m: usize,
     scratch: &mut Scratch,
-) -> Option<BlockDivergence> {
+) -> (Option<BlockDivergence>, u64) {
     let Block { packs, cold, min_level, .. } = block;
     let len = steps.ring.len();
     let first_slot = (steps.n % len as u64) as usize;
     let mut first = None;
+    // Among obstacles (a block of one pack, `Simulation::block_len`) the block ends after the
+    // first step that leaves a follower busy: its switching rules, and their events, belong
+    // to the next step, taken by `Simulation::step`.
+    debug_assert!(steps.field.is_empty() || packs.len() == 1);
+    let mut taken = steps.b;
     for (p, cold) in cold.chunks_mut(W).enumerate() {
         if let Some(next) = packs.get(p + 1) {
             prefetch(next);
@@ -3131,8 +3159,8 @@ fn run_block_sequential(
             };
             step_pack::<false>(pack, cold, &cx, &mut None, 0, min_level, m, scratch, None);
             slot = if slot + 1 == len { 0 } else { slot + 1 };
-            // Only lanes stepped one at a time can diverge (idle followers with no obstacle
-            // have no events to report).
+            // Only lanes stepped one at a time can diverge (idle followers have no events to
+            // report: `Lane::step_idle`).
             let mut slow = pack.slow;
             let mut diverged = None;
             while slow != 0 {
@@ -3148,11 +3176,15 @@ fn run_block_sequential(
                 first = BlockDivergence::first(first, diverged);
                 break;
             }
+            if pack.busy != 0 {
+                taken = j + 1;
+                break;
+            }
         }
         // The levels still batched (slots in this pack's rows).
         scratch.levels.flush(steps.params, steps.field, min_level, None);
     }
-    first
+    (first, taken)
 }
 
 /// With [`SimOptions::parallel`], followers are stepped with rayon only from this many on:
@@ -3323,6 +3355,37 @@ mod tests {
             sim.step().unwrap();
         }
         sim
+    }
+
+    /// Among obstacles the paper preset's two followers (one pack) take most of their steps in
+    /// blocks: wherever both are idle, up to the first step that brings one near an obstacle.
+    /// The blocks' results are checked against step-by-step stepping, bit for bit, in
+    /// `tests/block_steps.rs`; here, that they are taken, and where.
+    #[test]
+    fn the_paper_preset_takes_blocks_among_obstacles() {
+        let opts = SimOptions { t_end: 80.0, dt: 0.01, record_every: 0, ..Default::default() };
+        let mut sim = Simulation::new(&Scenario::paper().model().unwrap(), &opts).unwrap();
+        let (mut blocked, mut blocks, mut cut) = (0, 0, 0);
+        while !sim.finished() {
+            match sim.block_len() {
+                b if b >= 2 => {
+                    let n = sim.n;
+                    sim.advance_block(b).unwrap();
+                    let taken = sim.n - n;
+                    assert!((1..=b).contains(&taken));
+                    // A block cut short ends with a follower near an obstacle.
+                    if taken < b {
+                        cut += 1;
+                        assert!(sim.packs[0].busy != 0, "block cut at step {} with every follower idle", sim.n);
+                    }
+                    blocked += taken;
+                    blocks += 1;
+                }
+                _ => sim.step().unwrap(),
+            }
+        }
+        assert!(blocked > 4000 && blocks > 100, "{blocked} steps in {blocks} blocks");
+        assert!(cut >= 1, "{cut} blocks cut short");
     }
 
     /// Plans integrated ahead ([`PlanAhead`]) are what the switching rules plan with: in a
