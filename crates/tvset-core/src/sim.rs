@@ -3357,35 +3357,54 @@ mod tests {
         sim
     }
 
-    /// Among obstacles the paper preset's two followers (one pack) take most of their steps in
-    /// blocks: wherever both are idle, up to the first step that brings one near an obstacle.
-    /// The blocks' results are checked against step-by-step stepping, bit for bit, in
-    /// `tests/block_steps.rs`; here, that they are taken, and where.
+    /// Among obstacles a single pack of followers takes blocks of steps wherever every
+    /// follower is idle, each cut at the first step that brings one near an obstacle, and
+    /// ends as step-by-step stepping does, bit for bit: the paper preset (two followers,
+    /// levels folded directly) most of its steps, and grids of 7 and 24 followers (levels
+    /// batched, plans integrated ahead) among obstacles. (More cases, and both policies, in
+    /// `tests/block_steps.rs`.)
     #[test]
-    fn the_paper_preset_takes_blocks_among_obstacles() {
-        let opts = SimOptions { t_end: 80.0, dt: 0.01, record_every: 0, ..Default::default() };
-        let mut sim = Simulation::new(&Scenario::paper().model().unwrap(), &opts).unwrap();
-        let (mut blocked, mut blocks, mut cut) = (0, 0, 0);
-        while !sim.finished() {
-            match sim.block_len() {
-                b if b >= 2 => {
-                    let n = sim.n;
-                    sim.advance_block(b).unwrap();
-                    let taken = sim.n - n;
-                    assert!((1..=b).contains(&taken));
-                    // A block cut short ends with a follower near an obstacle.
-                    if taken < b {
-                        cut += 1;
-                        assert!(sim.packs[0].busy != 0, "block cut at step {} with every follower idle", sim.n);
+    fn one_pack_takes_blocks_among_obstacles() {
+        // The preset with the two obstacles by the followers' starts moved 55 m on, beyond the
+        // third: the followers start idle, away from every obstacle, and blocks are cut on
+        // each approach.
+        let mut later = Scenario::paper();
+        later.obstacles[..2].iter_mut().for_each(|o| o.center[0] += 55.0);
+        for (name, scenario, t_end, min_blocked, min_cut) in [
+            ("paper", Scenario::paper(), 80.0, 4000, 1),
+            ("paper, obstacles moved on", later, 80.0, 5000, 3),
+            ("grid(7, 3)", Scenario::grid(7, 3), 30.0, 1000, 1),
+            ("grid(24, 6)", Scenario::grid(24, 6), 30.0, 400, 1),
+        ] {
+            let opts = SimOptions { t_end, dt: 0.01, record_every: 0, ..Default::default() };
+            let model = scenario.model().unwrap();
+            let mut sim = Simulation::new(&model, &opts).unwrap();
+            let (mut blocked, mut cut) = (0, 0);
+            while !sim.finished() {
+                match sim.block_len() {
+                    b if b >= 2 => {
+                        let n = sim.n;
+                        sim.advance_block(b).unwrap();
+                        let taken = sim.n - n;
+                        assert!((1..=b).contains(&taken), "{name}");
+                        // A block cut short ends with a follower near an obstacle.
+                        if taken < b {
+                            cut += 1;
+                            assert!(sim.packs[0].busy != 0, "{name}: block cut at step {} all idle", sim.n);
+                        }
+                        blocked += taken;
                     }
-                    blocked += taken;
-                    blocks += 1;
+                    _ => sim.step().unwrap(),
                 }
-                _ => sim.step().unwrap(),
             }
+            assert!(blocked >= min_blocked && cut >= min_cut, "{name}: {blocked} steps in blocks, {cut} cut short");
+            let mut alone = Simulation::new(&model, &opts).unwrap();
+            while !alone.finished() {
+                alone.step().unwrap();
+            }
+            let (a, b) = (sim.finish().unwrap(), alone.finish().unwrap());
+            assert_eq!(format!("{a:?}"), format!("{b:?}"), "{name}: blocks against steps");
         }
-        assert!(blocked > 4000 && blocks > 100, "{blocked} steps in {blocks} blocks");
-        assert!(cut >= 1, "{cut} blocks cut short");
     }
 
     /// Plans integrated ahead ([`PlanAhead`]) are what the switching rules plan with: in a

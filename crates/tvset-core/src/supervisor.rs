@@ -2233,7 +2233,9 @@ mod tests {
 
     /// [`Supervisor::exit_blend`], which pauses a candidate once its peak speed passes `calm`
     /// and samples it on only while it may still rank first, chooses as
-    /// [`exit_blend_whole`] (every candidate sampled whole, in order) does, bit for bit: over
+    /// [`exit_blend_whole`] (every candidate sampled whole, in order) does, bit for bit (the
+    /// sampling itself is checked against an independent implementation, bit for bit, by
+    /// `tests/python/guarded_policy_reference.py`, through whole runs): over
     /// random fields (an obstacle beside the cycle's in most of them, for handovers), states
     /// on the cycle, virtual references near and far, slow and fast, with and without hold
     /// and past `max_revolutions`. Every way of choosing is seen many times. And a blend
@@ -2242,7 +2244,7 @@ mod tests {
     fn exit_blend_is_the_whole_ranking_bit_for_bit() {
         let mut uniform = crate::lcg::uniform_in(0x2545_f491_4f6c_dd1d_u64);
         let mut seen: std::collections::HashMap<Chosen, usize> = std::collections::HashMap::new();
-        let (mut cases, mut paused) = (0, 0);
+        let (mut cases, mut paused, mut singles) = (0, 0, 0);
         while cases < 8000 {
             let m = 1 + (uniform(0.0, 3.0) as usize).min(2);
             let beside = uniform(0.0, 1.0) < 0.7;
@@ -2263,13 +2265,15 @@ mod tests {
                 .into_iter()
                 .map(|e| Obstacle::new(e, if uniform(0.0, 1.0) < 0.5 { 0.5 } else { -0.7 }).unwrap())
                 .collect();
+            let dt = [0.01, 0.02, 0.05][(uniform(0.0, 3.0) as usize).min(2)];
+            // One case in ten with `T_out` a single step: the lengths are then 1, 2, 3 and 1.
+            let single = uniform(0.0, 1.0) < 0.1;
             let cfg = AvoidanceConfig {
                 transition_in: uniform(0.1, 1.5),
-                transition_out: uniform(0.1, 2.5),
+                transition_out: if single { dt } else { uniform(0.1, 2.5) },
                 lookahead: uniform(1.0, 8.0),
                 ..Default::default()
             };
-            let dt = [0.01, 0.02, 0.05][(uniform(0.0, 3.0) as usize).min(2)];
             let (Ok(field), Ok(params)) =
                 (ObstacleField::new(obstacles, cfg.safety_level), SupervisorParams::new(cfg, dt))
             else {
@@ -2334,12 +2338,14 @@ mod tests {
             parts.run(&ctx, f64::INFINITY);
             assert_eq!(format!("{parts:?}"), format!("{whole:?}"), "case {cases}: n = {n}");
             *seen.entry(chosen).or_default() += 1;
+            singles += usize::from(params.out_steps == 1);
             cases += 1;
         }
         for c in [
             Chosen::Outright(0),
             Chosen::Outright(1),
             Chosen::Outright(2),
+            Chosen::Outright(3),
             Chosen::SlowestGentle,
             Chosen::FirstCalm,
             Chosen::Slowest,
@@ -2347,7 +2353,7 @@ mod tests {
         ] {
             assert!(seen.get(&c).copied().unwrap_or(0) >= 15, "{c:?} seen too rarely: {seen:?}");
         }
-        assert!(paused > 8000, "{paused} pauses");
+        assert!(paused > 8000 && singles > 400, "{paused} pauses, {singles} cases of T_out = dt");
     }
 
     #[test]
