@@ -2042,23 +2042,7 @@ mod tests {
             // between the discs about them), where a cycle solution settling onto one passes
             // the other.
             let beside = uniform(0.0, 1.0) < 0.5;
-            let mut ellipses: Vec<Ellipse> = Vec::new();
-            for i in 0..m {
-                let (a, b, phi) = (uniform(0.4, 1.4), uniform(0.3, 1.0), uniform(-3.0, 3.0));
-                let center = match ellipses.first() {
-                    Some(e0) if beside && i == 1 => {
-                        let d = e0.bounding_radius() + a + uniform(-0.5, 0.3);
-                        let w = uniform(-3.2, 3.2);
-                        e0.center() + d * Vector2::new(w.cos(), w.sin())
-                    }
-                    _ => Vector2::new(uniform(-3.0, 3.0), uniform(-3.0, 3.0)),
-                };
-                ellipses.push(Ellipse::new(center, a, b, phi).unwrap());
-            }
-            let obstacles: Vec<Obstacle> = ellipses
-                .into_iter()
-                .map(|e| Obstacle::new(e, if uniform(0.0, 1.0) < 0.5 { 0.5 } else { -0.7 }).unwrap())
-                .collect();
+            let obstacles = random_obstacles(&mut uniform, m, beside, (-0.5, 0.3), 3.0);
             let policy = if uniform(0.0, 1.0) < 0.9 { Policy::Guarded } else { Policy::Paper };
             let cfg = AvoidanceConfig { policy, transition_in: uniform(0.05, 1.5), ..Default::default() };
             let dt = [0.01, 0.02, 0.05][(uniform(0.0, 3.0) as usize).min(2)];
@@ -2146,6 +2130,35 @@ mod tests {
                 assert_eq!(sup.cycle_reference(&field).map(|(z, c)| (z, *c)), cycle, "{kind:?}");
             }
         }
+    }
+
+    /// `m` random obstacles (semi-axes 0.4–1.4 and 0.3–1.0, any orientation, turning either
+    /// way), centred within `spread` of the origin; with `beside`, the second one beside the
+    /// first, the gap between the discs about them drawn from `gap`.
+    fn random_obstacles(
+        uniform: &mut impl FnMut(f64, f64) -> f64,
+        m: usize,
+        beside: bool,
+        gap: (f64, f64),
+        spread: f64,
+    ) -> Vec<Obstacle> {
+        let mut ellipses: Vec<Ellipse> = Vec::new();
+        for i in 0..m {
+            let (a, b, phi) = (uniform(0.4, 1.4), uniform(0.3, 1.0), uniform(-3.0, 3.0));
+            let center = match ellipses.first() {
+                Some(e0) if beside && i == 1 => {
+                    let d = e0.bounding_radius() + a + uniform(gap.0, gap.1);
+                    let w = uniform(-3.2, 3.2);
+                    e0.center() + d * Vector2::new(w.cos(), w.sin())
+                }
+                _ => Vector2::new(uniform(-spread, spread), uniform(-spread, spread)),
+            };
+            ellipses.push(Ellipse::new(center, a, b, phi).unwrap());
+        }
+        ellipses
+            .into_iter()
+            .map(|e| Obstacle::new(e, if uniform(0.0, 1.0) < 0.5 { 0.5 } else { -0.7 }).unwrap())
+            .collect()
     }
 
     /// A virtual reference at constant acceleration.
@@ -2248,23 +2261,7 @@ mod tests {
         while cases < 8000 {
             let m = 1 + (uniform(0.0, 3.0) as usize).min(2);
             let beside = uniform(0.0, 1.0) < 0.7;
-            let mut ellipses: Vec<Ellipse> = Vec::new();
-            for i in 0..m {
-                let (a, b, phi) = (uniform(0.4, 1.4), uniform(0.3, 1.0), uniform(-3.0, 3.0));
-                let center = match ellipses.first() {
-                    Some(e0) if beside && i == 1 => {
-                        let d = e0.bounding_radius() + a + uniform(-0.3, 0.4);
-                        let w = uniform(-3.2, 3.2);
-                        e0.center() + d * Vector2::new(w.cos(), w.sin())
-                    }
-                    _ => Vector2::new(uniform(-4.0, 4.0), uniform(-4.0, 4.0)),
-                };
-                ellipses.push(Ellipse::new(center, a, b, phi).unwrap());
-            }
-            let obstacles: Vec<Obstacle> = ellipses
-                .into_iter()
-                .map(|e| Obstacle::new(e, if uniform(0.0, 1.0) < 0.5 { 0.5 } else { -0.7 }).unwrap())
-                .collect();
+            let obstacles = random_obstacles(&mut uniform, m, beside, (-0.3, 0.4), 4.0);
             let dt = [0.01, 0.02, 0.05][(uniform(0.0, 3.0) as usize).min(2)];
             // One case in ten with `T_out` a single step: the lengths are then 1, 2, 3 and 1.
             let single = uniform(0.0, 1.0) < 0.1;
