@@ -115,6 +115,28 @@ proptest! {
         s.followers[i] = FollowerSpec { offset: s.followers[i].offset, initial_state: [x, x, speed * x, 0.0] };
         assert_same(&s, &opts(steps, 0, false), &format!("q = {q}, follower {i} at {x:e}, speed {speed}"));
     }
+
+    /// The same among obstacles, in one pack (q ≤ 24: blocks among obstacles), under both
+    /// policies.
+    #[test]
+    fn divergence_inside_a_block_among_obstacles_is_reported_as_step_by_step(
+        q in 3usize..=24,
+        who in 0usize..24,
+        mantissa in 5.0f64..9.9,
+        speed in 0.0f64..1.0,
+        steps in 1usize..(2 * BLOCK_STEPS as usize + 3),
+        paper in any::<bool>(),
+    ) {
+        let mut s = Scenario::grid(q, 3);
+        let i = who % q;
+        let x = mantissa * 1e99;
+        s.followers[i] = FollowerSpec { offset: s.followers[i].offset, initial_state: [x, x, speed * x, 0.0] };
+        let policy = if paper { Policy::Paper } else { Policy::Guarded };
+        let o = SimOptions { policy: Some(policy), ..opts(steps, 0, false) };
+        // (Some small grids' obstacles overlap, which the simulation refuses.)
+        prop_assume!(s.model().is_ok_and(|m| Simulation::new(&m, &o).is_ok()));
+        assert_same(&s, &o, &format!("q = {q} among 3 obstacles, {policy:?}, follower {i} at {x:e}, speed {speed}"));
+    }
 }
 
 /// Two followers in different packs diverge inside the same block, one at step 17 (alone:
