@@ -1,13 +1,14 @@
 //! `Simulation::step_to_end` (and so `simulate`) steps the followers in blocks of up to
-//! `BLOCK_STEPS` steps, pack by pack, while every follower is idle and nothing is recorded:
-//! with no obstacle in the field, or among obstacles with at most one pack of followers (a
-//! block then ends after the first step that brings a follower near an obstacle). Checked
-//! here against `Simulation::step` called step by step: the same result bit for bit (every
-//! recorded value, metric and event, compared through `Debug`, which prints each `f64` so
-//! that it reads back to the same bits and tells −0 from +0), over random formations, run
-//! lengths, `record_every` (blocks end at each recorded step) and paths, sequentially and in
-//! parallel, with and without obstacles; and the same error, at the same step, with the
-//! diverged follower at the same last good state, when a follower diverges inside a block.
+//! `BLOCK_STEPS` steps, pack by pack, while every follower is idle: with no obstacle in the
+//! field, or among obstacles with at most one pack of followers (a block then ends after the
+//! first step that brings a follower near an obstacle); with several packs a block ends at
+//! each recorded step, while one pack records its rows inside its blocks. Checked here against
+//! `Simulation::step` called step by step: the same result bit for bit (every recorded value,
+//! metric and event, compared through `Debug`, which prints each `f64` so that it reads back
+//! to the same bits and tells −0 from +0), over random formations, run lengths,
+//! `record_every` and paths, sequentially and in parallel, with and without obstacles; and the
+//! same error, at the same step, with the diverged follower at the same last good state, when
+//! a follower diverges inside a block.
 
 mod common;
 
@@ -108,12 +109,14 @@ proptest! {
         mantissa in 5.0f64..9.9,
         speed in 0.0f64..1.0,
         steps in 1usize..(2 * BLOCK_STEPS as usize + 3),
+        record_every in prop::sample::select(vec![0usize, 1, 3]),
     ) {
         let mut s = scenario(q, true);
         let i = who % q;
         let x = mantissa * 1e99;
         s.followers[i] = FollowerSpec { offset: s.followers[i].offset, initial_state: [x, x, speed * x, 0.0] };
-        assert_same(&s, &opts(steps, 0, false), &format!("q = {q}, follower {i} at {x:e}, speed {speed}"));
+        let what = format!("q = {q}, follower {i} at {x:e}, speed {speed}, record_every = {record_every}");
+        assert_same(&s, &opts(steps, record_every, false), &what);
     }
 
     /// The same among obstacles, in one pack (q ≤ 24: blocks among obstacles), under both
@@ -126,16 +129,18 @@ proptest! {
         speed in 0.0f64..1.0,
         steps in 1usize..(2 * BLOCK_STEPS as usize + 3),
         paper in any::<bool>(),
+        record_every in prop::sample::select(vec![0usize, 1, 3]),
     ) {
         let mut s = Scenario::grid(q, 3);
         let i = who % q;
         let x = mantissa * 1e99;
         s.followers[i] = FollowerSpec { offset: s.followers[i].offset, initial_state: [x, x, speed * x, 0.0] };
         let policy = if paper { Policy::Paper } else { Policy::Guarded };
-        let o = SimOptions { policy: Some(policy), ..opts(steps, 0, false) };
+        let o = SimOptions { policy: Some(policy), ..opts(steps, record_every, false) };
         // (Some small grids' obstacles overlap, which the simulation refuses.)
         prop_assume!(s.model().is_ok_and(|m| Simulation::new(&m, &o).is_ok()));
-        assert_same(&s, &o, &format!("q = {q} among 3 obstacles, {policy:?}, follower {i} at {x:e}, speed {speed}"));
+        let what = format!("q = {q} among 3 obstacles, {policy:?}, follower {i} at {x:e}, speed {speed}, record_every = {record_every}");
+        assert_same(&s, &o, &what);
     }
 }
 
@@ -177,15 +182,18 @@ fn parallel_blocks_equal_step_by_step() {
 
 /// Runs longer than the leader's planning ring (634 slots with the default 6 s lookahead), so
 /// that the blocks read it across its wrap, with and without a record every 32 steps (the
-/// block length: a block ends at every recorded step).
+/// block length: with two packs a block ends at every recorded step; one pack records inside
+/// its blocks).
 #[test]
 fn long_runs_read_the_ring_across_its_wrap() {
-    for record_every in [0, 32, 1000] {
-        assert_same(
-            &scenario(30, true),
-            &opts(700, record_every, false),
-            &format!("700 steps, record_every = {record_every}"),
-        );
+    for q in [30, 5] {
+        for record_every in [0, 1, 32, 1000] {
+            assert_same(
+                &scenario(q, true),
+                &opts(700, record_every, false),
+                &format!("q = {q}, 700 steps, record_every = {record_every}"),
+            );
+        }
     }
 }
 
@@ -224,25 +232,37 @@ fn a_divergence_in_a_parallel_block_names_the_right_follower() {
 }
 
 /// Among obstacles, small formations (one pack) take blocks while every follower is idle:
-/// the paper preset under both policies, random scenarios of 3–20 followers among 1–8
-/// obstacles (`common::random_scenario`, both policies, the run cut at a random step), and
-/// grids of 24 followers (one pack) and 25 (two: no blocks among obstacles) among obstacles.
-/// Every run ends as it does step by step, bit for bit.
+/// the paper preset under both policies, recording nothing, every step and every fifth;
+/// random scenarios of 3–20 followers among 1–8 obstacles (`common::random_scenario`, both
+/// policies, the run cut at a random step, a random `record_every` of 0–4), and grids of 24
+/// followers (one pack) and 25 (two: no blocks among obstacles) among obstacles, recording
+/// nothing and every third step. Every run ends as it does step by step, bit for bit.
 #[test]
 fn blocks_among_obstacles_equal_step_by_step() {
     for policy in [Policy::Guarded, Policy::Paper] {
-        let o = SimOptions { t_end: 80.0, dt: 0.01, record_every: 0, policy: Some(policy), ..Default::default() };
-        assert_same(&Scenario::paper(), &o, &format!("paper preset, {policy:?}"));
+        for record_every in [0, 1, 5] {
+            let o = SimOptions { t_end: 80.0, dt: 0.01, record_every, policy: Some(policy), ..Default::default() };
+            assert_same(&Scenario::paper(), &o, &format!("paper preset, {policy:?}, record_every = {record_every}"));
+        }
         for seed in 0..12u64 {
             let g = common::random_scenario(1000 + seed);
             let mut rng = common::Rng::new(seed);
             let t_end = (rng.range(0.3, 1.0) * g.t_end / g.dt).round() * g.dt;
-            let o = SimOptions { t_end, dt: g.dt, record_every: 0, policy: Some(policy), ..Default::default() };
-            assert_same(&g.scenario, &o, &format!("random scenario {}, {policy:?}, t_end = {t_end}", 1000 + seed));
+            let record_every = rng.int(0, 4);
+            let o = SimOptions { t_end, dt: g.dt, record_every, policy: Some(policy), ..Default::default() };
+            let what =
+                format!("random scenario {}, {policy:?}, t_end = {t_end}, record_every = {record_every}", 1000 + seed);
+            assert_same(&g.scenario, &o, &what);
         }
         for (q, m) in [(24, 6), (25, 6), (7, 3)] {
-            let o = SimOptions { t_end: 12.0, dt: 0.01, record_every: 0, policy: Some(policy), ..Default::default() };
-            assert_same(&Scenario::grid(q, m), &o, &format!("grid({q}, {m}), {policy:?}"));
+            for record_every in [0, 3] {
+                let o = SimOptions { t_end: 12.0, dt: 0.01, record_every, policy: Some(policy), ..Default::default() };
+                assert_same(
+                    &Scenario::grid(q, m),
+                    &o,
+                    &format!("grid({q}, {m}), {policy:?}, record_every = {record_every}"),
+                );
+            }
         }
     }
 }

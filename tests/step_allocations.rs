@@ -124,17 +124,19 @@ fn main() {
         let (n, _) = count(&open, &opts, |sim| sim.step_to_end().unwrap());
         assert_eq!(n, 0, "no obstacle, parallel = {parallel}: {n} allocations in step_to_end()'s blocks");
     }
-    // Among obstacles with one pack of followers, nothing recorded: blocks wherever every
-    // follower is idle, steps elsewhere (the paper preset, through every mode; 7 followers,
-    // whose levels are batched and plans integrated ahead).
+    // Among obstacles with one pack of followers, recording nothing or every step (one pack
+    // records inside its blocks): blocks wherever every follower is idle, steps elsewhere (the
+    // paper preset, through every mode; 7 followers, whose levels are batched and plans
+    // integrated ahead).
     let small = Scenario::grid(7, 3);
-    for policy in [Policy::Guarded, Policy::Paper] {
-        let opts = SimOptions { t_end: 80.0, dt: 0.01, record_every: 0, policy: Some(policy), ..Default::default() };
+    for (policy, record_every) in [Policy::Guarded, Policy::Paper].into_iter().flat_map(|p| [(p, 0), (p, 1)]) {
+        let opts = SimOptions { t_end: 80.0, dt: 0.01, record_every, policy: Some(policy), ..Default::default() };
         let (n, _) = count(&paper, &opts, |sim| sim.step_to_end().unwrap());
-        assert_eq!(n, 0, "paper preset, {policy:?}: {n} allocations in step_to_end()'s blocks and steps");
+        let what = format!("{policy:?}, record_every = {record_every}");
+        assert_eq!(n, 0, "paper preset, {what}: {n} allocations in step_to_end()'s blocks and steps");
         let opts = SimOptions { t_end: 30.0, ..opts };
         let (n, _) = count(&small, &opts, |sim| sim.step_to_end().unwrap());
-        assert_eq!(n, 0, "grid(7, 3), {policy:?}: {n} allocations in step_to_end()'s blocks and steps");
+        assert_eq!(n, 0, "grid(7, 3), {what}: {n} allocations in step_to_end()'s blocks and steps");
     }
     // Individual step() calls from this (non-pool) thread with parallel stepping: sequential
     // there (rayon's global injector would allocate a block per 63 hand-offs).

@@ -2742,11 +2742,8 @@ impl Simulation {
         let rec_index = if record { Some(self.result.t.len()) } else { None };
         if let Some(ri) = rec_index {
             debug_assert!(ri < r);
-            self.result.t.push(t);
-            let k = ls.stages[0];
-            self.result.leader.extend_from_slice(&[k.pos.x, k.pos.y, k.vel.x, k.vel.y, k.acc.x, k.acc.y]);
-            self.result.modes.push(ls.mode as u8);
-            self.result.mode_obstacles.push(ls.obstacle);
+            let res = &mut self.result;
+            push_leader_row([&mut res.t, &mut res.leader], &mut res.modes, &mut res.mode_obstacles, t, ls);
         }
         let parallel = self.steps_in_parallel();
         let cx = StepContext {
@@ -2877,11 +2874,12 @@ impl Simulation {
     }
 
     /// Steps to `t_end` ([`Simulation::step`] until [`Simulation::finished`], with the same
-    /// results bit for bit). While every follower is idle and nothing is recorded, with no
-    /// obstacle in the field or with at most 24 followers (one pack) among obstacles, the
-    /// followers are stepped up to [`BLOCK_STEPS`] steps at a time, each one's steps in a row
-    /// (among obstacles up to the first step that brings one near an obstacle: its switching
-    /// rules, and their events, come at the next step, taken alone); when one of them then
+    /// results bit for bit). While every follower is idle, with no obstacle in the field or
+    /// with at most 24 followers (one pack) among obstacles, the followers are stepped up to
+    /// [`BLOCK_STEPS`] steps at a time, each one's steps in a row (among obstacles up to the
+    /// first step that brings one near an obstacle: its switching rules, and their events,
+    /// come at the next step, taken alone; with more than one pack, up to the next recorded
+    /// step, while one pack records its rows inside the block); when one of them then
     /// diverges, the error is the one
     /// [`Simulation::step`] would return (the first divergence by time, then by follower),
     /// [`Simulation::steps_taken`] is the step of the divergence and the diverged follower is
@@ -2914,18 +2912,22 @@ impl Simulation {
     }
 
     /// How many steps from the current one [`Simulation::advance_block`] may take: up to
-    /// [`BLOCK_STEPS`], none recorded, and only while every follower is idle, so that the
-    /// followers are independent of one another and of everything but the leader's planned
-    /// steps: with no obstacle in the field, or with obstacles in a single pack (at most `W`
-    /// followers), whose block ends after the first step that brings a follower near one
-    /// (its switching rules run at the next step, which logs their events). 0 otherwise.
+    /// [`BLOCK_STEPS`], and only while every follower is idle, so that the followers are
+    /// independent of one another and of everything but the leader's planned steps: with no
+    /// obstacle in the field, or with obstacles in a single pack (at most `W` followers),
+    /// whose block ends after the first step that brings a follower near one (its switching
+    /// rules run at the next step, which logs their events). Several packs' block holds no
+    /// recorded step (its row holds every pack's followers, stepped pack by pack); a single
+    /// pack records inside its block ([`BlockRecording`]). 0 otherwise.
     fn block_len(&self) -> u64 {
         if (!self.field.is_empty() && self.packs.len() > 1) || self.packs.iter().any(|p| p.busy != 0) {
             return 0;
         }
         let mut b = BLOCK_STEPS.min(self.n_steps - self.n);
-        if self.record_every != 0 {
-            // The next recorded step ends the block (`n` itself: no block).
+        if self.record_every != 0 && self.packs.len() > 1 {
+            // With several packs the next recorded step ends the block (`n` itself: no block):
+            // its row holds every pack's followers, and a block steps them pack by pack. (One
+            // pack records its rows as it goes, step by step: `BlockRecording`.)
             b = b.min(self.n.next_multiple_of(self.record_every) - self.n);
         }
         b
@@ -2935,7 +2937,7 @@ impl Simulation {
     /// steps in a row while it is in the first-level cache, instead of every pack once per
     /// step (at q = 100,000 the packs are 16 MB, and a step streams them from memory). Each
     /// pack's step is [`step_pack`]'s, the same as [`Simulation::step`] takes, so the states,
-    /// metrics and event log are the same bit for bit; so is the error of a divergence (the
+    /// recorded rows, metrics and event log are the same bit for bit; so is the error of a divergence (the
     /// first by step, then by follower index), with one difference, documented at
     /// [`Simulation::step_to_end`]: other followers may then have been stepped further.
     fn advance_block(&mut self, b: u64) -> Result<()> {
@@ -2964,18 +2966,33 @@ impl Simulation {
             n,
             b,
         };
+        // Only a block of one pack holds recorded steps (`Simulation::block_len`).
+        let one_pack = self.packs.len() == 1;
+        debug_assert!(one_pack || (n..n + b).all(|k| !self.should_record(k)));
+        let res = &mut self.result;
         let block = Block {
             packs: &mut self.packs,
             cold: &mut self.cold,
-            min_level: &mut self.result.metrics.min_level[cols..],
+            min_level: &mut res.metrics.min_level[cols..],
             rec: None,
         };
+        let rec = (self.record_every != 0 && one_pack).then(|| BlockRecording {
+            every: self.record_every,
+            times: &mut res.t,
+            leader: &mut res.leader,
+            states: &mut res.states,
+            controls: &mut res.controls,
+            modes: &mut res.modes,
+            obstacles: &mut res.mode_obstacles,
+            formation_error: &mut res.formation_error,
+            errors: &mut self.errors[..],
+        });
         let scratch = Scratches {
             main: &mut self.scratch,
             #[cfg(feature = "parallel")]
             threads: &self.threads,
         };
-        let (first, taken) = run_block(parallel, block, &steps, cols, scratch);
+        let (first, taken) = run_block(parallel, block, &steps, cols, scratch, rec);
         // The steps taken: `taken` (all `b`, or fewer where a follower came near an obstacle),
         // or up to the first divergence (whose step reports it, with the leader's events and
         // levels of that step, as `Simulation::advance` has them before the followers' step).
@@ -3048,6 +3065,41 @@ impl Simulation {
     }
 }
 
+/// Appends the time `t` and the leader's columns of a recorded row (its kinematics, mode
+/// and obstacle at step `ls`) to the recording buffers `[t, leader]`, `modes` and `obstacles`
+/// (the followers' columns of the row come next, in index order).
+#[inline]
+fn push_leader_row(
+    [times, leader]: [&mut Vec<f64>; 2],
+    modes: &mut Vec<u8>,
+    obstacles: &mut Vec<i32>,
+    t: f64,
+    ls: &LeaderStep,
+) {
+    times.push(t);
+    let k = ls.stages[0];
+    leader.extend_from_slice(&[k.pos.x, k.pos.y, k.vel.x, k.vel.y, k.acc.x, k.acc.y]);
+    modes.push(ls.mode as u8);
+    obstacles.push(ls.obstacle);
+}
+
+/// The recording of a block of steps of one pack of followers ([`Simulation::advance_block`]):
+/// at each recorded step, the buffers that [`Simulation::advance`] appends to, appended to in
+/// the same order (the time and the leader's columns, then the followers' in index order, then
+/// the formation error, reduced over `errors` in index order), so the same rows bit for bit.
+struct BlockRecording<'a> {
+    /// [`SimOptions::record_every`] (not 0).
+    every: u64,
+    times: &'a mut Vec<f64>,
+    leader: &'a mut Vec<f64>,
+    states: &'a mut Vec<f64>,
+    controls: &'a mut Vec<f64>,
+    modes: &'a mut Vec<u8>,
+    obstacles: &'a mut Vec<i32>,
+    formation_error: &'a mut Vec<f64>,
+    errors: &'a mut [f64],
+}
+
 /// Appends the leader's events of step `ls` (at time `t`) to the log.
 pub(crate) fn push_leader_events(events: &mut Vec<Event>, ls: &LeaderStep, t: f64) {
     for &(kind, j) in &ls.events[..ls.n_events as usize] {
@@ -3100,13 +3152,17 @@ fn run_block(
     steps: &BlockSteps<'_>,
     m: usize,
     scratch: Scratches<'_>,
+    rec: Option<BlockRecording<'_>>,
 ) -> (Option<BlockDivergence>, u64) {
     #[cfg(feature = "parallel")]
     if parallel {
+        // (A parallel block has at least `PARALLEL_MIN_FOLLOWERS` followers, several packs:
+        // it records nothing.)
+        debug_assert!(rec.is_none());
         return run_block_parallel(block, steps, m, scratch.threads);
     }
     let _ = parallel;
-    run_block_sequential(block, steps, m, scratch.main)
+    run_block_sequential(block, steps, m, scratch.main, rec)
 }
 
 #[cfg(feature = "parallel")]
@@ -3116,18 +3172,20 @@ fn run_block_parallel(
     m: usize,
     threads: &ThreadScratch,
 ) -> (Option<BlockDivergence>, u64) {
-    split_join(block, m, &|b| threads.with(|s| run_block_sequential(b, steps, m, s)), &|(da, ta), (db, tb), k| {
+    split_join(block, m, &|b| threads.with(|s| run_block_sequential(b, steps, m, s, None)), &|(da, ta), (db, tb), k| {
         let db = db.map(|d| BlockDivergence { follower: d.follower + k, ..d });
         (BlockDivergence::first(da, db), ta.min(tb))
     })
 }
 
-/// [`run_block`] on one thread: pack after pack, each through its steps.
+/// [`run_block`] on one thread: pack after pack, each through its steps; with `rec` (a block
+/// of one pack) each recorded step's row as [`Simulation::advance`] records it.
 fn run_block_sequential(
     block: Block<'_>,
     steps: &BlockSteps<'_>,
     m: usize,
     scratch: &mut Scratch,
+    mut rec: Option<BlockRecording<'_>>,
 ) -> (Option<BlockDivergence>, u64) {
     let Block { packs, cold, min_level, .. } = block;
     let len = steps.ring.len();
@@ -3137,6 +3195,7 @@ fn run_block_sequential(
     // first step that leaves a follower busy: its switching rules, and their events, belong
     // to the next step, taken by `Simulation::step`.
     debug_assert!(steps.field.is_empty() || packs.len() == 1);
+    debug_assert!(rec.is_none() || packs.len() == 1);
     let mut taken = steps.b;
     for (p, cold) in cold.chunks_mut(W).enumerate() {
         if let Some(next) = packs.get(p + 1) {
@@ -3157,7 +3216,18 @@ fn run_block_sequential(
                 t: n as f64 * steps.params.dt,
                 integrate: true,
             };
-            step_pack::<false>(pack, cold, &cx, &mut None, 0, min_level, m, scratch, None);
+            match rec.as_mut().filter(|r| n.is_multiple_of(r.every)) {
+                // A recorded step: its row, as `Simulation::advance` writes it.
+                Some(r) => {
+                    push_leader_row([&mut *r.times, &mut *r.leader], r.modes, r.obstacles, cx.t, cx.ls);
+                    let rows =
+                        Rows::Push { states: r.states, controls: r.controls, modes: r.modes, obstacles: r.obstacles };
+                    let mut block_rec = Some(RecBlock { rows, errors: &mut r.errors[..] });
+                    step_pack::<false>(pack, cold, &cx, &mut block_rec, 0, min_level, m, scratch, None);
+                    r.formation_error.push(r.errors.iter().fold(0.0f64, |acc, &e| acc.max(e)));
+                }
+                None => step_pack::<false>(pack, cold, &cx, &mut None, 0, min_level, m, scratch, None),
+            }
             slot = if slot + 1 == len { 0 } else { slot + 1 };
             // Only lanes stepped one at a time can diverge (idle followers have no events to
             // report: `Lane::step_idle`).
@@ -3361,8 +3431,9 @@ mod tests {
     /// follower is idle, each cut at the first step that brings one near an obstacle, and
     /// ends as step-by-step stepping does, bit for bit: the paper preset (two followers,
     /// levels folded directly) most of its steps, and grids of 7 and 24 followers (levels
-    /// batched, plans integrated ahead) among obstacles. (More cases, and both policies, in
-    /// `tests/block_steps.rs`.)
+    /// batched, plans integrated ahead) among obstacles, recording nothing or every step
+    /// (one pack records its rows inside its blocks: as many steps in blocks either way).
+    /// (More cases, and both policies, in `tests/block_steps.rs`.)
     #[test]
     fn one_pack_takes_blocks_among_obstacles() {
         // The preset with the two obstacles by the followers' starts moved 55 m on, beyond the
@@ -3370,13 +3441,18 @@ mod tests {
         // each approach.
         let mut later = Scenario::paper();
         later.obstacles[..2].iter_mut().for_each(|o| o.center[0] += 55.0);
-        for (name, scenario, t_end, min_blocked, min_cut) in [
+        for (case, record_every) in [
             ("paper", Scenario::paper(), 80.0, 4000, 1),
             ("paper, obstacles moved on", later, 80.0, 5000, 3),
             ("grid(7, 3)", Scenario::grid(7, 3), 30.0, 1000, 1),
             ("grid(24, 6)", Scenario::grid(24, 6), 30.0, 400, 1),
-        ] {
-            let opts = SimOptions { t_end, dt: 0.01, record_every: 0, ..Default::default() };
+        ]
+        .into_iter()
+        .flat_map(|case| [0, 1].map(|record_every| (case.clone(), record_every)))
+        {
+            let ((name, scenario, t_end, min_blocked, min_cut), record_every) = (case, record_every);
+            let name = format!("{name}, record_every = {record_every}");
+            let opts = SimOptions { t_end, dt: 0.01, record_every, ..Default::default() };
             let model = scenario.model().unwrap();
             let mut sim = Simulation::new(&model, &opts).unwrap();
             let (mut blocked, mut cut) = (0, 0);
