@@ -2163,11 +2163,21 @@ fn step_pack<const EXTRAS: bool>(
             }
         }
     }
-    // Lanes idle, exact and clear with nothing to record: their step is complete in `out`.
-    let fast = if rec.is_none() { out.ok & clear & !busy & all } else { 0 };
+    // Lanes idle, exact and clear: their step is complete in `out`.
+    let fast = out.ok & clear & !busy & all;
     if fast == all {
-        // Every lane: the results go in with one pass over the pack (they are there already
-        // after an in-place step).
+        // Every lane: their rows in index order, as the loop below writes them, then the
+        // results go in with one pass over the pack (they are there already after an
+        // in-place step).
+        if let Some(r) = rec.as_mut() {
+            let st = ls.stages[0];
+            for l in 0..live {
+                let x1 = Vector4::new(pack.x[0][l], pack.x[1][l], pack.x[2][l], pack.x[3][l]);
+                let u1 = Vector2::new(out.u1[0][l], out.u1[1][l]);
+                let nominal = Kinematics { pos: st.pos + Vector2::new(pack.off[0][l], pack.off[1][l]), ..st };
+                r.slots(base + l).write(ModeKind::Nominal, None, &x1, &u1, &nominal);
+            }
+        }
         if !in_place {
             out.copy_live_into(pack, live);
         }
@@ -2175,6 +2185,8 @@ fn step_pack<const EXTRAS: bool>(
         pack.slow = 0;
         return;
     }
+    // (With a row to write, every lane goes through the loop, in order.)
+    let fast = if rec.is_none() { fast } else { 0 };
     let (mut next_busy, mut slow): (LaneBits, LaneBits) = (0, 0);
     // The other live lanes, in order (a loop over set bits: most lanes are fast).
     let mut rest = all & !fast;
