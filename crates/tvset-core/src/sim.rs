@@ -2333,7 +2333,7 @@ impl RecordingSize {
     /// # Errors
     /// [`Error::InvalidParameter`] naming `t_end / dt` when the size overflows or the
     /// allocation fails.
-    fn buffer<T>(&self) -> Result<Vec<T>> {
+    fn buffer<T>(&self, mut v: Vec<T>) -> Result<Vec<T>> {
         let too_big = || {
             Error::invalid(
                 "t_end / dt",
@@ -2346,9 +2346,61 @@ impl RecordingSize {
             )
         };
         let len = self.n_records.checked_mul(self.per_record).ok_or_else(too_big)?;
-        let mut v = Vec::new();
+        // (`v` is empty, so this asks for `len` in all: none when its capacity suffices.)
+        v.clear();
         v.try_reserve_exact(len).map_err(|_| too_big())?;
         Ok(v)
+    }
+}
+
+/// The recording buffers of a run ([`SimResult`]'s per-record vectors), to be reused by the
+/// next: [`SimResult::into_buffers`] takes them from a result, [`Simulation::with_buffers`]
+/// (and [`simulate_with_buffers`]) records into them. Their contents do not matter (they are
+/// cleared); where a buffer's capacity suffices, the run allocates nothing for it, and its
+/// memory is already mapped: a loop of runs that recycles them takes no page faults for its
+/// recording (through Python, about a quarter of the paper preset's recorded run).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RecordBuffers {
+    /// For [`SimResult::t`].
+    pub t: Vec<f64>,
+    /// For [`SimResult::states`].
+    pub states: Vec<f64>,
+    /// For [`SimResult::leader`].
+    pub leader: Vec<f64>,
+    /// For [`SimResult::controls`].
+    pub controls: Vec<f64>,
+    /// For [`SimResult::modes`].
+    pub modes: Vec<u8>,
+    /// For [`SimResult::mode_obstacles`].
+    pub mode_obstacles: Vec<i32>,
+    /// For [`SimResult::formation_error`].
+    pub formation_error: Vec<f64>,
+}
+
+impl RecordBuffers {
+    /// The lengths `[t, states, leader, controls, modes, mode_obstacles, formation_error]`
+    /// of a run of `q` followers that records `n_records` times
+    /// ([`SimOptions::steps_and_records`]), `None` where one overflows `usize`.
+    pub fn lengths(q: usize, n_records: usize) -> Option<[usize; 7]> {
+        let per = |k: usize| n_records.checked_mul(k);
+        Some([
+            per(1)?,
+            per(q.checked_mul(4)?)?,
+            per(6)?,
+            per(q.checked_mul(2)?)?,
+            per(q.checked_add(1)?)?,
+            per(q + 1)?,
+            per(1)?,
+        ])
+    }
+}
+
+impl SimResult {
+    /// The recording buffers of this result, for the next run to reuse
+    /// ([`Simulation::with_buffers`]).
+    pub fn into_buffers(self) -> RecordBuffers {
+        let SimResult { t, states, leader, controls, modes, mode_obstacles, formation_error, .. } = self;
+        RecordBuffers { t, states, leader, controls, modes, mode_obstacles, formation_error }
     }
 }
 
@@ -2446,6 +2498,16 @@ impl Simulation {
     /// [`ObstacleField::check_rk4_cycles`]); [`Error::StartsInsideObstacle`] for a vehicle
     /// that starts inside (or on) an avoidance ellipse.
     pub fn new(model: &Model, options: &SimOptions) -> Result<Self> {
+        Self::with_buffers(model, options, RecordBuffers::default())
+    }
+
+    /// [`Simulation::new`], recording into `buffers` (a past result's,
+    /// [`SimResult::into_buffers`]): the same run, bit for bit, without allocating (or
+    /// page-faulting) the recording where the buffers' capacities suffice.
+    ///
+    /// # Errors
+    /// As [`Simulation::new`].
+    pub fn with_buffers(model: &Model, options: &SimOptions, buffers: RecordBuffers) -> Result<Self> {
         positive("dt", options.dt)?;
         crate::error::finite("t_end", options.t_end)?;
         if options.t_end < 0.0 {
@@ -2555,13 +2617,13 @@ impl Simulation {
             m,
             dt: options.dt,
             policy: params.cfg.policy,
-            t: rec(1).buffer()?,
-            states: rec(q * 4).buffer()?,
-            leader: rec(6).buffer()?,
-            controls: rec(q * 2).buffer()?,
-            modes: rec(q + 1).buffer()?,
-            mode_obstacles: rec(q + 1).buffer()?,
-            formation_error: rec(1).buffer()?,
+            t: rec(1).buffer(buffers.t)?,
+            states: rec(q * 4).buffer(buffers.states)?,
+            leader: rec(6).buffer(buffers.leader)?,
+            controls: rec(q * 2).buffer(buffers.controls)?,
+            modes: rec(q + 1).buffer(buffers.modes)?,
+            mode_obstacles: rec(q + 1).buffer(buffers.mode_obstacles)?,
+            formation_error: rec(1).buffer(buffers.formation_error)?,
             events: Vec::with_capacity(8 * (q + 1) + 256),
             metrics: Metrics {
                 min_level,
@@ -3420,8 +3482,37 @@ fn prefetch(pack: &Pack) {
 /// # Errors
 /// Validation errors of the scenario and of [`Simulation::new`]; [`Error::Diverged`].
 pub fn simulate(scenario: &crate::scenario::Scenario, options: &SimOptions) -> Result<SimResult> {
+    simulate_with_buffers(scenario, options, RecordBuffers::default())
+}
+
+/// [`simulate`], recording into `buffers` ([`Simulation::with_buffers`]): the same result,
+/// bit for bit. A loop of runs can pass each result's buffers to the next.
+///
+/// ```
+/// use tvset_core::scenario::Scenario;
+/// use tvset_core::sim::{simulate, simulate_with_buffers, RecordBuffers, SimOptions};
+///
+/// let opts = SimOptions { t_end: 2.0, ..SimOptions::default() };
+/// let mut buffers = RecordBuffers::default();
+/// for c0 in [0.1, 0.2, 0.4] {
+///     let mut s = Scenario::paper();
+///     s.controller.c0 = c0;
+///     let r = simulate_with_buffers(&s, &opts, buffers)?;
+///     assert_eq!(r, simulate(&s, &opts)?);
+///     buffers = r.into_buffers();
+/// }
+/// # Ok::<(), tvset_core::Error>(())
+/// ```
+///
+/// # Errors
+/// As [`simulate`].
+pub fn simulate_with_buffers(
+    scenario: &crate::scenario::Scenario,
+    options: &SimOptions,
+    buffers: RecordBuffers,
+) -> Result<SimResult> {
     let model = scenario.model()?;
-    Simulation::new(&model, options)?.run()
+    Simulation::with_buffers(&model, options, buffers)?.run()
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@ mod control;
 mod errors;
 mod geometry;
 mod onboard;
+mod recycle;
 mod sim;
 mod trajectory;
 

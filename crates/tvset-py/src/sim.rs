@@ -17,7 +17,7 @@ use pyo3::types::{PyBool, PyCFunction, PyDict, PyList, PyString, PyTuple};
 use tvset_core::batch::{simulate_many_with, BatchHooks};
 use tvset_core::path::Path as _;
 use tvset_core::scenario::Scenario as CoreScenario;
-use tvset_core::sim::{simulate as core_simulate, PairLevels, SimOptions, SimResult};
+use tvset_core::sim::{simulate_with_buffers, PairLevels, SimOptions, SimResult};
 use tvset_core::supervisor::{Event, EventKind, ModeKind, Policy};
 use tvset_core::{Error, VehicleId};
 
@@ -26,6 +26,7 @@ use crate::arrays::{
     short_repr, type_name, typed_array,
 };
 use crate::errors::{core, PyTvsetError};
+use crate::recycle;
 
 /// The largest scenario file [`Scenario::load`] reads (64 MiB): a scenario is a few kilobytes;
 /// anything far larger (`/dev/zero`, a video) is refused before it fills the memory.
@@ -779,7 +780,9 @@ pub fn simulate_arrays<'py>(
     let options = args.options(sc);
     check_horizon_memory(py, sc, options.dt)?;
     check_record_memory(py, &options, sc.followers.len(), "")?;
-    let res = core(py.detach(|| core_simulate(sc, &options)))?;
+    // The recording goes into buffers freed by earlier results, where the pool has them.
+    let buffers = recycle::buffers(sc.followers.len(), options.steps_and_records().map(|(_, r)| r));
+    let res = core(py.detach(|| simulate_with_buffers(sc, &options, buffers)))?;
     result_dict(py, res)
 }
 
@@ -996,13 +999,14 @@ fn result_dict(py: Python<'_>, r: SimResult) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("m", m)?;
     d.set_item("dt", r.dt)?;
     d.set_item("policy", r.policy.as_str())?;
-    d.set_item("t", f64_array(py, &[n], r.t)?)?;
-    d.set_item("states", f64_array(py, &[n, q, 4], r.states)?)?;
-    d.set_item("leader", f64_array(py, &[n, 6], r.leader)?)?;
-    d.set_item("controls", f64_array(py, &[n, q, 2], r.controls)?)?;
-    d.set_item("modes", typed_array(py, &[n, q + 1], r.modes)?)?;
-    d.set_item("mode_obstacles", typed_array(py, &[n, q + 1], r.mode_obstacles)?)?;
-    d.set_item("formation_error", f64_array(py, &[n], r.formation_error)?)?;
+    // (The recording's buffers go back to the pool when numpy frees them: `recycle`.)
+    d.set_item("t", recycle::array(py, &[n], r.t)?)?;
+    d.set_item("states", recycle::array(py, &[n, q, 4], r.states)?)?;
+    d.set_item("leader", recycle::array(py, &[n, 6], r.leader)?)?;
+    d.set_item("controls", recycle::array(py, &[n, q, 2], r.controls)?)?;
+    d.set_item("modes", recycle::array(py, &[n, q + 1], r.modes)?)?;
+    d.set_item("mode_obstacles", recycle::array(py, &[n, q + 1], r.mode_obstacles)?)?;
+    d.set_item("formation_error", recycle::array(py, &[n], r.formation_error)?)?;
     d.set_item("events", events)?;
     let mt = r.metrics;
     d.set_item("min_level", f64_array(py, &[q + 1, mt.min_level_columns], mt.min_level)?)?;

@@ -1,0 +1,168 @@
+//! Recording buffers recycled from one run to the next.
+//!
+//! A recorded run's arrays (`t`, `states`, `leader`, `controls`, `modes`, `mode_obstacles`,
+//! `formation_error`) are numpy views of Rust buffers, each owned by a [`RecordBuffer`] set as
+//! the array's base object. When numpy frees the last array or view of a buffer, the buffer
+//! goes to a pool instead of back to the allocator, and the next run records into it
+//! ([`tvset_core::sim::Simulation::with_buffers`]). Its memory is then already mapped: glibc
+//! hands a freed recording's pages back to the kernel (its trim threshold), and each run then
+//! page-faulted its recording again, about 310 faults and a quarter of the paper preset's
+//! `tvset.simulate` call. A buffer is only ever reused once nothing refers to it.
+//!
+//! The pool keeps at most [`POOL_BYTES`] and [`POOL_COUNT`] buffers of each element type; a
+//! buffer beyond either is freed as before.
+
+use std::sync::{Mutex, MutexGuard};
+
+use numpy::ndarray::{ArrayD, IxDyn};
+use numpy::{Element, PyArray};
+use pyo3::exceptions::PyRuntimeError;
+use pyo3::prelude::*;
+use tvset_core::sim::RecordBuffers;
+
+/// The most bytes of freed recording buffers the pool keeps.
+pub const POOL_BYTES: usize = 32 << 20;
+/// The most buffers of each element type the pool keeps.
+pub const POOL_COUNT: usize = 16;
+
+/// Freed recording buffers, by element type, and their bytes in all.
+pub struct Pool {
+    f64s: Vec<Vec<f64>>,
+    u8s: Vec<Vec<u8>>,
+    i32s: Vec<Vec<i32>>,
+    bytes: usize,
+}
+
+static POOL: Mutex<Pool> = Mutex::new(Pool { f64s: Vec::new(), u8s: Vec::new(), i32s: Vec::new(), bytes: 0 });
+
+/// The pool (a panic while it was held cannot leave it inconsistent: every update is one
+/// push or removal and its byte count).
+fn pool() -> MutexGuard<'static, Pool> {
+    POOL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// What a [`RecordBuffer`] holds.
+pub enum Data {
+    F64(ArrayD<f64>),
+    U8(ArrayD<u8>),
+    I32(ArrayD<i32>),
+    /// Given back to the pool (while it is dropped).
+    Gone,
+}
+
+/// An element type of the recording.
+pub trait Recorded: Element + Sized {
+    fn list(p: &mut Pool) -> &mut Vec<Vec<Self>>;
+    fn wrap(a: ArrayD<Self>) -> Data;
+    fn unwrap(d: &Data) -> Option<&ArrayD<Self>>;
+}
+
+macro_rules! recorded {
+    ($t:ty, $field:ident, $variant:ident) => {
+        impl Recorded for $t {
+            fn list(p: &mut Pool) -> &mut Vec<Vec<Self>> {
+                &mut p.$field
+            }
+            fn wrap(a: ArrayD<Self>) -> Data {
+                Data::$variant(a)
+            }
+            fn unwrap(d: &Data) -> Option<&ArrayD<Self>> {
+                match d {
+                    Data::$variant(a) => Some(a),
+                    _ => None,
+                }
+            }
+        }
+    };
+}
+recorded!(f64, f64s, F64);
+recorded!(u8, u8s, U8);
+recorded!(i32, i32s, I32);
+
+/// A pooled buffer of `len` elements or more (the smallest that holds `len`, if it is at most
+/// twice that: a small recording does not keep a large buffer), else an empty one.
+fn take<T: Recorded>(len: usize) -> Vec<T> {
+    if len == 0 {
+        return Vec::new();
+    }
+    let mut p = pool();
+    let list = T::list(&mut p);
+    let best = list
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.capacity() >= len && v.capacity() / 2 <= len)
+        .min_by_key(|(_, v)| v.capacity())
+        .map(|(i, _)| i);
+    match best {
+        Some(i) => {
+            let v = list.swap_remove(i);
+            p.bytes -= v.capacity() * std::mem::size_of::<T>();
+            v
+        }
+        None => Vec::new(),
+    }
+}
+
+/// Gives `v` to the pool, or frees it when the pool is full.
+fn give<T: Recorded>(v: Vec<T>) {
+    let bytes = v.capacity() * std::mem::size_of::<T>();
+    let mut p = pool();
+    if bytes == 0 || p.bytes + bytes > POOL_BYTES || T::list(&mut p).len() >= POOL_COUNT {
+        drop(p);
+        return;
+    }
+    p.bytes += bytes;
+    T::list(&mut p).push(v);
+}
+
+/// Buffers from the pool for a run of `q` followers recording `n_records` times.
+pub fn buffers(q: usize, n_records: Option<u64>) -> RecordBuffers {
+    let Some([t, states, leader, controls, modes, obstacles, error]) =
+        n_records.and_then(|n| usize::try_from(n).ok()).and_then(|n| RecordBuffers::lengths(q, n))
+    else {
+        return RecordBuffers::default();
+    };
+    RecordBuffers {
+        t: take(t),
+        states: take(states),
+        leader: take(leader),
+        controls: take(controls),
+        modes: take(modes),
+        mode_obstacles: take(obstacles),
+        formation_error: take(error),
+    }
+}
+
+/// The owner of one recorded array's buffer (the array's `base`); freed, it gives the buffer
+/// to the pool.
+#[pyclass(frozen, module = "tvset._tvset")]
+pub struct RecordBuffer {
+    data: Data,
+}
+
+impl Drop for RecordBuffer {
+    fn drop(&mut self) {
+        match std::mem::replace(&mut self.data, Data::Gone) {
+            Data::F64(a) => give(a.into_raw_vec_and_offset().0),
+            Data::U8(a) => give(a.into_raw_vec_and_offset().0),
+            Data::I32(a) => give(a.into_raw_vec_and_offset().0),
+            Data::Gone => {}
+        }
+    }
+}
+
+/// A numpy array of `shape` over `data` (C order), whose buffer returns to the pool when numpy
+/// frees it.
+pub fn array<'py, T: Recorded>(py: Python<'py>, shape: &[usize], data: Vec<T>) -> PyResult<Bound<'py, PyAny>> {
+    let arr = ArrayD::from_shape_vec(IxDyn(shape), data).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    let owner = Bound::new(py, RecordBuffer { data: T::wrap(arr) })?;
+    let Some(arr) = T::unwrap(&owner.get().data) else {
+        return Err(PyRuntimeError::new_err("a recording buffer of the wrong type (a bug in tvset)"));
+    };
+    // SAFETY: `arr` lives in `owner`, which becomes the array's base object and so outlives
+    // it; nothing moves, resizes or writes it until `owner` is dropped (only `Drop` takes
+    // it out, and only once the last array over it is gone).
+    #[allow(unsafe_code)]
+    let view = unsafe { PyArray::borrow_from_array(arr, owner.clone().into_any()) };
+    Ok(view.into_any())
+}
