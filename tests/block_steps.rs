@@ -8,7 +8,7 @@
 //! to the same bits and tells −0 from +0), over random formations, run lengths,
 //! `record_every` and paths, sequentially and in parallel, with and without obstacles; and the
 //! same error, at the same step, with the diverged follower at the same last good state, when
-//! a follower diverges inside a block.
+//! a follower diverges inside a block (with one pack, the same recording up to it).
 
 mod common;
 
@@ -57,6 +57,13 @@ fn assert_same(s: &Scenario, opts: &SimOptions, what: &str) -> bool {
             if let Error::Diverged { vehicle: tvset::VehicleId::Follower(i), .. } = ea {
                 let bits = |v: nalgebra::Vector4<f64>| v.map(f64::to_bits);
                 assert_eq!(bits(sa.state(*i)), bits(sb.state(*i)), "{what}: diverged follower {i}'s state");
+            }
+            // One pack stops at the step that diverged, every follower stepped through it as
+            // step by step: the same rows recorded so far (that step's included), events and
+            // minimum levels. (Several packs may have stepped on past it.)
+            if s.followers.len() <= 24 {
+                let (ra, rb) = (format!("{:?}", sa.result_so_far()), format!("{:?}", sb.result_so_far()));
+                assert_eq!(ra, rb, "{what}: the recording up to the error differs");
             }
             true
         }

@@ -1,9 +1,10 @@
-"""A recorded run's arrays are numpy views of buffers that go back to a pool when numpy frees
-them, and the next run records into them (no page faults for its recording). Checked here:
-a freed buffer is reused (the same memory); a buffer that any array or view still refers
-to never is, and what it holds stays as it was; results recorded into reused buffers are the
-fresh results bit for bit, whatever ran in the buffers before (other scenarios, policies and
-strides, arrays written to by the user); and the arrays stay ordinary arrays (writable,
+"""tvset.simulate's recorded arrays are numpy views of buffers that go back to a pool when
+numpy frees them, and the next run records into them (no page faults for its recording).
+Checked here: a freed buffer is reused (the same memory); a buffer that any array or view
+still refers to never is, and what it holds stays as it was; results recorded into reused
+buffers are the fresh results bit for bit (``simulate_many``, whose runs take no pooled
+buffer, gives the fresh ones), whatever ran in the buffers before (other policies, lengths
+and strides, arrays written to by the user); and the arrays stay ordinary arrays (writable,
 picklable, with the recording's shapes and dtypes)."""
 
 from __future__ import annotations
@@ -41,11 +42,14 @@ def paper() -> tvset.Scenario:
 
 
 def test_a_freed_recording_is_recorded_into_again(paper):
-    r = tvset.simulate(paper, t_end=5.0)
+    # The states (the largest array: the run's other freed buffers are too small for them),
+    # of a length no other test records; the pool takes the smallest buffer that fits and,
+    # of equal ones, the last freed: whatever other tests left in it, the run takes this one.
+    r = tvset.simulate(paper, t_end=5.37)
     where = address(r.states)
     del r
     gc.collect()
-    again = tvset.simulate(paper, t_end=5.0)
+    again = tvset.simulate(paper, t_end=5.37)
     assert address(again.states) == where, "the freed states buffer was not reused"
 
 
@@ -85,12 +89,11 @@ def test_a_buffer_still_referred_to_is_never_reused(paper):
 )
 def test_runs_into_reused_buffers_are_the_fresh_runs(paper, runs):
     """Each run's result (its buffers reused from the runs before, freed or scribbled on)
-    against the same run in a fresh buffer, which a result kept alive forces."""
+    against the same run in fresh buffers (``simulate_many`` takes none from the pool)."""
     for policy, every, t_end, scribble, keep in runs:
         held = [tvset.simulate(paper, t_end=t_end, policy=policy, record_every=every) for _ in range(2)]
-        # Both ran while the other was alive: at most one of them took a pooled buffer.
-        assert bits(held[0]) == bits(held[1])
-        want = bits(held[0])
+        want = bits(tvset.simulate_many([paper], t_end=t_end, policy=policy, record_every=every, threads=1)[0])
+        assert bits(held[0]) == want and bits(held[1]) == want
         if scribble:
             for r in held:
                 for name in ARRAYS:

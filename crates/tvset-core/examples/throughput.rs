@@ -65,7 +65,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         mean.as_secs_f64() * 1e3
     );
     // A whole run of `STEPS` steps from the start, as `simulate` takes it (`step_to_end`: with
-    // no obstacle and nothing recorded, blocks of steps pack by pack), the build excluded.
+    // no obstacle, blocks of steps pack by pack; this run records nothing), the build excluded.
     let run_opts = SimOptions { t_end: steps as f64 * dt, ..opts };
     let mut best_run = Duration::MAX;
     for _ in 0..3 {

@@ -2768,6 +2768,15 @@ impl Simulation {
     pub fn events(&self) -> &[Event] {
         &self.result.events
     }
+    /// The result as it stands: the rows recorded so far (one per recorded step taken, a step
+    /// that diverged included), the event log and the minimum levels ([`Metrics::min_level`])
+    /// so far. The other metrics (`peak_control`, `control_energy`, `switches`, `blocked`,
+    /// `final_formation_error`) are filled in by [`Simulation::finish`] and hold their
+    /// initial values here. After a divergence, which [`Simulation::finish`] reports again,
+    /// this is what the run recorded up to it.
+    pub fn result_so_far(&self) -> &SimResult {
+        &self.result
+    }
     /// The supervisor parameters in force.
     pub fn params(&self) -> &SupervisorParams {
         &self.params
@@ -2952,8 +2961,8 @@ impl Simulation {
     /// with at most 24 followers (one pack) among obstacles, the followers are stepped up to
     /// [`BLOCK_STEPS`] steps at a time, each one's steps in a row (among obstacles up to the
     /// first step that brings one near an obstacle: its switching rules, and their events,
-    /// come at the next step, taken alone; with more than one pack, up to the next recorded
-    /// step, while one pack records its rows inside the block); when one of them then
+    /// come at the next step, taken alone; with no obstacle and more than one pack, up to the
+    /// next recorded step, while one pack records its rows inside the block); when one of them then
     /// diverges, the error is the one
     /// [`Simulation::step`] would return (the first divergence by time, then by follower),
     /// [`Simulation::steps_taken`] is the step of the divergence and the diverged follower is

@@ -1,7 +1,7 @@
 //! Recording buffers recycled from one run to the next.
 //!
-//! A recorded run's arrays (`t`, `states`, `leader`, `controls`, `modes`, `mode_obstacles`,
-//! `formation_error`) are numpy views of Rust buffers, each owned by a [`RecordBuffer`] set as
+//! The recorded arrays of `tvset.simulate` (`t`, `states`, `leader`, `controls`, `modes`,
+//! `mode_obstacles`, `formation_error`) are numpy views of Rust buffers, each owned by a [`RecordBuffer`] set as
 //! the array's base object. When numpy frees the last array or view of a buffer, the buffer
 //! goes to a pool instead of back to the allocator, and the next run records into it
 //! ([`tvset_core::sim::Simulation::with_buffers`]). Its memory is then already mapped: glibc
@@ -15,7 +15,7 @@
 use std::sync::{Mutex, MutexGuard};
 
 use numpy::ndarray::{ArrayD, IxDyn};
-use numpy::{Element, PyArray};
+use numpy::{Element, IntoPyArray, PyArray};
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use tvset_core::sim::RecordBuffers;
@@ -80,7 +80,8 @@ recorded!(u8, u8s, U8);
 recorded!(i32, i32s, I32);
 
 /// A pooled buffer of `len` elements or more (the smallest that holds `len`, if it is at most
-/// twice that: a small recording does not keep a large buffer), else an empty one.
+/// twice that: a small recording does not keep a large buffer; of those, the last freed),
+/// else an empty one.
 fn take<T: Recorded>(len: usize) -> Vec<T> {
     if len == 0 {
         return Vec::new();
@@ -90,6 +91,7 @@ fn take<T: Recorded>(len: usize) -> Vec<T> {
     let best = list
         .iter()
         .enumerate()
+        .rev()
         .filter(|(_, v)| v.capacity() >= len && v.capacity() / 2 <= len)
         .min_by_key(|(_, v)| v.capacity())
         .map(|(i, _)| i);
@@ -152,16 +154,26 @@ impl Drop for RecordBuffer {
 }
 
 /// A numpy array of `shape` over `data` (C order), whose buffer returns to the pool when numpy
-/// frees it.
-pub fn array<'py, T: Recorded>(py: Python<'py>, shape: &[usize], data: Vec<T>) -> PyResult<Bound<'py, PyAny>> {
+/// frees it (`pooled`), or is moved into numpy and freed with it.
+pub fn array<'py, T: Recorded>(
+    py: Python<'py>,
+    shape: &[usize],
+    data: Vec<T>,
+    pooled: bool,
+) -> PyResult<Bound<'py, PyAny>> {
     let arr = ArrayD::from_shape_vec(IxDyn(shape), data).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    if !pooled {
+        return Ok(arr.into_pyarray(py).into_any());
+    }
     let owner = Bound::new(py, RecordBuffer { data: T::wrap(arr) })?;
     let Some(arr) = T::unwrap(&owner.get().data) else {
         return Err(PyRuntimeError::new_err("a recording buffer of the wrong type (a bug in tvset)"));
     };
     // SAFETY: `arr` lives in `owner`, which becomes the array's base object and so outlives
-    // it; nothing moves, resizes or writes it until `owner` is dropped (only `Drop` takes
-    // it out, and only once the last array over it is gone).
+    // it (and every view of it, whose base chain ends at it); nothing moves, resizes or
+    // reallocates `arr` until `owner` is dropped (`owner` is frozen; only `Drop` takes the
+    // buffer out, once the last array over it is gone). numpy writes through the array
+    // only into the buffer's elements.
     #[allow(unsafe_code)]
     let view = unsafe { PyArray::borrow_from_array(arr, owner.clone().into_any()) };
     Ok(view.into_any())

@@ -783,7 +783,7 @@ pub fn simulate_arrays<'py>(
     // The recording goes into buffers freed by earlier results, where the pool has them.
     let buffers = recycle::buffers(sc.followers.len(), options.steps_and_records().map(|(_, r)| r));
     let res = core(py.detach(|| simulate_with_buffers(sc, &options, buffers)))?;
-    result_dict(py, res)
+    result_dict(py, res, true)
 }
 
 /// Runs many scenarios on ``threads`` threads (default: one per core), each sequential
@@ -913,7 +913,7 @@ pub fn simulate_many_arrays<'py>(
     let out = PyList::empty(py);
     for r in results {
         match r {
-            Some(Ok(res)) => out.append(result_dict(py, res)?)?,
+            Some(Ok(res)) => out.append(result_dict(py, res, false)?)?,
             Some(Err(e)) => out.append(PyErr::from(PyTvsetError(e)).into_value(py))?,
             None => out.append(py.None())?,
         }
@@ -991,7 +991,7 @@ pub(crate) fn event_dicts<'py>(py: Python<'py>, list: &[Event]) -> PyResult<Boun
     Ok(events)
 }
 
-fn result_dict(py: Python<'_>, r: SimResult) -> PyResult<Bound<'_, PyDict>> {
+fn result_dict(py: Python<'_>, r: SimResult, pooled: bool) -> PyResult<Bound<'_, PyDict>> {
     let (n, q, m) = (r.t.len(), r.q, r.m);
     let d = PyDict::new(py);
     let events = event_dicts(py, &r.events)?;
@@ -999,14 +999,16 @@ fn result_dict(py: Python<'_>, r: SimResult) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("m", m)?;
     d.set_item("dt", r.dt)?;
     d.set_item("policy", r.policy.as_str())?;
-    // (The recording's buffers go back to the pool when numpy frees them: `recycle`.)
-    d.set_item("t", recycle::array(py, &[n], r.t)?)?;
-    d.set_item("states", recycle::array(py, &[n, q, 4], r.states)?)?;
-    d.set_item("leader", recycle::array(py, &[n, 6], r.leader)?)?;
-    d.set_item("controls", recycle::array(py, &[n, q, 2], r.controls)?)?;
-    d.set_item("modes", recycle::array(py, &[n, q + 1], r.modes)?)?;
-    d.set_item("mode_obstacles", recycle::array(py, &[n, q + 1], r.mode_obstacles)?)?;
-    d.set_item("formation_error", recycle::array(py, &[n], r.formation_error)?)?;
+    // With `pooled` (a `simulate` result, whose runs take their buffers from the pool), the
+    // recording's buffers go back to the pool when numpy frees them (`recycle`); a batch's
+    // are freed (its runs do not take from the pool, which would only hold them).
+    d.set_item("t", recycle::array(py, &[n], r.t, pooled)?)?;
+    d.set_item("states", recycle::array(py, &[n, q, 4], r.states, pooled)?)?;
+    d.set_item("leader", recycle::array(py, &[n, 6], r.leader, pooled)?)?;
+    d.set_item("controls", recycle::array(py, &[n, q, 2], r.controls, pooled)?)?;
+    d.set_item("modes", recycle::array(py, &[n, q + 1], r.modes, pooled)?)?;
+    d.set_item("mode_obstacles", recycle::array(py, &[n, q + 1], r.mode_obstacles, pooled)?)?;
+    d.set_item("formation_error", recycle::array(py, &[n], r.formation_error, pooled)?)?;
     d.set_item("events", events)?;
     let mt = r.metrics;
     d.set_item("min_level", f64_array(py, &[q + 1, mt.min_level_columns], mt.min_level)?)?;
