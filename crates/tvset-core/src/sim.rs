@@ -2062,7 +2062,7 @@ fn supervise_busy(
 /// give lanes their own targets and sample the leader's path ahead (`ahead`, [`PathAhead`],
 /// for a pack of at most two lanes); without, it is compiled without either (the blocks of
 /// [`Simulation::advance_block`], whose packs have no busy lane at a step's start).
-#[inline]
+#[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn step_pack<const EXTRAS: bool>(
     pack: &mut Pack,
