@@ -517,8 +517,9 @@ def simulate(
     -----
     The recorded arrays (``t``, ``states``, ``leader``, ``controls``, ``modes``,
     ``mode_obstacles``, ``formation_error``) are ordinary numpy arrays over buffers that
-    tvset recycles: when numpy frees the last array or view of one, the buffer is kept (up to
-    32 MB and 16 buffers of each dtype in all) and a later run records into it, so a loop of
+    tvset recycles: when numpy frees the last array or view of one, the buffer is kept (the
+    last freed, up to 32 MB and 16 buffers of each dtype in all; results of
+    :func:`simulate_many` are freed as usual) and a later run records into it, so a loop of
     runs does not page-fault its recording afresh each time (about a quarter of the paper
     preset's call). A buffer that any array or view still refers to is never reused; the
     results are the same bit for bit either way.

@@ -49,8 +49,32 @@ def test_a_freed_recording_is_recorded_into_again(paper):
     where = address(r.states)
     del r
     gc.collect()
+    # (Allocations of the same size, which malloc would serve from the freed buffer were it
+    # back with malloc: the run records into it only if the pool kept it.)
+    blockers = [np.empty(538 * 2 * 4) for _ in range(4)]  # the states: 538 records of 2 x 4
     again = tvset.simulate(paper, t_end=5.37)
     assert address(again.states) == where, "the freed states buffer was not reused"
+    assert all(address(b) != where for b in blockers)
+
+
+def test_the_pool_keeps_the_last_freed_buffers(paper):
+    """A pool full of older buffers that no later run can use (16 per dtype, the most it
+    keeps, from runs of another length) makes room for the last freed: the next run of their
+    length records into one of them."""
+    # Runs of a length of their own, holding every pooled buffer they could have used, so
+    # that their buffers are new; then the pool filled with other runs' buffers.
+    held = [tvset.simulate(paper, t_end=5.41) for _ in range(17)]
+    fillers = [tvset.simulate(paper, t_end=30.0) for _ in range(4)]  # 4 x 5 float64 buffers
+    del fillers
+    gc.collect()
+    freed = {address(r.states) for r in held}
+    del held
+    gc.collect()
+    # (Allocations of the same size, which malloc would serve from the freed buffers it has.)
+    blockers = [np.empty(542 * 2 * 4) for _ in range(24)]
+    again = tvset.simulate(paper, t_end=5.41)
+    assert address(again.states) in freed, "the last freed states buffers were not kept"
+    assert len(blockers) == 24
 
 
 def test_a_buffer_still_referred_to_is_never_reused(paper):

@@ -9,8 +9,8 @@
 //! page-faulted its recording again, about 310 faults and a quarter of the paper preset's
 //! `tvset.simulate` call. A buffer is only ever reused once nothing refers to it.
 //!
-//! The pool keeps at most [`POOL_BYTES`] and [`POOL_COUNT`] buffers of each element type; a
-//! buffer beyond either is freed as before.
+//! The pool keeps at most [`POOL_BYTES`] and [`POOL_COUNT`] buffers of each element type,
+//! the last freed: room for a buffer is made by freeing the oldest ones.
 
 use std::sync::{Mutex, MutexGuard};
 
@@ -105,16 +105,43 @@ fn take<T: Recorded>(len: usize) -> Vec<T> {
     }
 }
 
-/// Gives `v` to the pool, or frees it when the pool is full.
+/// Gives `v` to the pool, freeing the oldest buffers there to make room (of its own type
+/// first, for the count, then of any, for the bytes): the pool holds the last runs' buffers,
+/// not those of a large run long gone. A buffer larger than the whole pool is freed.
 fn give<T: Recorded>(v: Vec<T>) {
     let bytes = v.capacity() * std::mem::size_of::<T>();
-    let mut p = pool();
-    if bytes == 0 || p.bytes + bytes > POOL_BYTES || T::list(&mut p).len() >= POOL_COUNT {
-        drop(p);
+    if bytes == 0 || bytes > POOL_BYTES {
         return;
+    }
+    let mut p = pool();
+    while T::list(&mut p).len() >= POOL_COUNT {
+        let old = T::list(&mut p).remove(0);
+        p.bytes -= old.capacity() * std::mem::size_of::<T>();
+    }
+    while p.bytes + bytes > POOL_BYTES {
+        // The oldest of this type, else of the others (all three cannot be empty here: the
+        // pool's bytes are theirs, and `bytes` alone fits).
+        let freed = evict_oldest::<T>(&mut p)
+            .or_else(|| evict_oldest::<f64>(&mut p))
+            .or_else(|| evict_oldest::<i32>(&mut p))
+            .or_else(|| evict_oldest::<u8>(&mut p));
+        if freed.is_none() {
+            break;
+        }
     }
     p.bytes += bytes;
     T::list(&mut p).push(v);
+}
+
+/// Frees the oldest pooled buffer of type `T`, if any: its bytes.
+fn evict_oldest<T: Recorded>(p: &mut Pool) -> Option<usize> {
+    let list = T::list(p);
+    if list.is_empty() {
+        return None;
+    }
+    let bytes = list.remove(0).capacity() * std::mem::size_of::<T>();
+    p.bytes -= bytes;
+    Some(bytes)
 }
 
 /// Buffers from the pool for a run of `q` followers recording `n_records` times.
