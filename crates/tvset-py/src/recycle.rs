@@ -97,7 +97,8 @@ fn take<T: Recorded>(len: usize) -> Vec<T> {
         .map(|(i, _)| i);
     match best {
         Some(i) => {
-            let v = list.swap_remove(i);
+            // (`remove`, not `swap_remove`: the list stays in the order freed, oldest first.)
+            let v = list.remove(i);
             p.bytes -= v.capacity() * std::mem::size_of::<T>();
             v
         }
