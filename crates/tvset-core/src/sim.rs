@@ -645,6 +645,22 @@ impl RecordSlots<'_, '_> {
         }
         *self.error = (x - Vector4::new(nominal.pos.x, nominal.pos.y, nominal.vel.x, nominal.vel.y)).norm();
     }
+
+    /// [`RecordSlots::write`] for an idle lane of `pack` stepped by the vector step: nominal,
+    /// no obstacle, state `x`, control `u`, its target the leader's first stage `st` moved by
+    /// lane `l`'s offset.
+    #[inline(always)]
+    fn write_nominal(self, pack: &Pack, l: usize, x: &Vector4<f64>, u: &Vector2<f64>, st: &Kinematics) {
+        let nominal = Kinematics { pos: st.pos + Vector2::new(pack.off[0][l], pack.off[1][l]), ..*st };
+        self.write(ModeKind::Nominal, None, x, u, &nominal);
+    }
+}
+
+/// The formation error of a recorded step, `maxᵢ |ηᵢ − pᵢ|`, from each follower's
+/// (written by [`RecordSlots::write`]), reduced in index order.
+#[inline]
+fn formation_error(errors: &[f64]) -> f64 {
+    errors.iter().fold(0.0f64, |acc, &e| acc.max(e))
 }
 
 /// The recording slots of a contiguous block of followers at one recorded time.
@@ -2170,12 +2186,10 @@ fn step_pack<const EXTRAS: bool>(
         // results go in with one pass over the pack (they are there already after an
         // in-place step).
         if let Some(r) = rec.as_mut() {
-            let st = ls.stages[0];
             for l in 0..live {
                 let x1 = Vector4::new(pack.x[0][l], pack.x[1][l], pack.x[2][l], pack.x[3][l]);
                 let u1 = Vector2::new(out.u1[0][l], out.u1[1][l]);
-                let nominal = Kinematics { pos: st.pos + Vector2::new(pack.off[0][l], pack.off[1][l]), ..st };
-                r.slots(base + l).write(ModeKind::Nominal, None, &x1, &u1, &nominal);
+                r.slots(base + l).write_nominal(pack, l, &x1, &u1, &ls.stages[0]);
             }
         }
         if !in_place {
@@ -2238,9 +2252,7 @@ fn step_pack<const EXTRAS: bool>(
             let u1 = Vector2::new(out.u1[0][l], out.u1[1][l]);
             let u4 = Vector2::new(out.u4[0][l], out.u4[1][l]);
             if let Some(r) = slots {
-                let st = ls.stages[0];
-                let nominal = Kinematics { pos: st.pos + Vector2::new(pack.off[0][l], pack.off[1][l]), ..st };
-                r.write(ModeKind::Nominal, None, &x1, &u1, &nominal);
+                r.write_nominal(pack, l, &x1, &u1, &ls.stages[0]);
             }
             // (Its step is complete in `out`, which goes into the pack below.)
             if clear >> l & 1 != 0 {
@@ -2883,7 +2895,7 @@ impl Simulation {
             run_followers(parallel, block, &cx, cols, scratch, Some(&mut ahead));
             if record {
                 // The formation error: a maximum reduced in index order, whatever the threads did.
-                res.formation_error.push(self.errors.iter().fold(0.0f64, |acc, &e| acc.max(e)));
+                res.formation_error.push(formation_error(&self.errors));
             }
         }
         // Follower events in index order (deterministic), then the first divergence.
@@ -3307,7 +3319,7 @@ fn run_block_sequential(
                         Rows::Push { states: r.states, controls: r.controls, modes: r.modes, obstacles: r.obstacles };
                     let mut block_rec = Some(RecBlock { rows, errors: &mut r.errors[..] });
                     step_pack::<false>(pack, cold, &cx, &mut block_rec, 0, min_level, m, scratch, None);
-                    r.formation_error.push(r.errors.iter().fold(0.0f64, |acc, &e| acc.max(e)));
+                    r.formation_error.push(formation_error(r.errors));
                 }
                 None => step_pack::<false>(pack, cold, &cx, &mut None, 0, min_level, m, scratch, None),
             }

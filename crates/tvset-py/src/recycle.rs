@@ -15,10 +15,12 @@
 use std::sync::{Mutex, MutexGuard};
 
 use numpy::ndarray::{ArrayD, IxDyn};
-use numpy::{Element, IntoPyArray, PyArray};
+use numpy::{Element, PyArray};
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use tvset_core::sim::RecordBuffers;
+
+use crate::arrays::typed_array;
 
 /// The most bytes of freed recording buffers the pool keeps.
 pub const POOL_BYTES: usize = 32 << 20;
@@ -189,10 +191,10 @@ pub fn array<'py, T: Recorded>(
     data: Vec<T>,
     pooled: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let arr = ArrayD::from_shape_vec(IxDyn(shape), data).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
     if !pooled {
-        return Ok(arr.into_pyarray(py).into_any());
+        return typed_array(py, shape, data);
     }
+    let arr = ArrayD::from_shape_vec(IxDyn(shape), data).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
     let owner = Bound::new(py, RecordBuffer { data: T::wrap(arr) })?;
     let Some(arr) = T::unwrap(&owner.get().data) else {
         return Err(PyRuntimeError::new_err("a recording buffer of the wrong type (a bug in tvset)"));
