@@ -30,6 +30,8 @@ arrays are accepted and converted to float64. ``docs/bad_inputs.md`` (section "P
   once per control period, it returns the controls to hold (``Onboard(s).control(states)``).
 * :func:`instruction_set` -- the SIMD instruction set the simulator's vector loop runs on
   (chosen at run time; results are the same bit for bit on every one).
+* :func:`recycled_buffers` -- the recording buffers kept for later runs (``clear=True``
+  frees them).
 * :mod:`tvset.plot` -- the paper's figures and an animation (needs ``pip install tvset[plot]``).
 * ``python -m tvset`` -- the command line (``run``, ``validate``).
 * :class:`TvsetError` and its subclasses -- every error raised on purpose.
@@ -82,6 +84,7 @@ from ._tvset import (
     Scenario,
     __version__,
     instruction_set,
+    recycled_buffers,
 )
 
 __all__ = [
@@ -95,6 +98,7 @@ __all__ = [
     "simulate",
     "simulate_many",
     "instruction_set",
+    "recycled_buffers",
     "SimResult",
     "BatchResult",
     "load",

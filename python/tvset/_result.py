@@ -518,11 +518,12 @@ def simulate(
     The recorded arrays (``t``, ``states``, ``leader``, ``controls``, ``modes``,
     ``mode_obstacles``, ``formation_error``) are ordinary numpy arrays over buffers that
     tvset recycles: when numpy frees the last array or view of one, the buffer is kept (the
-    last freed, up to 32 MB and 16 buffers of each dtype in all; results of
-    :func:`simulate_many` are freed as usual) and a later run records into it, so a loop of
-    runs does not page-fault its recording afresh each time (about a quarter of the paper
-    preset's call). A buffer that any array or view still refers to is never reused; the
-    results are the same bit for bit either way.
+    last freed, up to 32 MB and 512 buffers of each dtype in all; also those of
+    :func:`simulate_many`'s results) and a later run records into it, so a loop of runs does
+    not page-fault its recording afresh each time (about a quarter of the paper preset's
+    call). A buffer that any array or view still refers to is never reused; the
+    results are the same bit for bit either way. :func:`recycled_buffers` reports the kept
+    buffers and frees them with ``clear=True``.
 
     Examples
     --------
@@ -674,6 +675,22 @@ class BatchResult:
         self.q = first.q
         self.m = first.m
         self.scenarios = [r.scenario for r in items]
+
+    @classmethod
+    def _from_stacked(cls, raw: Mapping[str, Any], scenarios: List[Optional[Scenario]]) -> "BatchResult":
+        """The batch of ``simulate_many_arrays(..., stack=True)``'s dict (arrays already stacked
+        with their dtypes, a leading axis of ``len(scenarios)``)."""
+        batch = cls.__new__(cls)
+        for name in _ARRAYS:
+            setattr(batch, name, raw[name])
+        batch.final_formation_error = raw["final_formation_error"]
+        batch.dt = raw["dt"]
+        batch.policy = list(raw["policy"])
+        batch.events = list(raw["events"])
+        batch.q = int(raw["q"])
+        batch.m = int(raw["m"])
+        batch.scenarios = scenarios
+        return batch
 
     def __len__(self) -> int:
         return len(self.scenarios)
@@ -872,6 +889,28 @@ def simulate_many(
                         f"as scenarios[0] ({want}) to stack the results; use the list form "
                         f"(stack=False) for runs of different shapes"
                     )
+    if stack and not scenarios:
+        raise InvalidParameterError(
+            "invalid parameter `scenarios` = []: at least one scenario to stack (the shapes come from it)"
+        )
+    if stack:
+        # Stacked by the binding, run by run as the runs finish.
+        stacked = _tvset.simulate_many_arrays(
+            scenarios,
+            t_end=t_end,
+            dt=dt,
+            policy=policy,
+            record_every=record_every,
+            threads=threads,
+            progress=callback,
+            pair_levels=pair_levels,
+            stack=True,
+        )
+        failed = stacked.pop("error")
+        if failed is not None:
+            i, entry = failed
+            raise type(entry)(f"scenarios[{i}]: {entry}") from entry
+        return BatchResult._from_stacked(stacked, list(scenarios))
     raw = _tvset.simulate_many_arrays(
         scenarios,
         t_end=t_end,
@@ -890,14 +929,6 @@ def simulate_many(
             out.append(entry)
         else:
             out.append(SimResult(entry, scenario))
-    if stack:
-        if not out:
-            raise InvalidParameterError(
-                "invalid parameter `scenarios` = []: at least one scenario to stack (the shapes come from it)"
-            )
-        batch = BatchResult.__new__(BatchResult)
-        batch._fill(out, "scenarios")
-        return batch
     return out
 
 

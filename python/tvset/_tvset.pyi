@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import os
-from typing import Any, Callable, Dict, List, Optional, Tuple, Union, final
+from typing import Any, Callable, Dict, List, Literal, Optional, Tuple, Union, final, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -24,6 +24,7 @@ __all__ = [
     "MODE_NAMES",
     "EVENT_KINDS",
     "instruction_set",
+    "recycled_buffers",
 ]
 
 __version__: str
@@ -229,6 +230,7 @@ def simulate_arrays(
     pair_levels: Optional[str] = None,
 ) -> Dict[str, Any]: ...
 
+@overload
 def simulate_many_arrays(
     scenarios: Any,
     t_end: Optional[float] = None,
@@ -238,7 +240,33 @@ def simulate_many_arrays(
     threads: Optional[int] = None,
     progress: Optional[Callable[[int, int], Any]] = None,
     pair_levels: Optional[str] = None,
+    stack: Literal[False] = False,
 ) -> List[Union[Dict[str, Any], BaseException]]: ...
+@overload
+def simulate_many_arrays(
+    scenarios: Any,
+    t_end: Optional[float] = None,
+    dt: Optional[float] = None,
+    policy: Optional[str] = None,
+    record_every: Optional[int] = None,
+    threads: Optional[int] = None,
+    progress: Optional[Callable[[int, int], Any]] = None,
+    pair_levels: Optional[str] = None,
+    *,
+    stack: Literal[True],
+) -> Dict[str, Any]: ...
+@overload
+def simulate_many_arrays(
+    scenarios: Any,
+    t_end: Optional[float] = None,
+    dt: Optional[float] = None,
+    policy: Optional[str] = None,
+    record_every: Optional[int] = None,
+    threads: Optional[int] = None,
+    progress: Optional[Callable[[int, int], Any]] = None,
+    pair_levels: Optional[str] = None,
+    stack: bool = False,
+) -> Union[List[Union[Dict[str, Any], BaseException]], Dict[str, Any]]: ...
 
 def record_count(
     scenario: Scenario,
@@ -248,3 +276,4 @@ def record_count(
 ) -> Optional[int]: ...
 
 def instruction_set() -> str: ...
+def recycled_buffers(clear: bool = False) -> Dict[str, int]: ...

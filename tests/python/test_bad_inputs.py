@@ -401,6 +401,7 @@ SPEC: Dict[str, Entry] = {
         ],
     ),
     "instruction_set": Entry(tvset.instruction_set),
+    "recycled_buffers": Entry(tvset.recycled_buffers, {"clear": False}, {"clear": "bool"}),
     "simulate_many": Entry(
         tvset.simulate_many,
         {"scenarios": [SC], "t_end": 0.3, "dt": 0.01, "policy": "paper", "record_every": 3, "threads": 1},

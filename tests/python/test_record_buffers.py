@@ -2,9 +2,10 @@
 numpy frees them, and the next run records into them (no page faults for its recording).
 Checked here: a freed buffer is reused (the same memory); a buffer that any array or view
 still refers to never is, and what it holds stays as it was; results recorded into reused
-buffers are the fresh results bit for bit (``simulate_many``, whose runs take no pooled
-buffer, gives the fresh ones), whatever ran in the buffers before (other policies, lengths
-and strides, arrays written to by the user); and the arrays stay ordinary arrays (writable,
+buffers are the fresh results bit for bit (a run after ``recycled_buffers(clear=True)``
+gives the fresh ones), whatever ran in the buffers before (other policies, lengths and
+strides, arrays written to by the user); ``simulate_many``'s runs take from the pool and
+give back to it too, in both forms; and the arrays stay ordinary arrays (writable,
 picklable, with the recording's shapes and dtypes)."""
 
 from __future__ import annotations
@@ -58,15 +59,22 @@ def test_a_freed_recording_is_recorded_into_again(paper):
 
 
 def test_the_pool_keeps_the_last_freed_buffers(paper):
-    """A pool full of older buffers that no later run can use (16 per dtype, the most it
-    keeps, from runs of another length) makes room for the last freed: the next run of their
-    length records into one of them."""
-    # Runs of a length of their own, holding every pooled buffer they could have used, so
-    # that their buffers are new; then the pool filled with other runs' buffers.
+    """A pool full of older buffers that no later run can use (over its 32 MB, from runs of
+    another length) makes room for the last freed: the next run of their length records into
+    one of them."""
+
+    def flood():
+        # 30 runs of 8,001 records, about 1.4 MB each: more than the pool keeps, and too
+        # large for the short runs below (a buffer is taken only up to twice the length).
+        longer = [tvset.simulate(paper, t_end=80.0) for _ in range(30)]
+        del longer
+        gc.collect()
+
+    # The pool flooded first, so that the runs below get new buffers; then flooded again
+    # with them held.
+    flood()
     held = [tvset.simulate(paper, t_end=5.41) for _ in range(17)]
-    fillers = [tvset.simulate(paper, t_end=30.0) for _ in range(4)]  # 4 x 5 float64 buffers
-    del fillers
-    gc.collect()
+    flood()
     freed = {address(r.states) for r in held}
     del held
     gc.collect()
@@ -75,6 +83,50 @@ def test_the_pool_keeps_the_last_freed_buffers(paper):
     again = tvset.simulate(paper, t_end=5.41)
     assert address(again.states) in freed, "the last freed states buffers were not kept"
     assert len(blockers) == 24
+
+
+def test_batches_record_into_freed_buffers_and_free_theirs_to_the_pool(paper):
+    """``simulate_many``'s runs take the pool's buffers and their results give theirs back
+    (the list form), and a stacked batch's arrays serve the next stacked batch of their
+    size (the same memory)."""
+    r = tvset.simulate(paper, t_end=5.33)
+    where = address(r.states)
+    del r
+    gc.collect()
+    blockers = [np.empty(534 * 2 * 4) for _ in range(4)]
+    (listed,) = tvset.simulate_many([paper], t_end=5.33, threads=1)
+    assert address(listed.states) == where, "the batch's run did not record into the freed buffer"
+    del listed
+    gc.collect()
+    blockers += [np.empty(534 * 2 * 4) for _ in range(4)]
+    again = tvset.simulate(paper, t_end=5.33)
+    assert address(again.states) == where, "the batch's result did not give its buffer back"
+    # Stacked: 3 runs of 534 records, arrays (3, 534, 2, 4).
+    batch = tvset.simulate_many([paper] * 3, t_end=5.33, stack=True)
+    stacked = address(batch.states)
+    assert all(address(b) != stacked for b in blockers) and address(again.states) != stacked
+    del batch
+    gc.collect()
+    blockers += [np.empty(3 * 534 * 2 * 4) for _ in range(4)]
+    batch = tvset.simulate_many([paper] * 3, t_end=5.33, stack=True)
+    assert address(batch.states) == stacked, "the freed stacked states were not reused"
+    assert bits(batch[2]) == bits(again)
+
+
+def test_recycled_buffers_reports_and_clears_the_pool(paper):
+    gc.collect()
+    tvset.recycled_buffers(clear=True)
+    assert tvset.recycled_buffers() == {"buffers": 0, "bytes": 0}
+    r = tvset.simulate(paper, t_end=2.0)  # 201 records of 2 followers
+    sizes = [getattr(r, name).nbytes for name in ARRAYS]
+    del r
+    gc.collect()
+    # Each of the seven buffers holds exactly its array (the run allocated them to size).
+    assert tvset.recycled_buffers() == {"buffers": 7, "bytes": sum(sizes)}
+    assert tvset.recycled_buffers(clear=True) == {"buffers": 7, "bytes": sum(sizes)}
+    assert tvset.recycled_buffers() == {"buffers": 0, "bytes": 0}
+    with pytest.raises(TypeError):
+        tvset.recycled_buffers(clear="yes")
 
 
 def test_a_buffer_still_referred_to_is_never_reused(paper):
@@ -112,12 +164,17 @@ def test_a_buffer_still_referred_to_is_never_reused(paper):
     )
 )
 def test_runs_into_reused_buffers_are_the_fresh_runs(paper, runs):
-    """Each run's result (its buffers reused from the runs before, freed or scribbled on)
-    against the same run in fresh buffers (``simulate_many`` takes none from the pool)."""
+    """Each run's result (its buffers reused from the runs before, freed or scribbled on,
+    through ``simulate`` and both forms of ``simulate_many``) against the same run in fresh
+    buffers (the pool emptied first)."""
     for policy, every, t_end, scribble, keep in runs:
-        held = [tvset.simulate(paper, t_end=t_end, policy=policy, record_every=every) for _ in range(2)]
-        want = bits(tvset.simulate_many([paper], t_end=t_end, policy=policy, record_every=every, threads=1)[0])
-        assert bits(held[0]) == want and bits(held[1]) == want
+        opts = dict(t_end=t_end, policy=policy, record_every=every)
+        tvset.recycled_buffers(clear=True)
+        want = bits(tvset.simulate(paper, **opts))
+        held = [tvset.simulate(paper, **opts) for _ in range(2)]
+        held += tvset.simulate_many([paper] * 2, threads=2, **opts)
+        held += list(tvset.simulate_many([paper] * 2, threads=1, stack=True, **opts))
+        assert [bits(r) for r in held] == [want] * 6
         if scribble:
             for r in held:
                 for name in ARRAYS:

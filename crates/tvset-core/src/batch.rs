@@ -29,7 +29,7 @@ use std::sync::Mutex;
 
 use crate::error::Result;
 use crate::scenario::Scenario;
-use crate::sim::{simulate, SimOptions, SimResult};
+use crate::sim::{simulate, simulate_with_buffers, RecordBuffers, SimOptions, SimResult};
 
 /// A progress callback: `(done, total)`, called once per finished scenario, with `done`
 /// strictly increasing (calls are serialised), from whichever thread finished it.
@@ -51,7 +51,7 @@ pub fn simulate_many_with_progress(
 ) -> Vec<Result<SimResult>> {
     let opts = SimOptions { parallel: false, ..*options };
     let counter = Counter::new(scenarios.len(), progress);
-    run_all(scenarios, threads, &|s: &Scenario| {
+    run_all(scenarios, threads, &|_, s: &Scenario| {
         let r = simulate(s, &opts);
         counter.finished();
         r
@@ -90,15 +90,58 @@ pub fn simulate_many_with(
     threads: Option<usize>,
     hooks: BatchHooks<'_>,
 ) -> Vec<Option<Result<SimResult>>> {
+    simulate_many_into(scenarios, options, threads, hooks, &|_| RecordBuffers::default(), &|_, r| r)
+}
+
+/// [`simulate_many_with`], where run `i` records into the buffers `buffers(i)` gives
+/// ([`simulate_with_buffers`]: the same result, bit for bit, whatever they held) and its
+/// outcome goes to `finish(i, outcome)` on the thread that ran it; slot `i` holds what `finish`
+/// returned (`None`: skipped, as for [`simulate_many_with`]). Progress is reported once
+/// `finish` has returned.
+///
+/// A batch that keeps only what `finish` extracts can hand each result's buffers
+/// ([`SimResult::into_buffers`]) to the next run, so that its recording reuses memory that is
+/// already mapped rather than page-faulting a fresh allocation:
+///
+/// ```
+/// use std::sync::Mutex;
+/// use tvset_core::batch::{simulate_many_into, BatchHooks};
+/// use tvset_core::scenario::Scenario;
+/// use tvset_core::sim::{simulate, RecordBuffers, SimOptions};
+///
+/// let scenarios = vec![Scenario::paper(); 4];
+/// let opts = SimOptions { t_end: 2.0, ..Default::default() };
+/// let spare: Mutex<Vec<RecordBuffers>> = Mutex::new(Vec::new());
+/// let take = |_: usize| spare.lock().unwrap().pop().unwrap_or_default();
+/// // Keep each run's final formation error, and its buffers for the next run.
+/// let keep = |_: usize, r: tvset_core::Result<_>| {
+///     let r: tvset_core::sim::SimResult = r?;
+///     let error = r.metrics.final_formation_error;
+///     spare.lock().unwrap().push(r.into_buffers());
+///     Ok::<f64, tvset_core::Error>(error)
+/// };
+/// let out = simulate_many_into(&scenarios, &opts, Some(1), BatchHooks::default(), &take, &keep);
+/// let alone = simulate(&scenarios[0], &opts)?.metrics.final_formation_error;
+/// assert!(out.iter().all(|e| e.as_ref().unwrap().as_ref().unwrap().to_bits() == alone.to_bits()));
+/// # Ok::<(), tvset_core::Error>(())
+/// ```
+pub fn simulate_many_into<T: Send>(
+    scenarios: &[Scenario],
+    options: &SimOptions,
+    threads: Option<usize>,
+    hooks: BatchHooks<'_>,
+    buffers: &(dyn Fn(usize) -> RecordBuffers + Sync),
+    finish: &(dyn Fn(usize, Result<SimResult>) -> T + Sync),
+) -> Vec<Option<T>> {
     let opts = SimOptions { parallel: false, ..*options };
     let counter = Counter::new(scenarios.len(), hooks.progress);
-    run_all(scenarios, threads, &|s: &Scenario| {
+    run_all(scenarios, threads, &|i: usize, s: &Scenario| {
         if hooks.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
             return None;
         }
-        let r = simulate(s, &opts);
+        let out = finish(i, simulate_with_buffers(s, &opts, buffers(i)));
         counter.finished();
-        Some(r)
+        Some(out)
     })
 }
 
@@ -125,11 +168,15 @@ impl<'a> Counter<'a> {
 }
 
 #[cfg(feature = "parallel")]
-fn run_all<T: Send>(scenarios: &[Scenario], threads: Option<usize>, one: &(dyn Fn(&Scenario) -> T + Sync)) -> Vec<T> {
+fn run_all<T: Send>(
+    scenarios: &[Scenario],
+    threads: Option<usize>,
+    one: &(dyn Fn(usize, &Scenario) -> T + Sync),
+) -> Vec<T> {
     use rayon::prelude::*;
-    let par = || scenarios.par_iter().with_max_len(1).map(one).collect::<Vec<_>>();
+    let par = || scenarios.par_iter().with_max_len(1).enumerate().map(|(i, s)| one(i, s)).collect::<Vec<_>>();
     match threads {
-        Some(n) if n <= 1 || scenarios.len() <= 1 => scenarios.iter().map(one).collect(),
+        Some(n) if n <= 1 || scenarios.len() <= 1 => scenarios.iter().enumerate().map(|(i, s)| one(i, s)).collect(),
         Some(n) => match rayon::ThreadPoolBuilder::new().num_threads(n).build() {
             Ok(pool) => pool.install(par),
             // No threads to be had: run on the global pool instead.
@@ -140,8 +187,12 @@ fn run_all<T: Send>(scenarios: &[Scenario], threads: Option<usize>, one: &(dyn F
 }
 
 #[cfg(not(feature = "parallel"))]
-fn run_all<T: Send>(scenarios: &[Scenario], _threads: Option<usize>, one: &(dyn Fn(&Scenario) -> T + Sync)) -> Vec<T> {
-    scenarios.iter().map(one).collect()
+fn run_all<T: Send>(
+    scenarios: &[Scenario],
+    _threads: Option<usize>,
+    one: &(dyn Fn(usize, &Scenario) -> T + Sync),
+) -> Vec<T> {
+    scenarios.iter().enumerate().map(|(i, s)| one(i, s)).collect()
 }
 
 #[cfg(test)]
@@ -204,6 +255,53 @@ mod tests {
         }
         let none = simulate_many_with(&scenarios, &opts, Some(2), BatchHooks::default());
         assert!(none.iter().all(Option::is_some));
+    }
+
+    /// `simulate_many_into`: each slot is `finish` of its own scenario's run (the index it is
+    /// given is the scenario's), equal to `simulate` alone by `==` on every field, whatever
+    /// buffers the runs record into: buffers passed from run to run across threads, and
+    /// buffers of the wrong sizes filled with garbage.
+    #[test]
+    fn simulate_many_into_records_into_given_buffers_with_the_same_results() {
+        let scenarios = scenarios();
+        let opts = SimOptions { t_end: 6.0, dt: 0.01, record_every: 3, ..Default::default() };
+        let single: Vec<_> = scenarios.iter().map(|s| simulate(s, &opts)).collect();
+        let garbage = |k: usize| RecordBuffers {
+            t: vec![f64::NAN; 7 * k + 1],
+            states: vec![-3.5; 100 * k],
+            leader: vec![1e300; 5],
+            controls: vec![f64::INFINITY; 3000],
+            modes: vec![7; 11 * k],
+            mode_obstacles: vec![-9; 40],
+            formation_error: vec![2.0; k],
+        };
+        for threads in [Some(1), Some(2), None] {
+            let spare: Mutex<Vec<RecordBuffers>> = Mutex::new((0..3).map(garbage).collect());
+            let taken = AtomicUsize::new(0);
+            let take = |_: usize| {
+                taken.fetch_add(1, Ordering::SeqCst);
+                spare.lock().unwrap().pop().unwrap_or_else(|| garbage(5))
+            };
+            let keep = |i: usize, r: Result<SimResult>| {
+                let out = r.map(|r| {
+                    let copy = r.clone();
+                    spare.lock().unwrap().push(r.into_buffers());
+                    copy
+                });
+                (i, out)
+            };
+            let out = simulate_many_into(&scenarios, &opts, threads, BatchHooks::default(), &take, &keep);
+            assert_eq!(taken.load(Ordering::SeqCst), scenarios.len());
+            for (k, slot) in out.into_iter().enumerate() {
+                let (i, r) = slot.expect("no cancellation");
+                assert_eq!(i, k, "finish is given its scenario's index");
+                match (r, &single[k]) {
+                    (Ok(a), Ok(b)) => assert!(&a == b, "scenario {k}, threads {threads:?}: results differ"),
+                    (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+                    _ => panic!("scenario {k}: one failed, the other did not"),
+                }
+            }
+        }
     }
 
     #[test]

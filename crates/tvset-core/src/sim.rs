@@ -2410,9 +2410,24 @@ impl RecordBuffers {
 impl SimResult {
     /// The recording buffers of this result, for the next run to reuse
     /// ([`Simulation::with_buffers`]).
-    pub fn into_buffers(self) -> RecordBuffers {
-        let SimResult { t, states, leader, controls, modes, mode_obstacles, formation_error, .. } = self;
-        RecordBuffers { t, states, leader, controls, modes, mode_obstacles, formation_error }
+    pub fn into_buffers(mut self) -> RecordBuffers {
+        self.take_buffers()
+    }
+
+    /// Moves the recording out of this result ([`SimResult::into_buffers`]), leaving its seven
+    /// recorded vectors empty and the rest (events, metrics) in place: for a caller that
+    /// copied the rows elsewhere (a batch stacking its runs) and keeps the rest.
+    pub fn take_buffers(&mut self) -> RecordBuffers {
+        use std::mem::take;
+        RecordBuffers {
+            t: take(&mut self.t),
+            states: take(&mut self.states),
+            leader: take(&mut self.leader),
+            controls: take(&mut self.controls),
+            modes: take(&mut self.modes),
+            mode_obstacles: take(&mut self.mode_obstacles),
+            formation_error: take(&mut self.formation_error),
+        }
     }
 }
 

@@ -496,6 +496,22 @@ pub fn f64_array<'py>(py: Python<'py>, shape: &[usize], data: Vec<f64>) -> PyRes
     Ok(arr.into_pyarray(py).into_any())
 }
 
+/// A bool argument: a Python `bool` or a 0-d numpy bool (`np.True_`), else a `TypeError`
+/// naming `name` (an int or a str is not taken for a truth value).
+pub fn bool_arg(p: &Bound<'_, PyAny>, name: &str) -> PyResult<bool> {
+    let is_numpy_bool = p
+        .getattr(intern!(p.py(), "dtype"))
+        .and_then(|d| d.getattr(intern!(p.py(), "kind")))
+        .and_then(|k| k.extract::<String>())
+        .is_ok_and(|k| k == "b")
+        && p.getattr(intern!(p.py(), "ndim")).and_then(|n| n.extract::<usize>()).is_ok_and(|n| n == 0);
+    if p.is_instance_of::<PyBool>() || is_numpy_bool {
+        p.is_truthy()
+    } else {
+        Err(not_a(p, name, "a bool"))
+    }
+}
+
 /// A new array of any numpy element type (`u8`, `i32`, `u32`, ...) of `shape` holding `data`
 /// (C order). The buffer is moved into numpy, not copied.
 pub fn typed_array<'py, T: numpy::Element>(

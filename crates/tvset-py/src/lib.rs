@@ -11,6 +11,7 @@ mod geometry;
 mod onboard;
 mod recycle;
 mod sim;
+mod stack;
 mod trajectory;
 
 use pyo3::prelude::*;
@@ -28,6 +29,7 @@ fn _tvset(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<onboard::Onboard>()?;
     sim::register(m)?;
     m.add_function(wrap_pyfunction!(instruction_set, m)?)?;
+    m.add_function(wrap_pyfunction!(recycle::recycled_buffers, m)?)?;
     Ok(())
 }
 

@@ -18,14 +18,17 @@ use numpy::ndarray::{ArrayD, IxDyn};
 use numpy::{Element, PyArray};
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 use tvset_core::sim::RecordBuffers;
 
-use crate::arrays::typed_array;
+use crate::arrays::{bool_arg, typed_array};
 
 /// The most bytes of freed recording buffers the pool keeps.
 pub const POOL_BYTES: usize = 32 << 20;
-/// The most buffers of each element type the pool keeps.
-pub const POOL_COUNT: usize = 16;
+/// The most buffers of each element type the pool keeps: enough for the five `f64` buffers
+/// of each of a hundred runs of a batch (`simulate_many`), few enough that looking one up
+/// (a scan of the list) stays well under a microsecond.
+pub const POOL_COUNT: usize = 512;
 
 /// Freed recording buffers, by element type, and their bytes in all.
 pub struct Pool {
@@ -165,6 +168,30 @@ pub fn buffers(q: usize, n_records: Option<u64>) -> RecordBuffers {
     }
 }
 
+/// `len` zeros in a pooled buffer where the pool has one that fits ([`take`]'s rule), else in
+/// a new one (`vec!`: pages mapped on first write).
+pub fn zeroed<T: Recorded + Default + Clone>(len: usize) -> Vec<T> {
+    let mut v = take::<T>(len);
+    if v.capacity() == 0 {
+        return vec![T::default(); len];
+    }
+    v.clear();
+    v.resize(len, T::default());
+    v
+}
+
+/// Gives a run's recording buffers to the pool.
+pub fn give_buffers(b: RecordBuffers) {
+    let RecordBuffers { t, states, leader, controls, modes, mode_obstacles, formation_error } = b;
+    give(t);
+    give(states);
+    give(leader);
+    give(controls);
+    give(modes);
+    give(mode_obstacles);
+    give(formation_error);
+}
+
 /// The owner of one recorded array's buffer (the array's `base`); freed, it gives the buffer
 /// to the pool.
 #[pyclass(frozen, module = "tvset._tvset")]
@@ -207,4 +234,50 @@ pub fn array<'py, T: Recorded>(
     #[allow(unsafe_code)]
     let view = unsafe { PyArray::borrow_from_array(arr, owner.clone().into_any()) };
     Ok(view.into_any())
+}
+
+/// The recording buffers tvset keeps for later runs (see :func:`tvset.simulate`, Notes):
+/// ``{"buffers": count, "bytes": total}`` before the call. With ``clear=True`` they are freed
+/// (the memory goes back to the allocator; later runs allocate afresh).
+///
+/// Parameters
+/// ----------
+/// clear : bool, optional
+///     Free the kept buffers (default ``False``: only report them).
+///
+/// Returns
+/// -------
+/// dict
+///     ``buffers`` (int) and ``bytes`` (int), as they were before any clearing.
+///
+/// Examples
+/// --------
+/// >>> import tvset
+/// >>> r = tvset.simulate(tvset.Scenario.paper(), t_end=1.0)
+/// >>> del r  # its seven recorded arrays go to the pool
+/// >>> tvset.recycled_buffers()["buffers"] >= 7
+/// True
+/// >>> _ = tvset.recycled_buffers(clear=True)
+/// >>> tvset.recycled_buffers()
+/// {'buffers': 0, 'bytes': 0}
+#[pyfunction]
+#[pyo3(signature = (clear = None), text_signature = "(clear=False)")]
+pub fn recycled_buffers<'py>(py: Python<'py>, clear: Option<&Bound<'py, PyAny>>) -> PyResult<Bound<'py, PyDict>> {
+    let clear = clear.map_or(Ok(false), |c| bool_arg(c, "clear"))?;
+    let freed;
+    let (count, bytes) = {
+        let mut p = pool();
+        let stats = (p.f64s.len() + p.u8s.len() + p.i32s.len(), p.bytes);
+        // Freed outside the lock (and the GIL held only for the dict).
+        freed = clear.then(|| (std::mem::take(&mut p.f64s), std::mem::take(&mut p.u8s), std::mem::take(&mut p.i32s)));
+        if clear {
+            p.bytes = 0;
+        }
+        stats
+    };
+    drop(freed);
+    let d = PyDict::new(py);
+    d.set_item("buffers", count)?;
+    d.set_item("bytes", bytes)?;
+    Ok(d)
 }

@@ -13,8 +13,8 @@ use std::time::Duration;
 use pyo3::exceptions::{PyRuntimeError, PyTypeError};
 use pyo3::intern;
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyCFunction, PyDict, PyList, PyString, PyTuple};
-use tvset_core::batch::{simulate_many_with, BatchHooks};
+use pyo3::types::{PyCFunction, PyDict, PyList, PyString, PyTuple};
+use tvset_core::batch::{simulate_many_into, BatchHooks};
 use tvset_core::path::Path as _;
 use tvset_core::scenario::Scenario as CoreScenario;
 use tvset_core::sim::{simulate_with_buffers, PairLevels, SimOptions, SimResult};
@@ -22,11 +22,12 @@ use tvset_core::supervisor::{Event, EventKind, ModeKind, Policy};
 use tvset_core::{Error, VehicleId};
 
 use crate::arrays::{
-    bool_array, check_alloc, check_bytes, check_results, f64_array, integer, not_a, opt_real, scalar_or_vector,
-    short_repr, type_name, typed_array,
+    bool_arg, bool_array, check_alloc, check_bytes, check_results, f64_array, integer, not_a, opt_real,
+    scalar_or_vector, short_repr, type_name, typed_array,
 };
 use crate::errors::{core, PyTvsetError};
 use crate::recycle;
+use crate::stack::Stack;
 
 /// The largest scenario file [`Scenario::load`] reads (64 MiB): a scenario is a few kilobytes;
 /// anything far larger (`/dev/zero`, a video) is refused before it fills the memory.
@@ -653,22 +654,7 @@ impl RunArgs {
             }
             _ => None,
         };
-        let parallel = match parallel {
-            None => false,
-            Some(p) => {
-                let is_numpy_bool = p
-                    .getattr(intern!(p.py(), "dtype"))
-                    .and_then(|d| d.getattr(intern!(p.py(), "kind")))
-                    .and_then(|k| k.extract::<String>())
-                    .is_ok_and(|k| k == "b")
-                    && p.getattr(intern!(p.py(), "ndim")).and_then(|n| n.extract::<usize>()).is_ok_and(|n| n == 0);
-                if p.is_instance_of::<PyBool>() || is_numpy_bool {
-                    p.is_truthy()?
-                } else {
-                    return Err(not_a(p, "parallel", "a bool"));
-                }
-            }
-        };
+        let parallel = parallel.map_or(Ok(false), |p| bool_arg(p, "parallel"))?;
         let pair_levels = opt_name(pair_levels, "pair_levels", "a str (\"auto\", \"all\" or \"per_vehicle\")")?;
         let pair_levels = pair_levels.map_or(Ok(PairLevels::Auto), |p| core(PairLevels::parse(&p)))?;
         Ok(RunArgs { t_end, dt, policy, record_every, parallel, pair_levels })
@@ -791,13 +777,19 @@ pub fn simulate_arrays<'py>(
 /// :func:`simulate_arrays`) or, for a scenario that failed, its exception object. Use
 /// :func:`tvset.simulate_many`.
 ///
+/// With ``stack=True``, one dict instead: the arrays of :func:`simulate_arrays` with a leading
+/// scenario axis (every run must have the first one's numbers of followers, obstacles and
+/// records), ``final_formation_error`` and ``dt`` arrays, ``policy`` and ``events`` lists,
+/// ``q``, ``m``, and ``error``: ``None``, or ``(i, exception)`` for the first scenario ``i``
+/// that failed (then the arrays are not there).
+///
 /// The batch runs with the GIL released on a worker thread while the calling thread wakes every
 /// 0.1 s: it calls ``progress(done, total)`` (if given, and ``done`` has grown) and checks for
 /// signals. Ctrl-C (``KeyboardInterrupt``), or an exception raised by ``progress``, cancels the
 /// batch: the scenarios not yet started are skipped and the exception is raised once the
 /// running ones have finished.
 #[pyfunction]
-#[pyo3(signature = (scenarios, t_end = None, dt = None, policy = None, record_every = None, threads = None, progress = None, pair_levels = None))]
+#[pyo3(signature = (scenarios, t_end = None, dt = None, policy = None, record_every = None, threads = None, progress = None, pair_levels = None, stack = false))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate_many_arrays<'py>(
     py: Python<'py>,
@@ -809,7 +801,8 @@ pub fn simulate_many_arrays<'py>(
     threads: Option<&Bound<'py, PyAny>>,
     progress: Option<&Bound<'py, PyAny>>,
     pair_levels: Option<&Bound<'py, PyAny>>,
-) -> PyResult<Bound<'py, PyList>> {
+    stack: bool,
+) -> PyResult<Bound<'py, PyAny>> {
     if scenarios.is_instance_of::<PyString>() || scenarios.cast::<Scenario>().is_ok() {
         return Err(PyTypeError::new_err(format!(
             "scenarios must be a sequence of tvset.Scenario, got {}",
@@ -880,8 +873,20 @@ pub fn simulate_many_arrays<'py>(
         }
     }
     let total = list.len();
+    // The stacked arrays: the first scenario's shape (the others are checked by the runs).
+    let q0 = list.first().map_or(0, |s| s.followers.len());
+    let n0 = options.first().and_then(|o| o.steps_and_records()).and_then(|(_, n)| usize::try_from(n).ok());
+    let mut stacked = if stack { Stack::new(total, q0, n0.unwrap_or(0)) } else { None };
+    if stack && stacked.is_none() {
+        return Err(invalid(
+            "t_end, dt, record_every",
+            "too many records",
+            "a batch whose stacked arrays fit in memory",
+        ));
+    }
     let done = AtomicUsize::new(0);
     let cancel = AtomicBool::new(false);
+    let stacker = stacked.as_mut().map(|s| s.stacker(total));
     let run = || {
         let mut results: Vec<Option<tvset_core::Result<SimResult>>> = (0..total).map(|_| None).collect();
         let tick = |_: usize, _: usize| {
@@ -891,13 +896,25 @@ pub fn simulate_many_arrays<'py>(
             let batch: Vec<CoreScenario> = group.iter().map(|&j| list[j].clone()).collect();
             let opts = options[group[0]];
             let hooks = BatchHooks { progress: Some(&tick), cancel: Some(&cancel) };
-            for (&j, r) in group.iter().zip(simulate_many_with(&batch, &opts, threads, hooks)) {
+            let records = opts.steps_and_records().map(|(_, n)| n);
+            // Stacked, a run records into the buffers of one whose rows were copied; listed,
+            // into the pool's, and its arrays go back to the pool when numpy frees them.
+            let buffers = |i: usize| match &stacker {
+                Some(st) => st.buffers(),
+                None => recycle::buffers(batch[i].followers.len(), records),
+            };
+            let finish = |i: usize, r: tvset_core::Result<SimResult>| match &stacker {
+                Some(st) => st.finish(group[i], r),
+                None => r,
+            };
+            for (&j, r) in group.iter().zip(simulate_many_into(&batch, &opts, threads, hooks, &buffers, &finish)) {
                 results[j] = r;
             }
         }
         results
     };
     let (results, failure, reported) = py.detach(|| run_polled(run, &done, &cancel, total, progress.as_ref()));
+    drop(stacker);
     if let Some(err) = failure {
         return Err(err);
     }
@@ -910,15 +927,92 @@ pub fn simulate_many_arrays<'py>(
             cb.call1(py, (now, total))?;
         }
     }
+    if let Some(stacked) = stacked {
+        return stacked_dict(py, stacked, results, q0, n0.unwrap_or(0)).map(Bound::into_any);
+    }
     let out = PyList::empty(py);
     for r in results {
         match r {
-            Some(Ok(res)) => out.append(result_dict(py, res, false)?)?,
+            Some(Ok(res)) => out.append(result_dict(py, res, true)?)?,
             Some(Err(e)) => out.append(PyErr::from(PyTvsetError(e)).into_value(py))?,
             None => out.append(py.None())?,
         }
     }
-    Ok(out)
+    Ok(out.into_any())
+}
+
+/// The dict of `simulate_many_arrays(..., stack=True)` from the batch's stacked recording and
+/// its results (their recordings moved into the stack): the first failure as `error`, else
+/// the stacked arrays.
+fn stacked_dict<'py>(
+    py: Python<'py>,
+    stacked: Stack,
+    results: Vec<Option<tvset_core::Result<SimResult>>>,
+    q: usize,
+    n: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let mut runs = Vec::with_capacity(results.len());
+    for (i, r) in results.into_iter().enumerate() {
+        match r {
+            Some(Ok(r)) => runs.push(r),
+            Some(Err(e)) => {
+                let err = PyErr::from(PyTvsetError(e)).into_value(py);
+                d.set_item("error", (i, err))?;
+                return Ok(d);
+            }
+            None => {
+                return Err(PyRuntimeError::new_err(format!(
+                    "simulate_many: scenario {i} did not run (a bug in tvset)"
+                )))
+            }
+        }
+    }
+    let s = runs.len();
+    let m = runs.first().map_or(0, |r| r.m);
+    let cols = runs.first().map_or(0, |r| r.metrics.min_level_columns);
+    if let Some((j, r)) = runs.iter().enumerate().find(|(_, r)| r.m != m || r.metrics.min_level_columns != cols) {
+        return Err(invalid(
+            &format!("scenarios[{j}].m"),
+            r.m,
+            &format!(
+                "the same number of obstacles as scenarios[0] ({m}) to stack the results; use the list form \
+                 (stack=False) for runs of different shapes"
+            ),
+        ));
+    }
+    let data = stacked.data;
+    d.set_item("error", py.None())?;
+    d.set_item("q", q)?;
+    d.set_item("m", m)?;
+    d.set_item("t", recycle::array(py, &[s, n], data.t, true)?)?;
+    d.set_item("states", recycle::array(py, &[s, n, q, 4], data.states, true)?)?;
+    d.set_item("leader", recycle::array(py, &[s, n, 6], data.leader, true)?)?;
+    d.set_item("controls", recycle::array(py, &[s, n, q, 2], data.controls, true)?)?;
+    d.set_item("modes", recycle::array(py, &[s, n, q + 1], data.modes, true)?)?;
+    d.set_item("mode_obstacles", recycle::array(py, &[s, n, q + 1], data.mode_obstacles, true)?)?;
+    d.set_item("formation_error", recycle::array(py, &[s, n], data.formation_error, true)?)?;
+    let gather =
+        |f: &dyn Fn(&SimResult) -> &[f64]| runs.iter().flat_map(|r| f(r).iter().copied()).collect::<Vec<f64>>();
+    d.set_item("min_level", f64_array(py, &[s, q + 1, cols], gather(&|r| &r.metrics.min_level))?)?;
+    d.set_item("peak_control", f64_array(py, &[s, q], gather(&|r| &r.metrics.peak_control))?)?;
+    d.set_item("control_energy", f64_array(py, &[s, q], gather(&|r| &r.metrics.control_energy))?)?;
+    let switches: Vec<u32> = runs.iter().flat_map(|r| r.metrics.switches.iter().copied()).collect();
+    d.set_item("switches", typed_array(py, &[s, q + 1], switches)?)?;
+    let blocked: Vec<bool> = runs.iter().flat_map(|r| r.metrics.blocked.iter().copied()).collect();
+    d.set_item("blocked", bool_array(py, &[s, q + 1], blocked)?)?;
+    let finals: Vec<f64> = runs.iter().map(|r| r.metrics.final_formation_error).collect();
+    d.set_item("final_formation_error", f64_array(py, &[s], finals)?)?;
+    d.set_item("dt", f64_array(py, &[s], runs.iter().map(|r| r.dt).collect())?)?;
+    let policies = PyList::empty(py);
+    let events = PyList::empty(py);
+    for r in &runs {
+        policies.append(r.policy.as_str())?;
+        events.append(event_dicts(py, &r.events)?)?;
+    }
+    d.set_item("policy", policies)?;
+    d.set_item("events", events)?;
+    Ok(d)
 }
 
 /// How often [`run_polled`] reports progress and checks for signals.
