@@ -26,7 +26,9 @@
     and parallel.
 (d) ``tvset.simulate_many`` of 64 variants of the paper preset (t in [0, 20], recording
     every step): the list of ``SimResult`` against ``stack=True`` (one ``BatchResult``), and
-    the list stacked by hand with ``numpy.stack`` -- the cost of the stacked form.
+    the list stacked by hand with ``numpy.stack`` -- the cost of the stacked form; and on one
+    thread, ``stack=True`` against a loop of ``tvset.simulate`` calls -- the batch's cost per
+    run.
 
 (e) ``tvset.Onboard.control`` called once per period from Python, fed the 8,000 measured states
     of a loop it closed on zero-order-hold double integrators (the plant is not timed): the paper
@@ -233,8 +235,10 @@ def bench_many(rep: int) -> None:
     listed = tvset.simulate_many(scenarios, **opts)
     batch = tvset.simulate_many(scenarios, stack=True, **opts)
     assert all(batch[k] == r for k, r in enumerate(listed)), "stacked and listed results differ"
-    t_list = t_stack = t_hand = math.inf
+    t_list = t_stack = t_hand = t_loop = t_one = math.inf
     for _ in range(rep):
+        t_loop = min(t_loop, best_of(lambda: [tvset.simulate(s, **opts) for s in scenarios], 1))
+        t_one = min(t_one, best_of(lambda: tvset.simulate_many(scenarios, stack=True, threads=1, **opts), 1))
         t_list = min(t_list, best_of(lambda: tvset.simulate_many(scenarios, **opts), 1))
         t_stack = min(t_stack, best_of(lambda: tvset.simulate_many(scenarios, stack=True, **opts), 1))
         t_hand = min(
@@ -243,7 +247,8 @@ def bench_many(rep: int) -> None:
         )
     print(f"(d) simulate_many, 64 paper variants, t_end = 20, every step recorded: list {t_list * 1e3:.1f} ms, "
           f"stack=True {t_stack * 1e3:.1f} ms ({t_stack / t_list:.2f}x the list), "
-          f"list + numpy.stack of the states alone {t_hand * 1e3:.1f} ms")
+          f"list + numpy.stack of the states alone {t_hand * 1e3:.1f} ms; on one thread, stack=True "
+          f"{t_one * 1e3:.1f} ms against a loop of simulate calls {t_loop * 1e3:.1f} ms ({t_one / t_loop:.2f}x)")
 
 
 # --------------------------------------------------------------------------- (e) onboard

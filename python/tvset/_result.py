@@ -812,7 +812,11 @@ def simulate_many(
     stack : bool, optional
         ``False`` (default): a list with one :class:`SimResult` per scenario. ``True``: one
         :class:`BatchResult` whose arrays have a leading axis of ``len(scenarios)``; every run
-        must then have the same numbers of followers, obstacles and recorded times.
+        must then have the same numbers of followers, obstacles and recorded times. Each run's
+        rows are copied into the stacked arrays as it finishes, and the next run records into
+        its buffers; like :func:`simulate`'s, the stacked recorded arrays are C-contiguous,
+        writable views over buffers that tvset recycles once freed (see :func:`simulate`,
+        Notes).
     progress : bool or callable, optional
         ``False`` (default): quiet. ``True``: a progress line on stderr (scenarios done of the
         total, elapsed time, estimated time left). A callable: called as

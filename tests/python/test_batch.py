@@ -72,6 +72,47 @@ def test_stacked_arrays_equal_the_individual_runs_exactly(threads):
     assert repr(batch) == f"BatchResult(runs=5, n={n}, q=2, m=3)"
 
 
+def with_options(s: tvset.Scenario, **simulation) -> tvset.Scenario:
+    d = s.to_dict()
+    d["simulation"].update(simulation)
+    return tvset.Scenario.from_dict(d)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_stacked_runs_of_several_option_groups_keep_their_order(threads):
+    """Scenarios whose own options differ run as separate groups (dt 0.01 for 2 s and dt
+    0.02 for 4 s: 201 records each), interleaved: each run's rows land in its own slot, as
+    the list form (each run alone) has them."""
+    v = variants(6)
+    scenarios = [with_options(s, **(dict(dt=0.01, t_end=2.0) if k % 2 == 0 else dict(dt=0.02, t_end=4.0))) for k, s in enumerate(v)]
+    batch = tvset.simulate_many(scenarios, threads=threads, stack=True)
+    listed = [tvset.simulate(s) for s in scenarios]
+    assert batch.t.shape == (6, 201) and batch.dt.tolist() == [0.01, 0.02] * 3
+    for name in _ARRAYS:
+        for k, r in enumerate(listed):
+            assert bits_equal(getattr(batch, name)[k], getattr(r, name)), (name, k)
+    assert batch.events == [r.events for r in listed]
+    assert batch.final_formation_error.tolist() == [r.final_formation_error for r in listed]
+    # The binding's own check, before any run (tvset.simulate_many checks the same first).
+    calls = []
+    longer = with_options(v[0], dt=0.01, t_end=3.0)
+    with pytest.raises(tvset.InvalidParameterError, match=r"`scenarios\[6\]\.t` = 301 records: the same number of recorded times .* \(201\)"):
+        tvset._tvset.simulate_many_arrays(scenarios + [longer], stack=True, progress=lambda d, n: calls.append(d))
+    assert calls == []
+
+
+def test_a_failing_middle_run_of_a_stacked_batch_is_named():
+    d = BASE.to_dict()
+    d["controller"]["c0"] = 500.0  # c0 dt = 5: RK4 of the closed loop diverges
+    unstable = tvset.Scenario.from_dict(d)
+    v = variants(4)
+    with pytest.raises(tvset.SimulationError, match=r"^scenarios\[2\]: simulation diverged at t = .*follower 0"):
+        tvset.simulate_many(v[:2] + [unstable] + v[2:], t_end=1.0, threads=2, stack=True)
+    # The batch after it is whole.
+    batch = tvset.simulate_many(v, t_end=1.0, threads=2, stack=True)
+    assert list(batch) == [tvset.simulate(s, t_end=1.0) for s in v]
+
+
 def test_stacking_needs_the_same_shapes_and_names_the_field():
     two, three = variants(2, followers=2), variants(1, followers=2)
     d = BASE.to_dict()

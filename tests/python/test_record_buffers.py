@@ -104,7 +104,6 @@ def test_batches_record_into_freed_buffers_and_free_theirs_to_the_pool(paper):
     # Stacked: 3 runs of 534 records, arrays (3, 534, 2, 4).
     batch = tvset.simulate_many([paper] * 3, t_end=5.33, stack=True)
     stacked = address(batch.states)
-    assert all(address(b) != stacked for b in blockers) and address(again.states) != stacked
     del batch
     gc.collect()
     blockers += [np.empty(3 * 534 * 2 * 4) for _ in range(4)]
@@ -127,6 +126,18 @@ def test_recycled_buffers_reports_and_clears_the_pool(paper):
     assert tvset.recycled_buffers() == {"buffers": 0, "bytes": 0}
     with pytest.raises(TypeError):
         tvset.recycled_buffers(clear="yes")
+
+
+def test_the_pool_keeps_at_most_512_buffers_of_a_dtype(paper):
+    """110 runs freed at once give 550 float64 buffers (five a run) and 110 each of uint8 and
+    int32: the pool keeps the last 512 float64 ones and all the others (their bytes are far
+    under its 32 MB)."""
+    gc.collect()
+    tvset.recycled_buffers(clear=True)
+    held = [tvset.simulate(paper, t_end=0.05) for _ in range(110)]
+    del held
+    gc.collect()
+    assert tvset.recycled_buffers()["buffers"] == 512 + 110 + 110
 
 
 def test_a_buffer_still_referred_to_is_never_reused(paper):

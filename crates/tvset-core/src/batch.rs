@@ -304,6 +304,42 @@ mod tests {
         }
     }
 
+    /// Run `i` records into the very buffers `buffers(i)` gave (large enough, filled with
+    /// garbage): each slot's recording is at the address handed out for its index.
+    #[test]
+    fn simulate_many_into_records_into_the_buffers_given_for_each_index() {
+        let scenarios = scenarios();
+        let opts = SimOptions { t_end: 1.0, dt: 0.01, record_every: 1, ..Default::default() };
+        for threads in [Some(1), Some(2)] {
+            let given = Mutex::new(vec![0usize; scenarios.len()]);
+            let take = |i: usize| {
+                let b = RecordBuffers {
+                    t: vec![f64::NAN; 2000],
+                    states: vec![f64::NAN; 2000],
+                    leader: vec![f64::NAN; 2000],
+                    controls: vec![f64::NAN; 2000],
+                    modes: vec![9; 2000],
+                    mode_obstacles: vec![-9; 2000],
+                    formation_error: vec![f64::NAN; 2000],
+                };
+                given.lock().unwrap()[i] = b.states.as_ptr() as usize;
+                b
+            };
+            let keep = |_: usize, r: Result<SimResult>| r.map(|r| (r.states.as_ptr() as usize, r));
+            let out = simulate_many_into(&scenarios, &opts, threads, BatchHooks::default(), &take, &keep);
+            let given = given.into_inner().unwrap();
+            for (k, slot) in out.into_iter().enumerate() {
+                match slot.expect("no cancellation") {
+                    Ok((at, r)) => {
+                        assert_eq!(at, given[k], "scenario {k}: not recorded into its buffers");
+                        assert!(r == simulate(&scenarios[k], &opts).unwrap(), "scenario {k}");
+                    }
+                    Err(_) => assert!(simulate(&scenarios[k], &opts).is_err()),
+                }
+            }
+        }
+    }
+
     #[test]
     fn simulate_many_equals_individual_runs_in_order() {
         let scenarios = scenarios();

@@ -1,8 +1,9 @@
 //! Recording buffers recycled from one run to the next.
 //!
-//! The recorded arrays of `tvset.simulate` (`t`, `states`, `leader`, `controls`, `modes`,
-//! `mode_obstacles`, `formation_error`) are numpy views of Rust buffers, each owned by a [`RecordBuffer`] set as
-//! the array's base object. When numpy frees the last array or view of a buffer, the buffer
+//! The recorded arrays of `tvset.simulate` and `tvset.simulate_many` (`t`, `states`,
+//! `leader`, `controls`, `modes`, `mode_obstacles`, `formation_error`, also stacked) are
+//! numpy views of Rust buffers, each owned by a [`RecordBuffer`] set as the array's base
+//! object. When numpy frees the last array or view of a buffer, the buffer
 //! goes to a pool instead of back to the allocator, and the next run records into it
 //! ([`tvset_core::sim::Simulation::with_buffers`]). Its memory is then already mapped: glibc
 //! hands a freed recording's pages back to the kernel (its trim threshold), and each run then
@@ -21,7 +22,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use tvset_core::sim::RecordBuffers;
 
-use crate::arrays::{bool_arg, typed_array};
+use crate::arrays::bool_arg;
 
 /// The most bytes of freed recording buffers the pool keeps.
 pub const POOL_BYTES: usize = 32 << 20;
@@ -211,16 +212,8 @@ impl Drop for RecordBuffer {
 }
 
 /// A numpy array of `shape` over `data` (C order), whose buffer returns to the pool when numpy
-/// frees it (`pooled`), or is moved into numpy and freed with it.
-pub fn array<'py, T: Recorded>(
-    py: Python<'py>,
-    shape: &[usize],
-    data: Vec<T>,
-    pooled: bool,
-) -> PyResult<Bound<'py, PyAny>> {
-    if !pooled {
-        return typed_array(py, shape, data);
-    }
+/// frees it.
+pub fn array<'py, T: Recorded>(py: Python<'py>, shape: &[usize], data: Vec<T>) -> PyResult<Bound<'py, PyAny>> {
     let arr = ArrayD::from_shape_vec(IxDyn(shape), data).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
     let owner = Bound::new(py, RecordBuffer { data: T::wrap(arr) })?;
     let Some(arr) = T::unwrap(&owner.get().data) else {
@@ -268,14 +261,14 @@ pub fn recycled_buffers<'py>(py: Python<'py>, clear: Option<&Bound<'py, PyAny>>)
     let (count, bytes) = {
         let mut p = pool();
         let stats = (p.f64s.len() + p.u8s.len() + p.i32s.len(), p.bytes);
-        // Freed outside the lock (and the GIL held only for the dict).
+        // Freed outside the lock, with the GIL released.
         freed = clear.then(|| (std::mem::take(&mut p.f64s), std::mem::take(&mut p.u8s), std::mem::take(&mut p.i32s)));
         if clear {
             p.bytes = 0;
         }
         stats
     };
-    drop(freed);
+    py.detach(|| drop(freed));
     let d = PyDict::new(py);
     d.set_item("buffers", count)?;
     d.set_item("bytes", bytes)?;

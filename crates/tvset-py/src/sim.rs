@@ -1,8 +1,10 @@
 //! `tvset.Scenario` (scenario files, the paper preset) and the simulator.
 //!
-//! [`simulate_arrays`] runs `tvset_core::sim::simulate` with the GIL released and hands the
-//! result back as a dict of numpy arrays (the buffers are moved into numpy, not copied); the
-//! pure-Python `tvset.simulate` wraps that dict into a `tvset.SimResult`.
+//! [`simulate_arrays`] runs `tvset_core::sim::simulate_with_buffers` with the GIL released
+//! and hands the result back as a dict of numpy arrays over the recording's own buffers (not
+//! copied; [`recycle`] takes them back once numpy frees them); the pure-Python
+//! `tvset.simulate` wraps that dict into a `tvset.SimResult`. [`simulate_many_arrays`] does
+//! the same for a batch, or stacks it ([`crate::stack`]).
 
 use std::io::Read as _;
 use std::path::{Path, PathBuf};
@@ -769,7 +771,7 @@ pub fn simulate_arrays<'py>(
     // The recording goes into buffers freed by earlier results, where the pool has them.
     let buffers = recycle::buffers(sc.followers.len(), options.steps_and_records().map(|(_, r)| r));
     let res = core(py.detach(|| simulate_with_buffers(sc, &options, buffers)))?;
-    result_dict(py, res, true)
+    result_dict(py, res)
 }
 
 /// Runs many scenarios on ``threads`` threads (default: one per core), each sequential
@@ -873,17 +875,25 @@ pub fn simulate_many_arrays<'py>(
         }
     }
     let total = list.len();
-    // The stacked arrays: the first scenario's shape (the others are checked by the runs).
+    // Stacked: every scenario of the first one's shape, checked before any run (and before the
+    // stack is allocated, at the first one's size: the memory check above counted each
+    // scenario's own).
     let q0 = list.first().map_or(0, |s| s.followers.len());
     let n0 = options.first().and_then(|o| o.steps_and_records()).and_then(|(_, n)| usize::try_from(n).ok());
-    let mut stacked = if stack { Stack::new(total, q0, n0.unwrap_or(0)) } else { None };
-    if stack && stacked.is_none() {
-        return Err(invalid(
-            "t_end, dt, record_every",
-            "too many records",
-            "a batch whose stacked arrays fit in memory",
-        ));
+    if stack {
+        check_stackable(&list, &options)?;
     }
+    let mut stacked = match stack {
+        true => Some(py.detach(|| Stack::new(total, q0, n0.unwrap_or(0))).ok_or_else(|| {
+            let o = options.first().copied().unwrap_or_default();
+            invalid(
+                "t_end, dt, record_every",
+                format!("({:?}, {:?}, {}) for {total} scenarios", o.t_end, o.dt, o.record_every),
+                "stacked arrays whose lengths fit in memory",
+            )
+        })?),
+        false => None,
+    };
     let done = AtomicUsize::new(0);
     let cancel = AtomicBool::new(false);
     let stacker = stacked.as_mut().map(|s| s.stacker(total));
@@ -915,10 +925,20 @@ pub fn simulate_many_arrays<'py>(
     };
     let (results, failure, reported) = py.detach(|| run_polled(run, &done, &cancel, total, progress.as_ref()));
     drop(stacker);
-    if let Some(err) = failure {
-        return Err(err);
-    }
-    let results = results?;
+    let outcome = match (failure, results) {
+        (None, Ok(results)) => Ok(results),
+        (Some(e), _) | (None, Err(e)) => Err(e),
+    };
+    let results = match outcome {
+        Ok(results) => results,
+        Err(e) => {
+            // Cancelled or failed: the stack's memory goes to the pool, not to waste.
+            if let Some(st) = stacked {
+                py.detach(|| recycle::give_buffers(st.data));
+            }
+            return Err(e);
+        }
+    };
     if let Some(cb) = &progress {
         // The last report: `done` ends at `total` (reported once, also for a batch shorter
         // than one poll).
@@ -933,12 +953,44 @@ pub fn simulate_many_arrays<'py>(
     let out = PyList::empty(py);
     for r in results {
         match r {
-            Some(Ok(res)) => out.append(result_dict(py, res, true)?)?,
+            Some(Ok(res)) => out.append(result_dict(py, res)?)?,
             Some(Err(e)) => out.append(PyErr::from(PyTvsetError(e)).into_value(py))?,
             None => out.append(py.None())?,
         }
     }
     Ok(out.into_any())
+}
+
+/// Whether a batch can be stacked: every scenario with the first one's numbers of followers,
+/// obstacles and records (where its options give a number: a run with invalid options fails
+/// with its own error), else an `InvalidParameterError` naming the first that differs, as
+/// :func:`tvset.simulate_many` words it.
+fn check_stackable(list: &[CoreScenario], options: &[SimOptions]) -> PyResult<()> {
+    let (Some(first), Some(o0)) = (list.first(), options.first()) else { return Ok(()) };
+    let records = |o: &SimOptions| o.steps_and_records().map(|(_, n)| n);
+    for (i, (s, o)) in list.iter().zip(options).enumerate().skip(1) {
+        let shapes = [
+            ("q", Some(s.followers.len() as u64), Some(first.followers.len() as u64), "followers"),
+            ("m", Some(s.obstacles.len() as u64), Some(first.obstacles.len() as u64), "obstacles"),
+            ("t", records(o), records(o0), "recorded times (set by t_end, dt and record_every)"),
+        ];
+        for (field, got, want, what) in shapes {
+            if let (Some(got), Some(want)) = (got, want) {
+                if got != want {
+                    let shown = if field == "t" { format!("{got} records") } else { got.to_string() };
+                    return Err(invalid(
+                        &format!("scenarios[{i}].{field}"),
+                        shown,
+                        &format!(
+                            "the same number of {what} as scenarios[0] ({want}) to stack the results; use the list \
+                             form (stack=False) for runs of different shapes"
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The dict of `simulate_many_arrays(..., stack=True)` from the batch's stacked recording and
@@ -957,6 +1009,7 @@ fn stacked_dict<'py>(
         match r {
             Some(Ok(r)) => runs.push(r),
             Some(Err(e)) => {
+                py.detach(|| recycle::give_buffers(stacked.data));
                 let err = PyErr::from(PyTvsetError(e)).into_value(py);
                 d.set_item("error", (i, err))?;
                 return Ok(d);
@@ -972,26 +1025,23 @@ fn stacked_dict<'py>(
     let m = runs.first().map_or(0, |r| r.m);
     let cols = runs.first().map_or(0, |r| r.metrics.min_level_columns);
     if let Some((j, r)) = runs.iter().enumerate().find(|(_, r)| r.m != m || r.metrics.min_level_columns != cols) {
-        return Err(invalid(
-            &format!("scenarios[{j}].m"),
-            r.m,
-            &format!(
-                "the same number of obstacles as scenarios[0] ({m}) to stack the results; use the list form \
-                 (stack=False) for runs of different shapes"
-            ),
-        ));
+        // (`check_stackable` refused those before the batch.)
+        return Err(PyRuntimeError::new_err(format!(
+            "simulate_many: run {j} has {} obstacles and {} min_level columns, run 0 {m} and {cols} (a bug in tvset)",
+            r.m, r.metrics.min_level_columns
+        )));
     }
     let data = stacked.data;
     d.set_item("error", py.None())?;
     d.set_item("q", q)?;
     d.set_item("m", m)?;
-    d.set_item("t", recycle::array(py, &[s, n], data.t, true)?)?;
-    d.set_item("states", recycle::array(py, &[s, n, q, 4], data.states, true)?)?;
-    d.set_item("leader", recycle::array(py, &[s, n, 6], data.leader, true)?)?;
-    d.set_item("controls", recycle::array(py, &[s, n, q, 2], data.controls, true)?)?;
-    d.set_item("modes", recycle::array(py, &[s, n, q + 1], data.modes, true)?)?;
-    d.set_item("mode_obstacles", recycle::array(py, &[s, n, q + 1], data.mode_obstacles, true)?)?;
-    d.set_item("formation_error", recycle::array(py, &[s, n], data.formation_error, true)?)?;
+    d.set_item("t", recycle::array(py, &[s, n], data.t)?)?;
+    d.set_item("states", recycle::array(py, &[s, n, q, 4], data.states)?)?;
+    d.set_item("leader", recycle::array(py, &[s, n, 6], data.leader)?)?;
+    d.set_item("controls", recycle::array(py, &[s, n, q, 2], data.controls)?)?;
+    d.set_item("modes", recycle::array(py, &[s, n, q + 1], data.modes)?)?;
+    d.set_item("mode_obstacles", recycle::array(py, &[s, n, q + 1], data.mode_obstacles)?)?;
+    d.set_item("formation_error", recycle::array(py, &[s, n], data.formation_error)?)?;
     let gather =
         |f: &dyn Fn(&SimResult) -> &[f64]| runs.iter().flat_map(|r| f(r).iter().copied()).collect::<Vec<f64>>();
     d.set_item("min_level", f64_array(py, &[s, q + 1, cols], gather(&|r| &r.metrics.min_level))?)?;
@@ -1085,7 +1135,7 @@ pub(crate) fn event_dicts<'py>(py: Python<'py>, list: &[Event]) -> PyResult<Boun
     Ok(events)
 }
 
-fn result_dict(py: Python<'_>, r: SimResult, pooled: bool) -> PyResult<Bound<'_, PyDict>> {
+fn result_dict(py: Python<'_>, r: SimResult) -> PyResult<Bound<'_, PyDict>> {
     let (n, q, m) = (r.t.len(), r.q, r.m);
     let d = PyDict::new(py);
     let events = event_dicts(py, &r.events)?;
@@ -1093,16 +1143,14 @@ fn result_dict(py: Python<'_>, r: SimResult, pooled: bool) -> PyResult<Bound<'_,
     d.set_item("m", m)?;
     d.set_item("dt", r.dt)?;
     d.set_item("policy", r.policy.as_str())?;
-    // With `pooled` (a `simulate` result, whose runs take their buffers from the pool), the
-    // recording's buffers go back to the pool when numpy frees them (`recycle`); a batch's
-    // are freed (its runs do not take from the pool, which would only hold them).
-    d.set_item("t", recycle::array(py, &[n], r.t, pooled)?)?;
-    d.set_item("states", recycle::array(py, &[n, q, 4], r.states, pooled)?)?;
-    d.set_item("leader", recycle::array(py, &[n, 6], r.leader, pooled)?)?;
-    d.set_item("controls", recycle::array(py, &[n, q, 2], r.controls, pooled)?)?;
-    d.set_item("modes", recycle::array(py, &[n, q + 1], r.modes, pooled)?)?;
-    d.set_item("mode_obstacles", recycle::array(py, &[n, q + 1], r.mode_obstacles, pooled)?)?;
-    d.set_item("formation_error", recycle::array(py, &[n], r.formation_error, pooled)?)?;
+    // The recording's buffers go back to the pool when numpy frees them (`recycle`).
+    d.set_item("t", recycle::array(py, &[n], r.t)?)?;
+    d.set_item("states", recycle::array(py, &[n, q, 4], r.states)?)?;
+    d.set_item("leader", recycle::array(py, &[n, 6], r.leader)?)?;
+    d.set_item("controls", recycle::array(py, &[n, q, 2], r.controls)?)?;
+    d.set_item("modes", recycle::array(py, &[n, q + 1], r.modes)?)?;
+    d.set_item("mode_obstacles", recycle::array(py, &[n, q + 1], r.mode_obstacles)?)?;
+    d.set_item("formation_error", recycle::array(py, &[n], r.formation_error)?)?;
     d.set_item("events", events)?;
     let mt = r.metrics;
     d.set_item("min_level", f64_array(py, &[q + 1, mt.min_level_columns], mt.min_level)?)?;

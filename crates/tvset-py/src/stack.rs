@@ -56,6 +56,8 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 pub struct Stack {
     q: usize,
     n_records: usize,
+    /// One run's lengths of the seven fields ([`RecordBuffers::lengths`]).
+    per_run: [usize; 7],
     /// The recording fields of every run, run after run.
     pub data: RecordBuffers,
 }
@@ -64,31 +66,32 @@ impl Stack {
     /// Zeroed arrays for the stack, from the pool where it has buffers of their sizes; `None`
     /// when their lengths overflow (the memory check before the batch refuses those first).
     pub fn new(runs: usize, q: usize, n_records: usize) -> Option<Stack> {
-        let [t, states, leader, controls, modes, obstacles, error] = RecordBuffers::lengths(q, n_records)?;
-        let total = |per: usize| per.checked_mul(runs);
+        let per_run = RecordBuffers::lengths(q, n_records)?;
+        let [t, states, leader, controls, modes, obstacles, error] = per_run.map(|per| per.checked_mul(runs));
         let data = RecordBuffers {
-            t: recycle::zeroed(total(t)?),
-            states: recycle::zeroed(total(states)?),
-            leader: recycle::zeroed(total(leader)?),
-            controls: recycle::zeroed(total(controls)?),
-            modes: recycle::zeroed(total(modes)?),
-            mode_obstacles: recycle::zeroed(total(obstacles)?),
-            formation_error: recycle::zeroed(total(error)?),
+            t: recycle::zeroed(t?),
+            states: recycle::zeroed(states?),
+            leader: recycle::zeroed(leader?),
+            controls: recycle::zeroed(controls?),
+            modes: recycle::zeroed(modes?),
+            mode_obstacles: recycle::zeroed(obstacles?),
+            formation_error: recycle::zeroed(error?),
         };
-        Some(Stack { q, n_records, data })
+        Some(Stack { q, n_records, per_run, data })
     }
 
     /// The stack's per-run rows, for the batch to fill ([`Stacker::finish`]).
     pub fn stacker(&mut self, runs: usize) -> Stacker<'_> {
         let (q, n) = (self.q, self.n_records);
+        let [t, states, leader, controls, modes, obstacles, error] = self.per_run;
         let d = &mut self.data;
-        let mut t = split(&mut d.t, n, runs).into_iter();
-        let mut states = split(&mut d.states, n * 4 * q, runs).into_iter();
-        let mut leader = split(&mut d.leader, n * 6, runs).into_iter();
-        let mut controls = split(&mut d.controls, n * 2 * q, runs).into_iter();
-        let mut modes = split(&mut d.modes, n * (q + 1), runs).into_iter();
-        let mut mode_obstacles = split(&mut d.mode_obstacles, n * (q + 1), runs).into_iter();
-        let mut formation_error = split(&mut d.formation_error, n, runs).into_iter();
+        let mut t = split(&mut d.t, t, runs).into_iter();
+        let mut states = split(&mut d.states, states, runs).into_iter();
+        let mut leader = split(&mut d.leader, leader, runs).into_iter();
+        let mut controls = split(&mut d.controls, controls, runs).into_iter();
+        let mut modes = split(&mut d.modes, modes, runs).into_iter();
+        let mut mode_obstacles = split(&mut d.mode_obstacles, obstacles, runs).into_iter();
+        let mut formation_error = split(&mut d.formation_error, error, runs).into_iter();
         let mut slots = Vec::with_capacity(runs);
         while let (Some(t), Some(s), Some(l), Some(c), Some(m), Some(o), Some(e)) = (
             t.next(),
@@ -135,23 +138,12 @@ impl Stacker<'_> {
     /// is an error naming it.
     pub fn finish(&self, j: usize, r: Result<SimResult>) -> Result<SimResult> {
         let mut r = r?;
-        let to_stack = "; use the list form (stack=False) for runs of different shapes";
-        if r.q != self.q {
+        // (`tvset.simulate_many` and the binding refuse other shapes before the batch.)
+        if r.q != self.q || r.t.len() != self.n_records {
             return Err(Error::invalid(
-                format!("scenarios[{j}].q"),
-                r.q,
-                format!("the same number of followers as scenarios[0] ({}) to stack the results{to_stack}", self.q),
-            ));
-        }
-        if r.t.len() != self.n_records {
-            return Err(Error::invalid(
-                format!("scenarios[{j}].t"),
-                format!("{} records", r.t.len()),
-                format!(
-                    "the same number of recorded times (set by t_end, dt and record_every) as scenarios[0] ({}) \
-                     to stack the results{to_stack}",
-                    self.n_records
-                ),
+                format!("scenarios[{j}]"),
+                format!("a run of {} followers and {} records", r.q, r.t.len()),
+                format!("{} and {} as the stack (a bug in tvset)", self.q, self.n_records),
             ));
         }
         let Some(slot) = self.slots.get(j) else {
