@@ -60,8 +60,9 @@ fn assert_same(s: &Scenario, opts: &SimOptions, what: &str) -> bool {
             }
             // One pack stops at the step that diverged, every follower stepped through it as
             // step by step: the same rows recorded so far (that step's included), events and
-            // minimum levels. (Several packs may have stepped on past it.)
-            if s.followers.len() <= 24 {
+            // minimum levels. Several packs (blocks only with no obstacle) may have stepped on
+            // past it, but their rows past it are dropped: the same rows too.
+            if s.followers.len() <= 24 || s.obstacles.is_empty() {
                 let (ra, rb) = (format!("{:?}", sa.result_so_far()), format!("{:?}", sb.result_so_far()));
                 assert_eq!(ra, rb, "{what}: the recording up to the error differs");
             }

@@ -116,13 +116,18 @@ fn main() {
             assert!(seen[ModeKind::OnCycle as usize], "grid, {policy:?}: some follower circles an obstacle");
         }
     }
-    // No obstacle and nothing recorded: step_to_end takes blocks of steps pack by pack
-    // (`tests/block_steps.rs`), sequentially and on the pool, 800 steps (25 blocks).
+    // No obstacle: step_to_end takes blocks of steps pack by pack (`tests/block_steps.rs`),
+    // sequentially and on the pool, 800 steps (25 blocks), recording nothing, or every step
+    // and every third (in sequence, several packs write their slots of rows appended before
+    // each block).
     let open = Scenario::grid(400, 0);
-    for parallel in [false, true] {
-        let opts = SimOptions { t_end: 8.0, dt: 0.01, record_every: 0, parallel, policy: None, ..Default::default() };
+    for (parallel, record_every) in [(false, 0), (true, 0), (false, 1), (false, 3), (true, 1)] {
+        let opts = SimOptions { t_end: 8.0, dt: 0.01, record_every, parallel, policy: None, ..Default::default() };
         let (n, _) = count(&open, &opts, |sim| sim.step_to_end().unwrap());
-        assert_eq!(n, 0, "no obstacle, parallel = {parallel}: {n} allocations in step_to_end()'s blocks");
+        assert_eq!(
+            n, 0,
+            "no obstacle, parallel = {parallel}, record_every = {record_every}: {n} allocations in step_to_end()"
+        );
     }
     // Among obstacles with one pack of followers, recording nothing or every step (one pack
     // records inside its blocks): blocks wherever every follower is idle, steps elsewhere (the

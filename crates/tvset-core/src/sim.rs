@@ -3027,17 +3027,18 @@ impl Simulation {
     /// obstacle in the field, or with obstacles in a single pack (at most `W` followers),
     /// whose block ends after the first step that brings a follower near one (its switching
     /// rules run at the next step, which logs their events). Several packs' block holds no
-    /// recorded step (its row holds every pack's followers, stepped pack by pack); a single
-    /// pack records inside its block ([`BlockRecording`]). 0 otherwise.
+    /// recorded step when stepped in parallel; in sequence a single pack records inside its
+    /// block ([`BlockRecording`]), and so do several ([`BlockRows`]). 0 otherwise.
     fn block_len(&self) -> u64 {
         if (!self.field.is_empty() && self.packs.len() > 1) || self.packs.iter().any(|p| p.busy != 0) {
             return 0;
         }
         let mut b = BLOCK_STEPS.min(self.n_steps - self.n);
-        if self.record_every != 0 && self.packs.len() > 1 {
-            // With several packs the next recorded step ends the block (`n` itself: no block):
-            // its row holds every pack's followers, and a block steps them pack by pack. (One
-            // pack records its rows as it goes, step by step: `BlockRecording`.)
+        if self.record_every != 0 && self.packs.len() > 1 && self.steps_in_parallel() {
+            // Stepped in parallel, several packs end the block at the next recorded step (`n`
+            // itself: no block). (One pack records its rows as it goes, step by step:
+            // `BlockRecording`; several packs stepped in sequence write their slots of rows
+            // appended before the block: `BlockRows`.)
             b = b.min(self.n.next_multiple_of(self.record_every) - self.n);
         }
         b
@@ -3067,6 +3068,7 @@ impl Simulation {
             return self.step();
         }
         let parallel = self.steps_in_parallel();
+        let dt = self.params.dt;
         let cols = self.result.metrics.min_level_columns;
         let steps = BlockSteps {
             params: &self.params,
@@ -3076,9 +3078,37 @@ impl Simulation {
             n,
             b,
         };
-        // Only a block of one pack holds recorded steps (`Simulation::block_len`).
+        // Only a sequential block holds recorded steps (`Simulation::block_len`).
         let one_pack = self.packs.len() == 1;
-        debug_assert!(one_pack || (n..n + b).all(|k| !self.should_record(k)));
+        debug_assert!(!parallel || (n..n + b).all(|k| !self.should_record(k)));
+        let rows_from = self.result.t.len();
+        let every = self.record_every;
+        let first_record = if every == 0 { n + b } else { n.next_multiple_of(every) };
+        let several = every != 0 && !one_pack && first_record < n + b;
+        if several {
+            // The block's rows, appended as `Simulation::advance` writes them but for the
+            // followers' columns (each pack writes its slots of them; filled here with values
+            // no slot holds, so that one left unwritten shows), and their formation errors
+            // from 0.
+            let q = self.result.q;
+            let len = self.leader.ring.len() as u64;
+            let res = &mut self.result;
+            for k in (first_record..n + b).step_by(every as usize) {
+                let ls = &self.leader.ring[(k % len) as usize];
+                push_leader_row(
+                    [&mut res.t, &mut res.leader],
+                    &mut res.modes,
+                    &mut res.mode_obstacles,
+                    k as f64 * dt,
+                    ls,
+                );
+                res.states.resize(res.states.len() + 4 * q, f64::NAN);
+                res.controls.resize(res.controls.len() + 2 * q, f64::NAN);
+                res.modes.resize(res.modes.len() + q, u8::MAX);
+                res.mode_obstacles.resize(res.mode_obstacles.len() + q, i32::MIN);
+                res.formation_error.push(0.0);
+            }
+        }
         let res = &mut self.result;
         let block = Block {
             packs: &mut self.packs,
@@ -3086,23 +3116,42 @@ impl Simulation {
             min_level: &mut res.metrics.min_level[cols..],
             rec: None,
         };
-        let rec = (self.record_every != 0 && one_pack).then(|| BlockRecording {
-            every: self.record_every,
-            times: &mut res.t,
-            leader: &mut res.leader,
-            states: &mut res.states,
-            controls: &mut res.controls,
-            modes: &mut res.modes,
-            obstacles: &mut res.mode_obstacles,
-            formation_error: &mut res.formation_error,
-            errors: &mut self.errors[..],
-        });
+        let q = res.q;
+        let (rec, rows) = if several {
+            let rows = BlockRows {
+                every,
+                first: first_record,
+                q,
+                states: &mut res.states[rows_from * 4 * q..],
+                controls: &mut res.controls[rows_from * 2 * q..],
+                modes: &mut res.modes[rows_from * (q + 1)..],
+                obstacles: &mut res.mode_obstacles[rows_from * (q + 1)..],
+                formation_error: &mut res.formation_error[rows_from..],
+                errors: &mut self.errors[..],
+            };
+            (None, Some(rows))
+        } else if every != 0 && one_pack {
+            let rec = BlockRecording {
+                every,
+                times: &mut res.t,
+                leader: &mut res.leader,
+                states: &mut res.states,
+                controls: &mut res.controls,
+                modes: &mut res.modes,
+                obstacles: &mut res.mode_obstacles,
+                formation_error: &mut res.formation_error,
+                errors: &mut self.errors[..],
+            };
+            (Some(rec), None)
+        } else {
+            (None, None)
+        };
         let scratch = Scratches {
             main: &mut self.scratch,
             #[cfg(feature = "parallel")]
             threads: &self.threads,
         };
-        let (first, taken) = run_block(parallel, block, &steps, cols, scratch, rec);
+        let (first, taken) = run_block(parallel, block, &steps, cols, scratch, rec, rows);
         // The steps taken: `taken` (all `b`, or fewer where a follower came near an obstacle),
         // or up to the first divergence (whose step reports it, with the leader's events and
         // levels of that step, as `Simulation::advance` has them before the followers' step).
@@ -3110,7 +3159,20 @@ impl Simulation {
             Some(d) => (d.step, n + d.step),
             None => (taken, n + taken - 1),
         };
-        let dt = self.params.dt;
+        if several {
+            // The rows of the steps taken (through a divergence's: `Simulation::advance`
+            // records that step's row before it reports the error).
+            let kept = rows_from + if last < first_record { 0 } else { ((last - first_record) / every + 1) as usize };
+            let q = self.result.q;
+            let res = &mut self.result;
+            res.t.truncate(kept);
+            res.leader.truncate(kept * 6);
+            res.states.truncate(kept * 4 * q);
+            res.controls.truncate(kept * 2 * q);
+            res.modes.truncate(kept * (q + 1));
+            res.mode_obstacles.truncate(kept * (q + 1));
+            res.formation_error.truncate(kept);
+        }
         for k in n..=last {
             let li = self.ring_index(k);
             push_leader_events(&mut self.result.events, &self.leader.ring[li], k as f64 * dt);
@@ -3210,6 +3272,57 @@ struct BlockRecording<'a> {
     errors: &'a mut [f64],
 }
 
+/// The recording of a block of steps of several packs ([`Simulation::advance_block`],
+/// stepped in sequence, with no obstacle): the block's recorded rows are in the buffers
+/// already, the time and the leader's columns as [`Simulation::advance`] writes them and the
+/// followers' zeroed; each pack writes its followers' slots of each row ([`Rows::Slots`]) and
+/// folds their errors into the row's formation error, a maximum: exact, so the same bits in
+/// any order as [`formation_error`] over every follower in index order.
+struct BlockRows<'a> {
+    /// [`SimOptions::record_every`] (not 0).
+    every: u64,
+    /// The block's first recorded step (the rows' first).
+    first: u64,
+    q: usize,
+    /// The rows from the block's first on, `4q`, `2q`, `q + 1`, `q + 1` and 1 a row.
+    states: &'a mut [f64],
+    controls: &'a mut [f64],
+    modes: &'a mut [u8],
+    obstacles: &'a mut [i32],
+    formation_error: &'a mut [f64],
+    /// A pack's followers' errors at a recorded step (scratch).
+    errors: &'a mut [f64],
+}
+
+impl BlockRows<'_> {
+    /// The row of step `n`, if it is recorded.
+    #[inline]
+    fn row_of(&self, n: u64) -> Option<usize> {
+        (n >= self.first && (n - self.first).is_multiple_of(self.every))
+            .then(|| ((n - self.first) / self.every) as usize)
+    }
+
+    /// Pack `p`'s slots (its `live` followers) of row `row`.
+    #[inline]
+    fn pack_slots(&mut self, row: usize, p: usize, live: usize) -> RecBlock<'_> {
+        let (q, lo, hi) = (self.q, p * W, p * W + live);
+        let rows = Rows::Slots {
+            states: &mut self.states[row * 4 * q + 4 * lo..row * 4 * q + 4 * hi],
+            controls: &mut self.controls[row * 2 * q + 2 * lo..row * 2 * q + 2 * hi],
+            modes: &mut self.modes[row * (q + 1) + 1 + lo..row * (q + 1) + 1 + hi],
+            obstacles: &mut self.obstacles[row * (q + 1) + 1 + lo..row * (q + 1) + 1 + hi],
+        };
+        RecBlock { rows, errors: &mut self.errors[..live] }
+    }
+
+    /// Folds the errors pack slots wrote (`live` of them) into row `row`'s formation error.
+    #[inline]
+    fn fold_errors(&mut self, row: usize, live: usize) {
+        let e = &mut self.formation_error[row];
+        *e = self.errors[..live].iter().fold(*e, |acc, &x| acc.max(x));
+    }
+}
+
 /// Appends the leader's events of step `ls` (at time `t`) to the log.
 pub(crate) fn push_leader_events(events: &mut Vec<Event>, ls: &LeaderStep, t: f64) {
     for &(kind, j) in &ls.events[..ls.n_events as usize] {
@@ -3263,16 +3376,17 @@ fn run_block(
     m: usize,
     scratch: Scratches<'_>,
     rec: Option<BlockRecording<'_>>,
+    rows: Option<BlockRows<'_>>,
 ) -> (Option<BlockDivergence>, u64) {
     #[cfg(feature = "parallel")]
     if parallel {
         // (A parallel block has at least `PARALLEL_MIN_FOLLOWERS` followers, several packs:
         // it records nothing.)
-        debug_assert!(rec.is_none());
+        debug_assert!(rec.is_none() && rows.is_none());
         return run_block_parallel(block, steps, m, scratch.threads);
     }
     let _ = parallel;
-    run_block_sequential(block, steps, m, scratch.main, rec)
+    run_block_sequential(block, steps, m, scratch.main, rec, rows)
 }
 
 #[cfg(feature = "parallel")]
@@ -3282,20 +3396,27 @@ fn run_block_parallel(
     m: usize,
     threads: &ThreadScratch,
 ) -> (Option<BlockDivergence>, u64) {
-    split_join(block, m, &|b| threads.with(|s| run_block_sequential(b, steps, m, s, None)), &|(da, ta), (db, tb), k| {
-        let db = db.map(|d| BlockDivergence { follower: d.follower + k, ..d });
-        (BlockDivergence::first(da, db), ta.min(tb))
-    })
+    split_join(
+        block,
+        m,
+        &|b| threads.with(|s| run_block_sequential(b, steps, m, s, None, None)),
+        &|(da, ta), (db, tb), k| {
+            let db = db.map(|d| BlockDivergence { follower: d.follower + k, ..d });
+            (BlockDivergence::first(da, db), ta.min(tb))
+        },
+    )
 }
 
 /// [`run_block`] on one thread: pack after pack, each through its steps; with `rec` (a block
-/// of one pack) each recorded step's row as [`Simulation::advance`] records it.
+/// of one pack) each recorded step's row as [`Simulation::advance`] records it, with `rows`
+/// (several packs) each pack's slots of the rows appended before the block.
 fn run_block_sequential(
     block: Block<'_>,
     steps: &BlockSteps<'_>,
     m: usize,
     scratch: &mut Scratch,
     mut rec: Option<BlockRecording<'_>>,
+    mut rows: Option<BlockRows<'_>>,
 ) -> (Option<BlockDivergence>, u64) {
     let Block { packs, cold, min_level, .. } = block;
     let len = steps.ring.len();
@@ -3306,6 +3427,7 @@ fn run_block_sequential(
     // to the next step, taken by `Simulation::step`.
     debug_assert!(steps.field.is_empty() || packs.len() == 1);
     debug_assert!(rec.is_none() || packs.len() == 1);
+    debug_assert!(rows.is_none() || rec.is_none());
     let mut taken = steps.b;
     for (p, cold) in cold.chunks_mut(W).enumerate() {
         if let Some(next) = packs.get(p + 1) {
@@ -3336,7 +3458,15 @@ fn run_block_sequential(
                     step_pack::<false>(pack, cold, &cx, &mut block_rec, 0, min_level, m, scratch, None);
                     r.formation_error.push(formation_error(r.errors));
                 }
-                None => step_pack::<false>(pack, cold, &cx, &mut None, 0, min_level, m, scratch, None),
+                None => match rows.as_mut().and_then(|r| r.row_of(n).map(|row| (r, row))) {
+                    // A recorded step of several packs: this pack's slots of its row.
+                    Some((r, row)) => {
+                        let mut block_rec = Some(r.pack_slots(row, p, cold.len()));
+                        step_pack::<false>(pack, cold, &cx, &mut block_rec, 0, min_level, m, scratch, None);
+                        r.fold_errors(row, cold.len());
+                    }
+                    None => step_pack::<false>(pack, cold, &cx, &mut None, 0, min_level, m, scratch, None),
+                },
             }
             slot = if slot + 1 == len { 0 } else { slot + 1 };
             // Only lanes stepped one at a time can diverge (idle followers have no events to
@@ -3619,6 +3749,37 @@ mod tests {
             }
             let (a, b) = (sim.finish().unwrap(), alone.finish().unwrap());
             assert_eq!(format!("{a:?}"), format!("{b:?}"), "{name}: blocks against steps");
+        }
+    }
+
+    /// Several packs with no obstacle record inside their blocks ([`BlockRows`]): recording
+    /// every step or every third, a run takes every step but the last in full blocks of
+    /// [`BLOCK_STEPS`] (as recording nothing), and equals the run stepped alone by Debug bits.
+    #[test]
+    fn several_packs_record_inside_their_blocks() {
+        for (q, record_every) in [(25, 1), (60, 3), (100, 1), (49, 0)] {
+            let opts = SimOptions { t_end: 3.21, dt: 0.01, record_every, ..Default::default() };
+            let model = Scenario::grid(q, 0).model().unwrap();
+            let mut sim = Simulation::new(&model, &opts).unwrap();
+            let mut blocks = Vec::new();
+            while !sim.finished() {
+                match sim.block_len() {
+                    b if b >= 2 => {
+                        let n = sim.n;
+                        sim.advance_block(b).unwrap();
+                        blocks.push(sim.n - n);
+                    }
+                    _ => sim.step().unwrap(),
+                }
+            }
+            // 321 steps: ten blocks of 32, the last step alone.
+            assert_eq!(blocks, vec![BLOCK_STEPS; 10], "q = {q}, record_every = {record_every}");
+            let mut alone = Simulation::new(&model, &opts).unwrap();
+            while !alone.finished() {
+                alone.step().unwrap();
+            }
+            let (a, b) = (sim.finish().unwrap(), alone.finish().unwrap());
+            assert_eq!(format!("{a:?}"), format!("{b:?}"), "q = {q}: blocks against steps");
         }
     }
 
