@@ -2360,8 +2360,46 @@ impl RecordingSize {
         let len = self.n_records.checked_mul(self.per_record).ok_or_else(too_big)?;
         // (`v` is empty, so this asks for `len` in all: none when its capacity suffices.)
         v.clear();
+        let had = v.capacity();
         v.try_reserve_exact(len).map_err(|_| too_big())?;
+        if v.capacity() != had {
+            advise_huge_pages(&v);
+        }
         Ok(v)
+    }
+}
+
+/// Buffers of at least this many bytes are backed by huge pages where the kernel offers them
+/// ([`advise_huge_pages`]; numpy's threshold for its arrays).
+const HUGE_PAGE_MIN_BYTES: usize = 4 << 20;
+
+/// Asks the kernel to back a new recording buffer of [`HUGE_PAGE_MIN_BYTES`] or more with
+/// transparent huge pages (Linux `madvise(MADV_HUGEPAGE)`, as numpy does for its large
+/// arrays), before anything is written to it: its first writes then fault 2 MiB at a time
+/// instead of 4 KiB. A recording of 96 MB (q = 1,000 for 2,000 records) took 24,000 faults,
+/// about 2 µs each on a virtual machine, most of its run. Advice only: the contents, and
+/// whether the kernel heeds it (`/sys/kernel/mm/transparent_hugepage/enabled`), are as
+/// before; the results are the same bits either way.
+fn advise_huge_pages<T>(v: &Vec<T>) {
+    let bytes = v.capacity().saturating_mul(std::mem::size_of::<T>());
+    if bytes < HUGE_PAGE_MIN_BYTES {
+        return;
+    }
+    #[cfg(target_os = "linux")]
+    {
+        const PAGE: usize = 4096;
+        let start = (v.as_ptr() as usize).next_multiple_of(PAGE);
+        let end = (v.as_ptr() as usize + bytes) & !(PAGE - 1);
+        if end > start {
+            // SAFETY: `[start, end)` lies inside `v`'s allocation (its ends rounded inwards
+            // to pages), which `v` owns; `MADV_HUGEPAGE` is advice on how to back those pages
+            // and changes neither their contents nor their validity. Its result is ignored:
+            // a kernel without THP refuses it, and the buffer is as usable either way.
+            #[allow(unsafe_code)]
+            unsafe {
+                libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE);
+            }
+        }
     }
 }
 
