@@ -1,14 +1,14 @@
 //! `Simulation::step_to_end` (and so `simulate`) steps the followers in blocks of up to
 //! `BLOCK_STEPS` steps, pack by pack, while every follower is idle: with no obstacle in the
 //! field, or among obstacles with at most one pack of followers (a block then ends after the
-//! first step that brings a follower near an obstacle); with several packs a block ends at
-//! each recorded step, while one pack records its rows inside its blocks. Checked here against
+//! first step that brings a follower near an obstacle); recorded steps inside a block record
+//! their rows there (but for parallel stepping, whose blocks end at each). Checked here against
 //! `Simulation::step` called step by step: the same result bit for bit (every recorded value,
 //! metric and event, compared through `Debug`, which prints each `f64` so that it reads back
 //! to the same bits and tells −0 from +0), over random formations, run lengths,
 //! `record_every` and paths, sequentially and in parallel, with and without obstacles; and the
 //! same error, at the same step, with the diverged follower at the same last good state, when
-//! a follower diverges inside a block (with one pack, the same recording up to it).
+//! a follower diverges inside a block, and the same recording up to it.
 
 mod common;
 
@@ -62,10 +62,8 @@ fn assert_same(s: &Scenario, opts: &SimOptions, what: &str) -> bool {
             // step by step: the same rows recorded so far (that step's included), events and
             // minimum levels. Several packs (blocks only with no obstacle) may have stepped on
             // past it, but their rows past it are dropped: the same rows too.
-            if s.followers.len() <= 24 || s.obstacles.is_empty() {
-                let (ra, rb) = (format!("{:?}", sa.result_so_far()), format!("{:?}", sb.result_so_far()));
-                assert_eq!(ra, rb, "{what}: the recording up to the error differs");
-            }
+            let (ra, rb) = (format!("{:?}", sa.result_so_far()), format!("{:?}", sb.result_so_far()));
+            assert_eq!(ra, rb, "{what}: the recording up to the error differs");
             true
         }
         _ => panic!("{what}: step by step {a:?}, through step_to_end {b:?}"),
@@ -155,18 +153,23 @@ proptest! {
 /// Two followers in different packs diverge inside the same block, one at step 17 (alone:
 /// `x = 9e99` moving out at `x`/s) and one at step 4 (`x = 9.8e99` at `x/2`/s), either the one
 /// with the higher index first or the other: the error names the first by time, at its step,
-/// as step by step does, whichever pack was stepped first.
+/// as step by step does, whichever pack was stepped first; recording every step or every
+/// third, the recording up to it is step by step's too (the rows past it, which the other
+/// packs wrote, dropped).
 #[test]
 fn the_first_divergence_by_time_is_reported() {
     let q = 60;
     let (late, early) = ((9.0e99, 1.0), (9.8e99, 0.5));
-    for (a, b, first) in [(late, early, 50), (early, late, 3)] {
+    for ((a, b, first), record_every) in
+        [(late, early, 50), (early, late, 3)].into_iter().flat_map(|c| [0, 1, 3].map(|r| (c, r)))
+    {
         let mut s = scenario(q, false);
         for (i, (x, speed)) in [(3, a), (50, b)] {
             s.followers[i] = FollowerSpec { offset: s.followers[i].offset, initial_state: [x, 0.0, speed * x, 0.0] };
         }
-        let o = opts(3 * BLOCK_STEPS as usize, 0, false);
-        assert!(assert_same(&s, &o, &format!("follower {first} first")), "the run does not diverge");
+        let o = opts(3 * BLOCK_STEPS as usize, record_every, false);
+        let what = format!("follower {first} first, record_every = {record_every}");
+        assert!(assert_same(&s, &o, &what), "the run does not diverge");
         let (err, sim) = blocked(&s, &o);
         match err.unwrap_err() {
             Error::Diverged { vehicle: tvset::VehicleId::Follower(i), .. } if i == first => {}

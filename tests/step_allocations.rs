@@ -119,7 +119,7 @@ fn main() {
     // No obstacle: step_to_end takes blocks of steps pack by pack (`tests/block_steps.rs`),
     // sequentially and on the pool, 800 steps (25 blocks), recording nothing, or every step
     // and every third (in sequence, several packs write their slots of rows appended before
-    // each block).
+    // each block; on the pool, recording every step, no blocks: each step alone).
     let open = Scenario::grid(400, 0);
     for (parallel, record_every) in [(false, 0), (true, 0), (false, 1), (false, 3), (true, 1)] {
         let opts = SimOptions { t_end: 8.0, dt: 0.01, record_every, parallel, policy: None, ..Default::default() };

@@ -613,7 +613,8 @@ enum Rows<'a> {
     /// records every follower once, in order): the buffers grow by one row without a zeroing
     /// pass.
     Push { states: &'a mut Vec<f64>, controls: &'a mut Vec<f64>, modes: &'a mut Vec<u8>, obstacles: &'a mut Vec<i32> },
-    /// Written into the block's slots of a row already in the buffers (parallel stepping).
+    /// Written into the block's slots of a row already in the buffers (parallel stepping, and
+    /// a block of steps of several packs: [`BlockRows`]).
     Slots { states: &'a mut [f64], controls: &'a mut [f64], modes: &'a mut [u8], obstacles: &'a mut [i32] },
 }
 
@@ -2360,13 +2361,26 @@ impl RecordingSize {
         let len = self.n_records.checked_mul(self.per_record).ok_or_else(too_big)?;
         // (`v` is empty, so this asks for `len` in all: none when its capacity suffices.)
         v.clear();
-        let had = v.capacity();
-        v.try_reserve_exact(len).map_err(|_| too_big())?;
-        if v.capacity() != had {
+        if v.capacity() < len {
+            // Too small: a new buffer (a reallocation would copy what it held for nothing, in
+            // pages already mapped), advised for huge pages before its first write.
+            v = Vec::new();
+            v.try_reserve_exact(len).map_err(|_| too_big())?;
             advise_huge_pages(&v);
         }
         Ok(v)
     }
+}
+
+/// `len` default values (zeros) in a new buffer, on transparent huge pages where it is large
+/// enough and the kernel offers them (as the recording's own buffers): for arrays that gather
+/// recordings, such as a batch's runs stacked (the Python binding's `simulate_many(...,
+/// stack=True)`).
+pub fn zeroed_recording<T: Clone + Default>(len: usize) -> Vec<T> {
+    // (Zeros from the allocator: a large buffer is fresh memory, untouched until written.)
+    let v = vec![T::default(); len];
+    advise_huge_pages(&v);
+    v
 }
 
 /// Buffers of at least this many bytes are backed by huge pages where the kernel offers them
@@ -2376,20 +2390,24 @@ const HUGE_PAGE_MIN_BYTES: usize = 4 << 20;
 /// Asks the kernel to back a new recording buffer of [`HUGE_PAGE_MIN_BYTES`] or more with
 /// transparent huge pages (Linux `madvise(MADV_HUGEPAGE)`, as numpy does for its large
 /// arrays), before anything is written to it: its first writes then fault 2 MiB at a time
-/// instead of 4 KiB. A recording of 96 MB (q = 1,000 for 2,000 records) took 24,000 faults,
+/// instead of a page. A recording of 96 MB (q = 1,000 for 2,000 records) took 24,000 faults,
 /// about 2 µs each on a virtual machine, most of its run. Advice only: the contents, and
 /// whether the kernel heeds it (`/sys/kernel/mm/transparent_hugepage/enabled`), are as
-/// before; the results are the same bits either way.
+/// before; the results are the same bits either way. (As with numpy, the advice stays on the
+/// address range once the buffer is freed: where the allocator serves it from its heap rather
+/// than a mapping of its own, later allocations there may get huge pages too.)
 fn advise_huge_pages<T>(v: &Vec<T>) {
     let bytes = v.capacity().saturating_mul(std::mem::size_of::<T>());
-    if bytes < HUGE_PAGE_MIN_BYTES {
-        return;
-    }
     #[cfg(target_os = "linux")]
-    {
-        const PAGE: usize = 4096;
-        let start = (v.as_ptr() as usize).next_multiple_of(PAGE);
-        let end = (v.as_ptr() as usize + bytes) & !(PAGE - 1);
+    if bytes >= HUGE_PAGE_MIN_BYTES {
+        // SAFETY: `sysconf` only reads a configuration value.
+        #[allow(unsafe_code)]
+        let page = usize::try_from(unsafe { libc::sysconf(libc::_SC_PAGESIZE) }).unwrap_or(0);
+        if !page.is_power_of_two() {
+            return;
+        }
+        let start = (v.as_ptr() as usize).next_multiple_of(page);
+        let end = (v.as_ptr() as usize + bytes) & !(page - 1);
         if end > start {
             // SAFETY: `[start, end)` lies inside `v`'s allocation (its ends rounded inwards
             // to pages), which `v` owns; `MADV_HUGEPAGE` is advice on how to back those pages
@@ -2401,6 +2419,8 @@ fn advise_huge_pages<T>(v: &Vec<T>) {
             }
         }
     }
+    #[cfg(not(target_os = "linux"))]
+    let _ = bytes;
 }
 
 /// The recording buffers of a run ([`SimResult`]'s per-record vectors), to be reused by the
@@ -3026,8 +3046,8 @@ impl Simulation {
     /// with at most 24 followers (one pack) among obstacles, the followers are stepped up to
     /// [`BLOCK_STEPS`] steps at a time, each one's steps in a row (among obstacles up to the
     /// first step that brings one near an obstacle: its switching rules, and their events,
-    /// come at the next step, taken alone; with no obstacle and more than one pack, up to the
-    /// next recorded step, while one pack records its rows inside the block); when one of them then
+    /// come at the next step, taken alone; recorded steps inside a block record their rows
+    /// there, except in parallel stepping, whose blocks end at the next recorded step); when one of them then
     /// diverges, the error is the one
     /// [`Simulation::step`] would return (the first divergence by time, then by follower),
     /// [`Simulation::steps_taken`] is the step of the divergence and the diverged follower is
@@ -3118,11 +3138,12 @@ impl Simulation {
         };
         // Only a sequential block holds recorded steps (`Simulation::block_len`).
         let one_pack = self.packs.len() == 1;
-        debug_assert!(!parallel || (n..n + b).all(|k| !self.should_record(k)));
         let rows_from = self.result.t.len();
         let every = self.record_every;
         let first_record = if every == 0 { n + b } else { n.next_multiple_of(every) };
-        let several = every != 0 && !one_pack && first_record < n + b;
+        // (A parallel block holds no recorded step: `block_len` cuts it there, on this thread.)
+        assert!(!parallel || first_record >= n + b, "a parallel block holds a recorded step");
+        let several = every != 0 && !one_pack && !parallel && first_record < n + b;
         if several {
             // The block's rows, appended as `Simulation::advance` writes them but for the
             // followers' columns (each pack writes its slots of them; filled here with values
@@ -3313,7 +3334,7 @@ struct BlockRecording<'a> {
 /// The recording of a block of steps of several packs ([`Simulation::advance_block`],
 /// stepped in sequence, with no obstacle): the block's recorded rows are in the buffers
 /// already, the time and the leader's columns as [`Simulation::advance`] writes them and the
-/// followers' zeroed; each pack writes its followers' slots of each row ([`Rows::Slots`]) and
+/// followers' filled with values no slot holds; each pack writes its followers' slots of each row ([`Rows::Slots`]) and
 /// folds their errors into the row's formation error, a maximum: exact, so the same bits in
 /// any order as [`formation_error`] over every follower in index order.
 struct BlockRows<'a> {

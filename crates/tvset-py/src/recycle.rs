@@ -170,11 +170,11 @@ pub fn buffers(q: usize, n_records: Option<u64>) -> RecordBuffers {
 }
 
 /// `len` zeros in a pooled buffer where the pool has one that fits ([`take`]'s rule), else in
-/// a new one (`vec!`: pages mapped on first write).
+/// a new one (on huge pages where large: `tvset_core::sim::zeroed_recording`).
 pub fn zeroed<T: Recorded + Default + Clone>(len: usize) -> Vec<T> {
     let mut v = take::<T>(len);
     if v.capacity() == 0 {
-        return vec![T::default(); len];
+        return tvset_core::sim::zeroed_recording(len);
     }
     v.clear();
     v.resize(len, T::default());
