@@ -897,26 +897,7 @@ def simulate_many(
         raise InvalidParameterError(
             "invalid parameter `scenarios` = []: at least one scenario to stack (the shapes come from it)"
         )
-    if stack:
-        # Stacked by the binding, run by run as the runs finish.
-        stacked = _tvset.simulate_many_arrays(
-            scenarios,
-            t_end=t_end,
-            dt=dt,
-            policy=policy,
-            record_every=record_every,
-            threads=threads,
-            progress=callback,
-            pair_levels=pair_levels,
-            stack=True,
-        )
-        failed = stacked.pop("error")
-        if failed is not None:
-            i, entry = failed
-            raise type(entry)(f"scenarios[{i}]: {entry}") from entry
-        return BatchResult._from_stacked(stacked, list(scenarios))
-    raw = _tvset.simulate_many_arrays(
-        scenarios,
+    common: Dict[str, Any] = dict(
         t_end=t_end,
         dt=dt,
         policy=policy,
@@ -925,6 +906,15 @@ def simulate_many(
         progress=callback,
         pair_levels=pair_levels,
     )
+    if stack:
+        # Stacked by the binding, run by run as the runs finish.
+        stacked = _tvset.simulate_many_arrays(scenarios, stack=True, **common)
+        failed = stacked.pop("error")
+        if failed is not None:
+            i, entry = failed
+            raise type(entry)(f"scenarios[{i}]: {entry}") from entry
+        return BatchResult._from_stacked(stacked, list(scenarios))
+    raw = _tvset.simulate_many_arrays(scenarios, **common)
     out: List[Any] = []
     for i, (entry, scenario) in enumerate(zip(raw, scenarios)):
         if isinstance(entry, BaseException):
