@@ -121,10 +121,7 @@ fn give<T: Recorded>(v: Vec<T>) {
         return;
     }
     let mut p = pool();
-    while T::list(&mut p).len() >= POOL_COUNT {
-        let old = T::list(&mut p).remove(0);
-        p.bytes -= old.capacity() * std::mem::size_of::<T>();
-    }
+    while T::list(&mut p).len() >= POOL_COUNT && evict_oldest::<T>(&mut p).is_some() {}
     while p.bytes + bytes > POOL_BYTES {
         // The oldest of this type, else of the others (all three cannot be empty here: the
         // pool's bytes are theirs, and `bytes` alone fits).

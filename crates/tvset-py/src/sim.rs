@@ -948,7 +948,7 @@ pub fn simulate_many_arrays<'py>(
         }
     }
     if let Some(stacked) = stacked {
-        return stacked_dict(py, stacked, results, q0, n0.unwrap_or(0)).map(Bound::into_any);
+        return stacked_dict(py, stacked, results).map(Bound::into_any);
     }
     let out = PyList::empty(py);
     for r in results {
@@ -1000,9 +1000,8 @@ fn stacked_dict<'py>(
     py: Python<'py>,
     stacked: Stack,
     results: Vec<Option<tvset_core::Result<SimResult>>>,
-    q: usize,
-    n: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let (q, n) = (stacked.q, stacked.n_records);
     let d = PyDict::new(py);
     let mut runs = Vec::with_capacity(results.len());
     for (i, r) in results.into_iter().enumerate() {

@@ -54,8 +54,10 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 
 /// The stacked recording of `runs` runs of `q` followers recording `n_records` times each.
 pub struct Stack {
-    q: usize,
-    n_records: usize,
+    /// Followers per run.
+    pub q: usize,
+    /// Records per run.
+    pub n_records: usize,
     /// One run's lengths of the seven fields ([`RecordBuffers::lengths`]).
     per_run: [usize; 7],
     /// The recording fields of every run, run after run.
