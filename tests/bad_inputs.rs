@@ -391,8 +391,8 @@ fn too_many_steps_are_rejected_before_allocating() {
 
 #[test]
 fn a_diverging_simulation_names_time_vehicle_quantity_and_value() {
-    // A leader at the divergence limit's speed passes it after 1 s: the planned reference
-    // (computed the look-ahead ahead, before the run starts) is an error naming that time.
+    // A leader at the divergence limit's speed passes it after 1 s: its planned reference (at
+    // the latest planned by the step that ends then) is an error naming that time.
     let s = Scenario::from_json(&base_with("\"velocity\": [1, 0]", "\"velocity\": [1e100, 0]")).unwrap();
     let err = simulate(&s, &s.simulation.options()).unwrap_err();
     match &err {

@@ -208,23 +208,57 @@ fn long_runs_read_the_ring_across_its_wrap() {
     }
 }
 
-/// The leader's reference passes the divergence limit at t = 6.45 s; it is planned 6 s ahead,
-/// so step by step the run stops at step 45 with the leader's error, inside the block of steps
-/// 32..64: the block stops short of it and the same error comes at the same step.
+/// The leader's reference passes the divergence limit at t = 6.45 s (its followers, 5e99
+/// behind it, do not); with every follower idle it is planned through each step's end, so step
+/// by step the run stops at step 645, whose end (t = 6.46) is the first time past it, with the
+/// leader's error: inside the block of steps 640..672, which stops short of it, and the same
+/// error comes at the same step.
 #[test]
 fn a_leader_planning_failure_inside_a_block_is_reported_as_step_by_step() {
     let (start, v) = ([9e99, 0.0], [1e99 / 6.45, 0.0]);
     let mut s = scenario(5, false);
     s.leader.path = PathSpec::Line { start, velocity: v };
     for f in &mut s.followers {
+        f.offset[0] -= 5e99;
         f.initial_state = [start[0] + f.offset[0], start[1] + f.offset[1], v[0], v[1]];
     }
     let o = opts(700, 0, false);
     assert!(assert_same(&s, &o, "leader planning failure"), "the run does not fail");
     let (err, sim) = blocked(&s, &o);
-    assert!(matches!(err, Err(Error::Diverged { vehicle: tvset::VehicleId::Leader, .. })), "{err:?}");
-    let n = sim.unwrap().steps_taken();
-    assert!(n > 32 && n < 64, "stopped at step {n}, not inside the second block");
+    assert!(matches!(err, Err(Error::Diverged { t, vehicle: tvset::VehicleId::Leader, .. }) if t == 6.46), "{err:?}");
+    assert_eq!(sim.unwrap().steps_taken(), 645);
+}
+
+/// The leader is planned as far as a step needs it: through the step's end while every
+/// follower is idle, `lookahead` ahead while one runs its switching rules (which read its
+/// virtual future). A leader at 5e97 m/s from x = 5e99 passes the divergence limit at
+/// t = 100 s (its follower, 5e99 behind, at t = 200 s); with a look-ahead of 150 s a run to
+/// t = 99.5 completes, a longer one stops at the step whose end is the failing time, and with
+/// the follower in an obstacle's safety region at the start (busy at step 0) the run stops at step 0, whose
+/// look-ahead reaches it. Each stop is that of step by step.
+#[test]
+fn the_leader_is_planned_as_far_as_the_step_needs() {
+    let v = [5e97, 0.0];
+    let mut s = scenario(1, false);
+    s.leader.path = PathSpec::Line { start: [5e99, 0.0], velocity: v };
+    s.avoidance.lookahead = 150.0;
+    s.followers[0] = FollowerSpec { offset: [-5e99, 0.0], initial_state: [0.0, 0.0, v[0], v[1]] };
+    let done = simulate(&s, &opts(9950, 0, false));
+    assert!(done.is_ok(), "a run that ends before the leader's failure: {done:?}");
+    let fails_at = |s: &Scenario| {
+        let o = opts(12_000, 0, false);
+        assert!(assert_same(s, &o, "leader failure"), "the run does not fail");
+        let (err, sim) = blocked(s, &o);
+        match err {
+            Err(Error::Diverged { t, vehicle: tvset::VehicleId::Leader, .. }) => (t, sim.unwrap().steps_taken()),
+            other => panic!("expected the leader's divergence, got {other:?}"),
+        }
+    };
+    let (t, n) = fails_at(&s);
+    assert!((100.0..=100.02).contains(&t), "t = {t}");
+    assert_eq!(n as f64 + 1.0, (t / 0.01).round(), "an idle follower: the step whose end is t = {t}");
+    s.obstacles.push(tvset::scenario::ObstacleSpec::new([0.0, 1.3], 1.0, 1.0, 0.0, 1.0));
+    assert_eq!(fails_at(&s), (t, 0), "a busy follower at step 0: the look-ahead of step 0");
 }
 
 /// A divergence in the upper half of a parallel batch (the half whose follower indices are

@@ -223,7 +223,7 @@ impl Onboard {
             }
         }
         // Steps `n − 1` (the last step's start) to `n + horizon`.
-        let leader = Leader::new(model.path.clone(), params.horizon_steps + 2, &params, &field)?;
+        let leader = Leader::new(model.path.clone(), params.horizon_steps + 2, params.horizon_steps, &params, &field)?;
         let followers = model
             .offsets
             .iter()
@@ -365,7 +365,7 @@ impl Onboard {
             };
             // Skipped where it can do nothing, as the simulator skips an idle follower's.
             if !supervision_is_idle(&f.sup, field, f.prev.as_ref(), &pos) {
-                let fut = FormationFuture { ring, base: n, offset };
+                let fut = FormationFuture { ring, base: n, offset, planned: leader.next };
                 f.sup.supervise(params, field, Role::Follower, n, t, &now, f.prev.as_ref(), &fut, &mut emit);
             }
             for &(kind, obstacle) in &emitted[..count] {

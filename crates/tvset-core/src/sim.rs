@@ -4,10 +4,15 @@
 //! # How a step works
 //!
 //! The leader is virtual: its reference does not depend on the followers, so it is planned
-//! `lookahead` seconds ahead into a ring buffer that holds, for each step, its kinematics at
-//! the four RK4 stages (and its mode and events). A follower's formation target at any stage is
-//! then the leader's stage kinematics plus its offset (eq 28), and its virtual future — needed
-//! by the guarded exit test — is read from the same buffer.
+//! ahead into a ring buffer that holds, for each step, its kinematics at the four RK4 stages
+//! (and its mode and events). A follower's formation target at any stage is then the leader's
+//! stage kinematics plus its offset (eq 28), and its virtual future — read by the switching
+//! rules (detection, the guarded exit test) — comes from the same buffer. A step plans only as
+//! far as it reads: through its own end while every follower is idle, `lookahead` seconds
+//! ahead when a follower runs its switching rules. Where the leader's reference cannot be
+//! planned (it leaves the finite range, [`DIVERGENCE_LIMIT`]), the run stops at the first step
+//! that needs that plan, with the error naming the failing step's time; a run that ends first
+//! completes.
 //!
 //! At step `n` (time `tₙ = n·dt`), for each follower: the [`Supervisor`] runs the switching
 //! rules at `tₙ`; then one classical RK4 step integrates `η̇ = [ẋ, ẏ, u]` with `u` from eq 11
@@ -350,12 +355,17 @@ pub(crate) struct FormationFuture<'a> {
     pub(crate) ring: &'a [LeaderStep],
     pub(crate) base: u64,
     pub(crate) offset: Vector2<f64>,
+    /// The leader's steps planned so far ([`Leader::next`]): the only ones read (checked in
+    /// debug builds; a step switching rules run at has the leader planned `horizon` ahead).
+    pub(crate) planned: u64,
 }
 
 impl VirtualFuture for FormationFuture<'_> {
     #[inline]
     fn at_step(&self, k: usize) -> Kinematics {
-        self.ring[((self.base + k as u64) % self.ring.len() as u64) as usize].target(0, self.offset)
+        let m = self.base + k as u64;
+        debug_assert!(m < self.planned, "the leader's step {m} read, {} planned", self.planned);
+        self.ring[(m % self.ring.len() as u64) as usize].target(0, self.offset)
     }
 }
 
@@ -404,11 +414,12 @@ impl PathAhead<'_> {
 }
 
 impl Leader {
-    /// A leader on `path` with a ring of `ring_len` steps, planned through step `horizon`
-    /// (the first `horizon + 1` steps).
+    /// A leader on `path` with a ring of `ring_len` steps, planned through step `through`
+    /// (the first `through + 1` steps).
     pub(crate) fn new(
         path: LeaderPath,
         ring_len: usize,
+        through: usize,
         params: &SupervisorParams,
         field: &ObstacleField,
     ) -> Result<Self> {
@@ -420,7 +431,7 @@ impl Leader {
             end: None,
             ahead: [(f64::NAN, Kinematics::default()); 2],
         };
-        for _ in 0..=params.horizon_steps {
+        for _ in 0..=through {
             leader.generate(params, field)?;
         }
         Ok(leader)
@@ -600,6 +611,8 @@ struct StepContext<'a> {
     field: &'a ObstacleField,
     controller: &'a FormationController,
     ring: &'a [LeaderStep],
+    /// The leader's steps planned ([`Leader::next`]).
+    planned: u64,
     /// The leader's step `n` (`ring[n % ring.len()]`, looked up once per step).
     ls: &'a LeaderStep,
     n: u64,
@@ -804,7 +817,7 @@ impl Lane {
     fn supervise_planned(&self, c: &mut Cold, cx: &StepContext<'_>, planned: &impl PlannedEnds) {
         let now = Kinematics::new(Vector2::new(self.x[0], self.x[1]), Vector2::new(self.x[2], self.x[3]), self.acc);
         c.n_events = 0;
-        let fut = FormationFuture { ring: cx.ring, base: cx.n, offset: self.offset };
+        let fut = FormationFuture { ring: cx.ring, base: cx.n, offset: self.offset, planned: cx.planned };
         let events = &mut c.events;
         let n_events = &mut c.n_events;
         let mut emit = |k: EventKind, j: usize| {
@@ -2663,10 +2676,11 @@ impl Simulation {
                 fold_level(row, 0, lowest.level);
             }
         }
-        // `horizon + 2` slots for step-by-step stepping (steps `n − 1` to `n + horizon`), and
-        // [`BLOCK_STEPS`] more for a block planned `horizon` past its last step.
-        let ring_len = params.horizon_steps + 2 + BLOCK_STEPS as usize;
-        let leader = Leader::new(model.path.clone(), ring_len, &params, &field)?;
+        // Slots for steps `n − 1` to `n + horizon` (a step whose switching rules run) and to
+        // `n + b` (a block of `b <= BLOCK_STEPS` steps from `n`, planned through its end).
+        let ring_len = params.horizon_steps.max(BLOCK_STEPS as usize) + 2;
+        // (Planned through the first step's end; the first step plans on as it needs.)
+        let leader = Leader::new(model.path.clone(), ring_len, 1, &params, &field)?;
         let mut packs = vec![Pack::default(); q.div_ceil(W)];
         for (i, (off, x)) in model.offsets.iter().zip(&model.initial_states).enumerate() {
             let lane = Lane { offset: *off, x: *x, acc: Vector2::zeros(), peak_sq: 0.0, energy: 0.0 };
@@ -2892,8 +2906,13 @@ impl Simulation {
     fn advance(&mut self, integrate: bool) -> Result<()> {
         let n = self.n;
         let t = n as f64 * self.params.dt;
-        // Keep the leader planned `horizon` steps ahead.
-        while self.leader.next <= n + self.params.horizon_steps as u64 {
+        // The leader planned as far as this step reads it: `horizon` ahead when a follower runs
+        // its switching rules (busy: they read its virtual future), else through the step's
+        // end (the followers' last stage and the leader's levels along the step), or for the
+        // final record only through `n`.
+        let busy = self.packs.iter().any(|p| p.busy != 0);
+        let through = if busy { n + self.params.horizon_steps as u64 } else { n + u64::from(integrate) };
+        while self.leader.next <= through {
             self.leader.plan::<true>(&self.params, &self.field)?;
         }
         let q = self.result.q;
@@ -2919,6 +2938,7 @@ impl Simulation {
             field: &self.field,
             controller: &self.controller,
             ring: &self.leader.ring,
+            planned: self.leader.next,
             ls,
             n,
             t,
@@ -3111,14 +3131,15 @@ impl Simulation {
     /// [`Simulation::step_to_end`]: other followers may then have been stepped further.
     fn advance_block(&mut self, b: u64) -> Result<()> {
         let n = self.n;
-        let horizon = self.params.horizon_steps as u64;
-        // The leader planned `horizon` steps past the block's last step, as step-by-step
-        // stepping has it at that step; where its planning fails, the block stops short of the
-        // step that would meet the failure, and that step (stepped alone) reports it.
+        // The leader planned through the block's last step's end, as step-by-step stepping has
+        // it at that step (every follower is idle in a block: one that comes near an obstacle
+        // ends it, and the next step, taken alone, plans the horizon); where its planning
+        // fails, the block stops short of the step that would meet the failure, and that step
+        // (stepped alone) reports it.
         let mut b = b;
-        while self.leader.next <= n + b - 1 + horizon {
+        while self.leader.next <= n + b {
             if self.leader.generate(&self.params, &self.field).is_err() {
-                b = (self.leader.next - horizon).saturating_sub(n);
+                b = (self.leader.next - 1).saturating_sub(n);
                 break;
             }
         }
@@ -3133,6 +3154,7 @@ impl Simulation {
             field: &self.field,
             controller: &self.controller,
             ring: &self.leader.ring,
+            planned: self.leader.next,
             n,
             b,
         };
@@ -3400,6 +3422,8 @@ struct BlockSteps<'a> {
     field: &'a ObstacleField,
     controller: &'a FormationController,
     ring: &'a [LeaderStep],
+    /// The leader's steps planned ([`Leader::next`]).
+    planned: u64,
     n: u64,
     b: u64,
 }
@@ -3502,6 +3526,7 @@ fn run_block_sequential(
                 field: steps.field,
                 controller: steps.controller,
                 ring: steps.ring,
+                planned: steps.planned,
                 ls: &steps.ring[slot],
                 n,
                 t: n as f64 * steps.params.dt,
