@@ -340,7 +340,7 @@ impl Onboard {
             self.leader.generate(&self.params, &self.field)?;
         }
         let Onboard { params, controller, field, leader, followers, events, hold, .. } = self;
-        let ring = &leader.ring[..];
+        let ring = &leader.ring;
         let ls = &ring[(n % ring.len() as u64) as usize];
         events.clear();
         push_leader_events(events, ls, t);

@@ -350,9 +350,50 @@ impl VirtualFuture for PathFuture<'_> {
     }
 }
 
+/// The leader's planned steps, step `m` in slot `m mod len()`. The slots are filled as the steps
+/// are planned (a run that plans fewer than `len()` steps touches only theirs; a short run
+/// once initialised every slot, ≈ 150 KB at the default look-ahead), then overwritten in turn.
+/// Indexing a slot not yet filled panics: only planned steps are read.
+#[derive(Debug, Clone)]
+pub(crate) struct Ring {
+    slots: Vec<LeaderStep>,
+    len: usize,
+}
+
+impl Ring {
+    /// A ring of `len` slots, none filled.
+    fn new(len: usize) -> Self {
+        Ring { slots: Vec::with_capacity(len), len }
+    }
+
+    /// The number of slots.
+    #[inline]
+    pub(crate) fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Slot `idx`, to be filled with step `m` (`idx = m mod len()`, and every earlier step
+    /// filled its slot).
+    #[inline]
+    fn fill(&mut self, idx: usize) -> &mut LeaderStep {
+        if idx == self.slots.len() {
+            self.slots.push(LeaderStep::default());
+        }
+        &mut self.slots[idx]
+    }
+}
+
+impl std::ops::Index<usize> for Ring {
+    type Output = LeaderStep;
+    #[inline]
+    fn index(&self, idx: usize) -> &LeaderStep {
+        &self.slots[idx]
+    }
+}
+
 /// A follower's formation target read from the leader's ring buffer.
 pub(crate) struct FormationFuture<'a> {
-    pub(crate) ring: &'a [LeaderStep],
+    pub(crate) ring: &'a Ring,
     pub(crate) base: u64,
     pub(crate) offset: Vector2<f64>,
     /// The leader's steps planned so far ([`Leader::next`]): the only ones read (checked in
@@ -374,7 +415,7 @@ impl VirtualFuture for FormationFuture<'_> {
 pub(crate) struct Leader {
     path: LeaderPath,
     sup: Supervisor,
-    pub(crate) ring: Vec<LeaderStep>,
+    pub(crate) ring: Ring,
     pub(crate) next: u64,
     /// The last path sample taken at a step's end `t + dt`, with its time: the sample at the
     /// start of the next step whenever `(m + 1)·dt` is the same `f64` as `m·dt + dt` (the same
@@ -426,7 +467,7 @@ impl Leader {
         let mut leader = Leader {
             path,
             sup: Supervisor::new(),
-            ring: vec![LeaderStep::default(); ring_len],
+            ring: Ring::new(ring_len),
             next: 0,
             end: None,
             ahead: [(f64::NAN, Kinematics::default()); 2],
@@ -487,7 +528,7 @@ impl Leader {
         let idx = (m % len as u64) as usize;
         // The kinematics at the start of the last step (the ring still holds it).
         let prev = (m > 0).then(|| ring[if idx == 0 { len - 1 } else { idx - 1 }].stages[0]);
-        let step = &mut ring[idx];
+        let step = ring.fill(idx);
         step.n_events = 0;
         // Skipped where it can do nothing, as for an idle follower.
         if !supervision_is_idle(sup, field, prev.as_ref(), &now.pos) {
@@ -610,7 +651,7 @@ struct StepContext<'a> {
     params: &'a SupervisorParams,
     field: &'a ObstacleField,
     controller: &'a FormationController,
-    ring: &'a [LeaderStep],
+    ring: &'a Ring,
     /// The leader's steps planned ([`Leader::next`]).
     planned: u64,
     /// The leader's step `n` (`ring[n % ring.len()]`, looked up once per step).
@@ -3421,7 +3462,7 @@ struct BlockSteps<'a> {
     params: &'a SupervisorParams,
     field: &'a ObstacleField,
     controller: &'a FormationController,
-    ring: &'a [LeaderStep],
+    ring: &'a Ring,
     /// The leader's steps planned ([`Leader::next`]).
     planned: u64,
     n: u64,
