@@ -233,6 +233,25 @@ class SimResult:
         self.m = m
         self.scenario = scenario
 
+    @classmethod
+    def _of_binding(cls, data: Dict[str, Any], scenario: Optional[Scenario]) -> "SimResult":
+        """The result of the binding's dict for one run (``simulate_arrays``,
+        ``simulate_many_arrays``), whose values already have the types, dtypes and shapes that
+        ``__init__`` converts to and checks (so the same attributes, the arrays the very same
+        objects; ``tests/python/test_result.py``), and whose events no one else holds:
+        taken as they are."""
+        self = cls.__new__(cls)
+        for name in _ARRAYS:
+            setattr(self, name, data[name])
+        self.events = data["events"]
+        self.final_formation_error = data["final_formation_error"]
+        self.policy = data["policy"]
+        self.dt = data["dt"]
+        self.q = data["q"]
+        self.m = data["m"]
+        self.scenario = scenario
+        return self
+
     def __repr__(self) -> str:
         return (
             f"SimResult(n={len(self.t)}, q={self.q}, m={self.m}, policy={self.policy!r}, "
@@ -546,7 +565,7 @@ def simulate(
         parallel=parallel,
         pair_levels=pair_levels,
     )
-    return SimResult(raw, scenario)
+    return SimResult._of_binding(raw, scenario)
 
 
 # The per-run arrays of a result, stacked along the records axis by BatchResult (the others
@@ -922,7 +941,7 @@ def simulate_many(
                 raise type(entry)(f"scenarios[{i}]: {entry}") from entry
             out.append(entry)
         else:
-            out.append(SimResult(entry, scenario))
+            out.append(SimResult._of_binding(entry, scenario))
     return out
 
 

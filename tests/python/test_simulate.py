@@ -71,6 +71,41 @@ def test_shapes_and_dtypes(guarded, paper):
     assert tvset.EVENT_KINDS == ("detected", "reached_cycle", "leaving", "rejoined", "blocked")
 
 
+@pytest.mark.parametrize(
+    "scenario, opts",
+    [
+        (tvset.Scenario.paper(), dict(t_end=3.0)),
+        (tvset.Scenario.paper(), dict(t_end=3.0, record_every=0)),
+        (tvset.Scenario.grid(30, 4), dict(t_end=1.0, record_every=7)),
+        (tvset.Scenario.grid(3, 0), dict(t_end=0.0)),
+    ],
+)
+def test_results_of_the_binding_are_those_the_checked_constructor_makes(scenario, opts):
+    """``simulate`` and ``simulate_many`` take the binding's dict as it is
+    (``SimResult._of_binding``); the public constructor, which converts and checks it, makes
+    the same result of it: the same attributes with the same types, the arrays the very same
+    objects (already of their dtypes: nothing converted), the events equal."""
+    from tvset import _tvset
+
+    kw = {**dict(dt=None, policy=None, record_every=None, pair_levels="auto"), **opts}
+    raw = _tvset.simulate_arrays(scenario, parallel=None, **kw)
+    (raw_many,) = _tvset.simulate_many_arrays([scenario], threads=1, progress=None, **kw)
+    for data in (raw, raw_many):
+        fast, checked = tvset.SimResult._of_binding(dict(data), scenario), tvset.SimResult(dict(data), scenario)
+        assert vars(fast).keys() == vars(checked).keys()
+        for name, value in vars(checked).items():
+            got = getattr(fast, name)
+            assert type(got) is type(value), name
+            if isinstance(value, np.ndarray):
+                assert got is value, f"{name} was converted"
+            else:
+                assert got == value, name
+        assert fast == checked
+    assert tvset.simulate(scenario, **opts) == tvset.SimResult(dict(raw), scenario)
+    (many,) = tvset.simulate_many([scenario], **opts)
+    assert type(many) is tvset.SimResult and many == tvset.simulate(scenario, **opts)
+
+
 def test_initial_conditions(guarded, paper):
     np.testing.assert_array_equal(guarded.states[0], paper.initial_states)
     np.testing.assert_array_equal(guarded.leader[0], paper.leader_path(0.0))
