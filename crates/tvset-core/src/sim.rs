@@ -2526,6 +2526,19 @@ impl SimResult {
         self.take_buffers()
     }
 
+    /// Keeps the first `rows` records of every recorded vector (those beyond them were written
+    /// past a divergence, or are a buffer's spare rows).
+    fn truncate_records(&mut self, rows: usize) {
+        let q = self.q;
+        self.t.truncate(rows);
+        self.leader.truncate(rows * 6);
+        self.states.truncate(rows * 4 * q);
+        self.controls.truncate(rows * 2 * q);
+        self.modes.truncate(rows * (q + 1));
+        self.mode_obstacles.truncate(rows * (q + 1));
+        self.formation_error.truncate(rows);
+    }
+
     /// Moves the recording out of this result ([`SimResult::into_buffers`]), leaving its seven
     /// recorded vectors empty and the rest (events, metrics) in place: for a caller that
     /// copied the rows elsewhere (a batch stacking its runs) and keeps the rest.
@@ -3285,15 +3298,7 @@ impl Simulation {
             // The rows of the steps taken (through a divergence's: `Simulation::advance`
             // records that step's row before it reports the error).
             let kept = rows_from + if last < first_record { 0 } else { ((last - first_record) / every + 1) as usize };
-            let q = self.result.q;
-            let res = &mut self.result;
-            res.t.truncate(kept);
-            res.leader.truncate(kept * 6);
-            res.states.truncate(kept * 4 * q);
-            res.controls.truncate(kept * 2 * q);
-            res.modes.truncate(kept * (q + 1));
-            res.mode_obstacles.truncate(kept * (q + 1));
-            res.formation_error.truncate(kept);
+            self.result.truncate_records(kept);
         }
         for k in n..=last {
             let li = self.ring_index(k);
@@ -3341,11 +3346,7 @@ impl Simulation {
             err = err.max((f.x - p).norm());
         }
         let mut res = self.result;
-        let nrec = res.t.len();
-        res.states.truncate(nrec * q * 4);
-        res.controls.truncate(nrec * q * 2);
-        res.modes.truncate(nrec * (q + 1));
-        res.mode_obstacles.truncate(nrec * (q + 1));
+        res.truncate_records(res.t.len());
         res.metrics.final_formation_error = err;
         res.metrics.peak_control = lanes.iter().map(|f| f.peak_sq.sqrt()).collect();
         res.metrics.control_energy = lanes.iter().map(|f| f.energy).collect();
