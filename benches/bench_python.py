@@ -36,6 +36,11 @@
     small numpy arrays on the same states (controls asserted equal to 1e-12), and the preset
     with its obstacles under both holds.
 
+(f) A sweep of short runs, as a parameter study runs them: ``tvset.simulate_many`` of 100
+    formations of 4 followers (each run's initial states perturbed), 50 steps each, recording
+    nothing, on one thread and on all cores, against one numpy RK4 vectorized over every run's
+    followers at once (the runs share their leader; final states asserted equal to 1e-9).
+
 Each figure is the best of a few repetitions (the machine may be shared). Ratios > 1 mean tvset
 is faster.
 """
@@ -303,6 +308,30 @@ def bench_onboard(rep: int, formation: tvset.Scenario, paper: tvset.Scenario) ->
 
 
 # --------------------------------------------------------------------------- main
+def bench_sweep(rep: int, runs: int = 100, q: int = 4, steps: int = 50) -> None:
+    """(f) A sweep of short runs: ``runs`` formations of ``q`` followers (``grid(q)``, each run's
+    initial states perturbed), ``steps`` steps each, recording nothing."""
+    offsets, x0 = grid(q)
+    rng = np.random.default_rng(11)
+    starts = [x0 + 0.2 * (rng.random(x0.shape) - 0.5) for _ in range(runs)]
+    scenarios = [formation_scenario(offsets, x) for x in starts]
+    t_end = steps * 0.01
+    # numpy: one RK4 over every run's followers at once (the runs share the leader).
+    all_offsets, all_x0 = np.concatenate([offsets] * runs), np.concatenate(starts)
+    x_np = numpy_formation(all_offsets, all_x0, steps)
+    results = tvset.simulate_many(scenarios, t_end=t_end, dt=0.01, record_every=steps)
+    x_tv = np.concatenate([np.asarray(r.states)[-1] for r in results])
+    assert np.max(np.abs(x_tv - x_np)) < 1e-9, "tvset and numpy sweeps disagree"
+    t_np = best_of(lambda: numpy_formation(all_offsets, all_x0, steps), rep)
+    for threads in (1, None):
+        t_tv = best_of(
+            lambda: tvset.simulate_many(scenarios, t_end=t_end, dt=0.01, record_every=0, threads=threads), rep * 4
+        )
+        label = "one thread" if threads == 1 else "all cores"
+        row(f"(f) sweep, {runs} runs of {q} followers x {steps} steps, {label}", 1, t_np, t_tv, target_text="—")
+        print(f"    tvset {t_tv / runs * 1e6:.1f} us a run (numpy: every run's followers in one array)")
+
+
 def row(name, target, numpy_s, tvset_s, unit="s", base="numpy", target_text=None):
     ratio = numpy_s / tvset_s
     ok = "meets" if ratio >= target else "MISSES"
@@ -382,6 +411,9 @@ def main() -> None:
 
     # (e)
     bench_onboard(rep, formation, paper)
+
+    # (f)
+    bench_sweep(rep)
 
 
 if __name__ == "__main__":
