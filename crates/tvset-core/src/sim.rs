@@ -1233,19 +1233,30 @@ struct Extras<'a, 'b, const N: usize = PER_LANE_MAX> {
 }
 
 /// [`step_pack`]'s scratch: the vector step's results, its lanes' own targets, the
-/// avoiding followers of wide packs gathered for a dense step (built at the first one), and
-/// the pairs of steps and obstacles whose minimum levels are computed together.
+/// avoiding followers of wide packs gathered for a dense step, and the pairs of steps and
+/// obstacles whose minimum levels are computed together.
 #[derive(Debug, Clone, Default)]
 struct Scratch {
     step: NominalStep,
     targets: LaneTargets,
-    gather: Option<Gather>,
+    /// Built with the scratch where lanes may be gathered ([`Scratch::new`]: a step
+    /// allocates nothing; without one, the lanes are stepped one at a time, the same bits).
+    /// (Boxed: 24 KB that every move of the simulation copied, a run of a few steps at that.)
+    gather: Option<Box<Gather>>,
     levels: LevelBatch,
     /// The cycle solutions of the next step's transitions in, integrated ahead
     /// ([`crate::plan_ahead`]): only in the scratch kept from step to step (sequential
     /// stepping), where the next step finds them. (Boxed: 60 KB that a move of the
     /// simulation would copy.)
     plans: Option<Box<PlanAhead>>,
+}
+
+impl Scratch {
+    /// A scratch, with a [`Gather`] where `gathers`: a formation of wide packs (more than
+    /// [`PER_LANE_MAX`] followers) among obstacles, the only one whose steps gather lanes.
+    fn new(gathers: bool) -> Self {
+        Scratch { gather: gathers.then(|| Box::new(Gather::new())), ..Scratch::default() }
+    }
 }
 
 /// Where [`level_along`] puts a step's minimum levels: into `levels` (a block's rows of
@@ -2168,7 +2179,7 @@ fn step_pack<const EXTRAS: bool>(
     let vec_own = if per_lane { own } else { 0 };
     // (Gathered only where the step records nothing: a recorded step appends each
     // follower's row in index order.)
-    let gathers = EXTRAS && !per_lane && own != 0 && rec.is_none();
+    let gathers = EXTRAS && !per_lane && own != 0 && rec.is_none() && gather.is_some();
     // Idle lanes whose step meets no obstacle's reach (`ObstacleField::step_is_clear`: the
     // broad phase would visit nothing, so there is no level to fold and the lane stays idle).
     let mut clear: LaneBits = 0;
@@ -2280,10 +2291,9 @@ fn step_pack<const EXTRAS: bool>(
                 ));
                 let z_next = if given { targets.z_next[l] } else { None };
                 f.integrate_exact(c, cx, out, l, z_next, slots, &mut lv, i, along)
-            } else if mine && gathers {
+            } else if let Some(g) = gather.as_deref_mut().filter(|_| mine && gathers) {
                 // Stepped with the gathered lanes (its results go into the pack then, over
                 // those of `out` copied below; its busy bit too).
-                let g = gather.get_or_insert_with(Gather::new);
                 match c.sup.cycle_reference(cx.field) {
                     Some((z, cycle)) => g.push_cycle(base / W, l, &f, z, cycle),
                     None => g.push(base / W, l, &f, &c.sup.reference(cx.field), cx),
@@ -2613,13 +2623,15 @@ pub struct Simulation {
 /// change a bit.
 #[cfg(feature = "parallel")]
 #[derive(Debug, Default)]
-struct ThreadScratch(Vec<std::sync::Mutex<Scratch>>);
+struct ThreadScratch(Vec<std::sync::Mutex<Scratch>>, bool);
 
 #[cfg(feature = "parallel")]
 impl ThreadScratch {
-    /// One for each thread of the current pool (the global one outside every pool).
-    fn for_pool() -> Self {
-        ThreadScratch((0..rayon::current_num_threads()).map(|_| Default::default()).collect())
+    /// One for each thread of the current pool (the global one outside every pool), each
+    /// with a [`Gather`] where `gathers` ([`Scratch::new`]).
+    fn for_pool(gathers: bool) -> Self {
+        let n = rayon::current_num_threads();
+        ThreadScratch((0..n).map(|_| std::sync::Mutex::new(Scratch::new(gathers))).collect(), gathers)
     }
 
     /// Runs `f` with the current thread's scratch (a fresh one where it has none).
@@ -2636,7 +2648,7 @@ impl ThreadScratch {
 impl Clone for ThreadScratch {
     /// As many, fresh.
     fn clone(&self) -> Self {
-        ThreadScratch((0..self.0.len()).map(|_| Default::default()).collect())
+        ThreadScratch((0..self.0.len()).map(|_| std::sync::Mutex::new(Scratch::new(self.1))).collect(), self.1)
     }
 }
 
@@ -2695,6 +2707,8 @@ impl Simulation {
         } else {
             PlanAhead::new(params.dt, params.in_steps).map(Box::new)
         };
+        // (Lanes are gathered only from packs wider than `PER_LANE_MAX`, busy near an obstacle.)
+        let gathers = !field.is_empty() && q > PER_LANE_MAX;
         for (i, (off, x)) in model.offsets.iter().zip(&model.initial_states).enumerate() {
             // (The names are formatted only for an error: at q = 100,000 formatting them all
             // took 4.4 ms, 29 % of a zero-step `simulate` from Python.)
@@ -2803,10 +2817,10 @@ impl Simulation {
             n_records,
             errors: vec![0.0; q],
             // (Plans integrated ahead only among obstacles, and only when the plan's lengths fit.)
-            scratch: Scratch { plans: plans_ahead, ..Scratch::default() },
+            scratch: Scratch { plans: plans_ahead, ..Scratch::new(gathers) },
             #[cfg(feature = "parallel")]
             threads: if options.parallel && q >= PARALLEL_MIN_FOLLOWERS {
-                ThreadScratch::for_pool()
+                ThreadScratch::for_pool(gathers)
             } else {
                 ThreadScratch::default()
             },
