@@ -159,7 +159,9 @@ fn main() {
             for hold in [Hold::Mean, Hold::Sample] {
                 let model = s.model().unwrap();
                 let dt = 0.01;
-                let mut ctrl = Onboard::new(&model, &OnboardOptions { dt, policy: Some(policy), hold }).unwrap();
+                // (A clone taken at once, before the first call: it allocates nothing either.)
+                let fresh = Onboard::new(&model, &OnboardOptions { dt, policy: Some(policy), hold }).unwrap();
+                let mut ctrl = fresh.clone();
                 let mut x = model.initial_states.clone();
                 let mut u = vec![nalgebra::Vector2::zeros(); x.len()];
                 let mut seen = [false; 4];

@@ -238,7 +238,7 @@ class SimResult:
         """The result of the binding's dict for one run (``simulate_arrays``,
         ``simulate_many_arrays``), whose values already have the types, dtypes and shapes that
         ``__init__`` converts to and checks (so the same attributes, the arrays the very same
-        objects; ``tests/python/test_result.py``), and whose events no one else holds:
+        objects; ``tests/python/test_simulate.py``), and whose events no one else holds:
         taken as they are."""
         self = cls.__new__(cls)
         for name in _ARRAYS:

@@ -354,10 +354,20 @@ impl VirtualFuture for PathFuture<'_> {
 /// are planned (a run that plans fewer than `len()` steps touches only theirs; a short run
 /// once initialised every slot, ≈ 150 KB at the default look-ahead), then overwritten in turn.
 /// Indexing a slot not yet filled panics: only planned steps are read.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub(crate) struct Ring {
     slots: Vec<LeaderStep>,
     len: usize,
+}
+
+/// A clone has room for every slot, as the original (a derived clone would have room only for
+/// those filled, and fill the others by reallocating: inside a step).
+impl Clone for Ring {
+    fn clone(&self) -> Self {
+        let mut slots = Vec::with_capacity(self.len);
+        slots.extend_from_slice(&self.slots);
+        Ring { slots, len: self.len }
+    }
 }
 
 impl Ring {
@@ -2136,7 +2146,7 @@ fn supervise_busy(
 /// Steps every follower of one pack: the idle lanes from [`nominal_step`], the busy ones
 /// after their switching rules ([`supervise_busy`]) from it too where their reference is
 /// nominal or given to it ([`LaneTargets`]); in a wider pack, a step that records nothing
-/// gives the lanes on references of their own to `scratch.gather` ([`Gather`]: their results
+/// gives the lanes on references of their own to `scratch.gather` where it has one ([`Gather`]: their results
 /// and busy bits go into the pack when that steps them, before the step ends); the others
 /// (and any lane the vector step could not take exactly) one at a time ([`Lane::integrate`],
 /// [`Lane::step_idle`]). `scratch` holds what every lane the step reads, [`nominal_step`]
@@ -2747,8 +2757,8 @@ impl Simulation {
         // Slots for steps `n − 1` to `n + horizon` (a step whose switching rules run) and to
         // `n + b` (a block of `b <= BLOCK_STEPS` steps from `n`, planned through its end).
         let ring_len = params.horizon_steps.max(BLOCK_STEPS as usize) + 2;
-        // (Planned through the first step's end; the first step plans on as it needs.)
-        let leader = Leader::new(model.path.clone(), ring_len, 1, &params, &field)?;
+        // (Planned through the start; each step plans on as it needs.)
+        let leader = Leader::new(model.path.clone(), ring_len, 0, &params, &field)?;
         let mut packs = vec![Pack::default(); q.div_ceil(W)];
         for (i, (off, x)) in model.offsets.iter().zip(&model.initial_states).enumerate() {
             let lane = Lane { offset: *off, x: *x, acc: Vector2::zeros(), peak_sq: 0.0, energy: 0.0 };
@@ -3364,8 +3374,8 @@ impl Simulation {
         res.metrics.final_formation_error = err;
         res.metrics.peak_control = lanes.iter().map(|f| f.peak_sq.sqrt()).collect();
         res.metrics.control_energy = lanes.iter().map(|f| f.energy).collect();
-        // The leader's as of the last step, not of its supervisor (planned `horizon` steps past
-        // it): they agree with the event log.
+        // The leader's as of the last step, not of its supervisor (planned up to `horizon` steps
+        // past it): they agree with the event log.
         res.metrics.switches =
             std::iter::once(leader_switches).chain(self.cold.iter().map(|f| f.sup.switches())).collect();
         res.metrics.blocked =

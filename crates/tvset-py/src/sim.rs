@@ -700,7 +700,7 @@ fn check_record_memory(py: Python<'_>, options: &SimOptions, q: usize, what: &st
 }
 
 /// The leader's look-ahead ring holds `max(lookahead, transition_out) / dt` steps of about
-/// 250 bytes each, allocated (and filled) before the first step: a tiny `dt` (1e-9) would ask
+/// 250 bytes each, allocated before the first step: a tiny `dt` (1e-9) would ask
 /// for terabytes and abort the process, or (1e-300) loop for ever. Refused here, naming `dt`.
 pub(crate) fn check_horizon_memory(py: Python<'_>, sc: &CoreScenario, dt: f64) -> PyResult<()> {
     const BYTES_PER_STEP: f64 = 256.0;
