@@ -341,7 +341,7 @@ impl Onboard {
         }
         let Onboard { params, controller, field, leader, followers, events, hold, .. } = self;
         let ring = &leader.ring;
-        let ls = &ring[(n % ring.len() as u64) as usize];
+        let ls = ring.at(n);
         events.clear();
         push_leader_events(events, ls, t);
         for (i, f) in followers.iter_mut().enumerate() {
@@ -497,7 +497,6 @@ impl Onboard {
     }
 
     fn last_leader_step(&self) -> &crate::sim::LeaderStep {
-        let ring = &self.leader.ring;
-        &ring[(self.n.saturating_sub(1) % ring.len() as u64) as usize]
+        self.leader.ring.at(self.n.saturating_sub(1))
     }
 }

@@ -382,6 +382,18 @@ impl Ring {
         self.len
     }
 
+    /// The slot of step `m`: `m mod len()`.
+    #[inline]
+    pub(crate) fn slot(&self, m: u64) -> usize {
+        (m % self.len as u64) as usize
+    }
+
+    /// Step `m` (planned, its slot not yet overwritten).
+    #[inline]
+    pub(crate) fn at(&self, m: u64) -> &LeaderStep {
+        &self.slots[self.slot(m)]
+    }
+
     /// Slot `idx`, to be filled with step `m` (`idx = m mod len()`, and every earlier step
     /// filled its slot).
     #[inline]
@@ -416,7 +428,7 @@ impl VirtualFuture for FormationFuture<'_> {
     fn at_step(&self, k: usize) -> Kinematics {
         let m = self.base + k as u64;
         debug_assert!(m < self.planned, "the leader's step {m} read, {} planned", self.planned);
-        self.ring[(m % self.ring.len() as u64) as usize].target(0, self.offset)
+        self.ring.at(m).target(0, self.offset)
     }
 }
 
@@ -534,8 +546,7 @@ impl Leader {
         let sample =
             |k: usize, t: f64| if AHEAD && ahead[k].0.to_bits() == t.to_bits() { ahead[k].1 } else { path.sample(t) };
         // `m % len` and, one slot back (wrapping), `(m − 1) % len`: one division, not two.
-        let len = ring.len();
-        let idx = (m % len as u64) as usize;
+        let (len, idx) = (ring.len(), ring.slot(m));
         // The kinematics at the start of the last step (the ring still holds it).
         let prev = (m > 0).then(|| ring[if idx == 0 { len - 1 } else { idx - 1 }].stages[0]);
         let step = ring.fill(idx);
@@ -2961,7 +2972,7 @@ impl Simulation {
 
     #[inline]
     fn ring_index(&self, n: u64) -> usize {
-        (n % self.leader.ring.len() as u64) as usize
+        self.leader.ring.slot(n)
     }
 
     fn should_record(&self, n: u64) -> bool {
@@ -2978,17 +2989,22 @@ impl Simulation {
         if self.finished() {
             return Ok(());
         }
-        self.advance(true)
+        self.advance(true, self.any_busy())
     }
 
-    fn advance(&mut self, integrate: bool) -> Result<()> {
+    /// Whether some follower runs its switching rules at the current step (its busy bit).
+    fn any_busy(&self) -> bool {
+        self.packs.iter().any(|p| p.busy != 0)
+    }
+
+    /// The current step (recording only, without `integrate`); `busy`: [`Simulation::any_busy`].
+    fn advance(&mut self, integrate: bool, busy: bool) -> Result<()> {
         let n = self.n;
         let t = n as f64 * self.params.dt;
         // The leader planned as far as this step reads it: `horizon` ahead when a follower runs
         // its switching rules (busy: they read its virtual future), else through the step's
         // end (the followers' last stage and the leader's levels along the step), or for the
         // final record only through `n`.
-        let busy = self.packs.iter().any(|p| p.busy != 0);
         let through = if busy { n + self.params.horizon_steps as u64 } else { n + u64::from(integrate) };
         while self.leader.next <= through {
             self.leader.plan::<true>(&self.params, &self.field)?;
@@ -3169,9 +3185,11 @@ impl Simulation {
 
     fn step_loop(&mut self) -> Result<()> {
         while !self.finished() {
-            match self.block_len() {
+            // (The busy bits read once a step, for the block and for the leader's planning.)
+            let busy = self.any_busy();
+            match self.block_len(busy) {
                 b if b >= 2 => self.advance_block(b)?,
-                _ => self.step()?,
+                _ => self.advance(true, busy)?,
             }
         }
         Ok(())
@@ -3184,9 +3202,10 @@ impl Simulation {
     /// whose block ends after the first step that brings a follower near one (its switching
     /// rules run at the next step, which logs their events). Several packs' block holds no
     /// recorded step when stepped in parallel; in sequence a single pack records inside its
-    /// block ([`BlockRecording`]), and so do several ([`BlockRows`]). 0 otherwise.
-    fn block_len(&self) -> u64 {
-        if (!self.field.is_empty() && self.packs.len() > 1) || self.packs.iter().any(|p| p.busy != 0) {
+    /// block ([`BlockRecording`]), and so do several ([`BlockRows`]). 0 otherwise. `busy`:
+    /// [`Simulation::any_busy`].
+    fn block_len(&self, busy: bool) -> u64 {
+        if (!self.field.is_empty() && self.packs.len() > 1) || busy {
             return 0;
         }
         let mut b = BLOCK_STEPS.min(self.n_steps - self.n);
@@ -3250,10 +3269,9 @@ impl Simulation {
             // no slot holds, so that one left unwritten shows), and their formation errors
             // from 0.
             let q = self.result.q;
-            let len = self.leader.ring.len() as u64;
             let res = &mut self.result;
             for k in (first_record..n + b).step_by(every as usize) {
-                let ls = &self.leader.ring[(k % len) as usize];
+                let ls = self.leader.ring.at(k);
                 push_leader_row(
                     [&mut res.t, &mut res.leader],
                     &mut res.modes,
@@ -3352,7 +3370,7 @@ impl Simulation {
         if self.record_every != 0 {
             // Record the final time (also when finishing early).
             self.n_steps = self.n;
-            self.advance(false)?;
+            self.advance(false, self.any_busy())?;
         }
         let ls = self.leader.ring[self.ring_index(self.n)].stages[0];
         // The leader's last step whose events are in the log (the final record's, or the last
@@ -3569,7 +3587,7 @@ fn run_block_sequential(
 ) -> (Option<BlockDivergence>, u64) {
     let Block { packs, cold, min_level, .. } = block;
     let len = steps.ring.len();
-    let first_slot = (steps.n % len as u64) as usize;
+    let first_slot = steps.ring.slot(steps.n);
     let mut first = None;
     // Among obstacles (a block of one pack, `Simulation::block_len`) the block ends after the
     // first step that leaves a follower busy: its switching rules, and their events, belong
@@ -3876,7 +3894,7 @@ mod tests {
             let mut sim = Simulation::new(&model, &opts).unwrap();
             let (mut blocked, mut cut) = (0, 0);
             while !sim.finished() {
-                match sim.block_len() {
+                match sim.block_len(sim.any_busy()) {
                     b if b >= 2 => {
                         let n = sim.n;
                         sim.advance_block(b).unwrap();
@@ -3913,7 +3931,7 @@ mod tests {
             let mut sim = Simulation::new(&model, &opts).unwrap();
             let mut blocks = Vec::new();
             while !sim.finished() {
-                match sim.block_len() {
+                match sim.block_len(sim.any_busy()) {
                     b if b >= 2 => {
                         let n = sim.n;
                         sim.advance_block(b).unwrap();
