@@ -279,20 +279,27 @@ fn empty_formation_is_an_error_naming_followers() {
 }
 
 #[test]
-fn huge_initial_state_diverges_at_the_start_naming_vehicle_and_quantity() {
-    // A start beyond the divergence limit is a divergence at t = 0 naming the component, also
-    // for a run of zero steps (which used to return a recording of it; its control, once NaN
-    // from an overflow, is now finite: eq 11 is evaluated rescaled at such magnitudes).
-    for (t_end, state, quantity, value) in [
-        (2.0, "[1e300, 1, 0, 0]", "state[0] (x)", 1e300),
-        (0.0, "[1e300, 1, 0, 0]", "state[0] (x)", 1e300),
-        (2.0, "[0, 1, 0, -1.5e100]", "state[3] (vy)", -1.5e100),
+fn huge_initial_state_is_refused_by_name_and_diverges_at_the_start_of_a_model() {
+    // A scenario whose state starts beyond the simulator's range (`DIVERGENCE_LIMIT` = 1e100) is
+    // a bad scenario, refused at construction by field and value; a `Model` built with one
+    // directly (no scenario) diverges at t = 0 naming the component, also for a run of zero
+    // steps (which used to return a recording of it; its control, once NaN from an overflow,
+    // is now finite: eq 11 is evaluated rescaled at such magnitudes).
+    for (t_end, state, k, quantity, value) in [
+        (2.0, "[1e300, 1, 0, 0]", 0, "state[0] (x)", 1e300),
+        (0.0, "[1e300, 1, 0, 0]", 0, "state[0] (x)", 1e300),
+        (2.0, "[0, 1, 0, -1.5e100]", 3, "state[3] (vy)", -1.5e100),
     ] {
-        let mut s =
+        let err =
             Scenario::from_json(&base_with("\"initial_state\": [0, 1, 0, 0]", &format!("\"initial_state\": {state}")))
-                .unwrap();
+                .unwrap_err();
+        let msg = scenario_error_at(&err, &format!("followers[0].initial_state[{k}]"));
+        assert_mentions(&msg, &[&format!("invalid value {value:e}"), "within ±1e100"]);
+        let mut s = Scenario::from_json(BASE).unwrap();
         s.simulation.t_end = t_end;
-        let err = simulate(&s, &s.simulation.options()).unwrap_err();
+        let mut model = s.model().unwrap();
+        model.initial_states[0][k] = value;
+        let err = tvset::sim::Simulation::new(&model, &s.simulation.options()).and_then(|sim| sim.run()).unwrap_err();
         assert!(
             matches!(&err, Error::Diverged { t, vehicle: VehicleId::Follower(0), quantity: q, value: v }
                 if *t == 0.0 && q == quantity && *v == value),
@@ -315,13 +322,27 @@ fn huge_initial_state_diverges_at_the_start_naming_vehicle_and_quantity() {
 }
 
 #[test]
-fn huge_offset_is_a_divergence_at_the_start_naming_the_reference() {
-    // A formation target beyond the divergence limit: an error at t = 0, also for a run of zero
-    // steps (whose formation error would otherwise be +inf: |η − p| overflows).
+fn huge_offset_is_refused_by_name_and_diverges_at_the_start_of_a_model() {
+    // A formation target beyond the simulator's range: a bad scenario, refused by field and
+    // value (the offset alone, or with the leader's start); in a `Model` built directly, an
+    // error at t = 0, also for a run of zero steps (whose formation error would otherwise be
+    // +inf: |η − p| overflows).
+    let err = Scenario::from_json(&base_with("\"offset\": [-2, 0]", "\"offset\": [1e200, 0]")).unwrap_err();
+    let msg = scenario_error_at(&err, "followers[0].offset[0]");
+    assert_mentions(&msg, &["invalid value 1e200", "within ±1e100"]);
+    let near = base_with("\"start\": [0, 0]", "\"start\": [0, 6e99]").replacen(
+        "\"offset\": [-2, 0]",
+        "\"offset\": [0, 5e99]",
+        1,
+    );
+    let msg = scenario_error_at(&Scenario::from_json(&near).unwrap_err(), "followers[0].offset[1]");
+    assert_mentions(&msg, &["invalid value 5e99", "the leader starts at 6e99"]);
     for t_end in [2.0, 0.0] {
-        let mut s = Scenario::from_json(&base_with("\"offset\": [-2, 0]", "\"offset\": [1e200, 0]")).unwrap();
+        let mut s = Scenario::from_json(BASE).unwrap();
         s.simulation.t_end = t_end;
-        let err = simulate(&s, &s.simulation.options()).unwrap_err();
+        let mut model = s.model().unwrap();
+        model.offsets[0].x = 1e200;
+        let err = tvset::sim::Simulation::new(&model, &s.simulation.options()).and_then(|sim| sim.run()).unwrap_err();
         assert!(
             matches!(&err, Error::Diverged { t, vehicle: VehicleId::Follower(0), quantity, value }
                 if *t == 0.0 && quantity == "reference" && *value == 1e200),
@@ -348,8 +369,16 @@ fn huge_gain_diverges_with_time_vehicle_quantity_and_value() {
 }
 
 #[test]
-fn huge_leader_speed_is_caught_at_the_start_naming_the_leader() {
+fn huge_leader_speed_is_refused_by_name_and_caught_at_the_start_of_a_model() {
     let err = Scenario::from_json(&base_with("\"velocity\": [1, 0]", "\"velocity\": [1e300, 0]")).unwrap_err();
+    let msg = scenario_error_at(&err, "leader.path");
+    assert_mentions(&msg, &["velocity[0] at t = 0 is 1e300", "within ±1e100"]);
+    // A `Model` built directly with such a path: the simulator checks the leader at t = 0.
+    let s = Scenario::from_json(BASE).unwrap();
+    let mut model = s.model().unwrap();
+    let line = tvset::path::Line::new(nalgebra::Vector2::zeros(), nalgebra::Vector2::new(1e300, 0.0)).unwrap();
+    model.path = tvset::path::LeaderPath::Line(line);
+    let err = tvset::sim::Simulation::new(&model, &s.simulation.options()).unwrap_err();
     assert!(
         matches!(&err, Error::Diverged { t, vehicle: VehicleId::Leader, quantity, value }
             if *t == 0.0 && quantity == "reference" && *value == 1e300),

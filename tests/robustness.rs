@@ -316,7 +316,9 @@ fn signed_zeros_do_not_drop_hull_points() {
 }
 
 /// Found by the `scenario_json` fuzz target: a run of zero steps (`t_end = 0`) from a state of
-/// 1e300 returned `Ok` with a NaN control in its recording. It is now a divergence at t = 0.
+/// 1e300 returned `Ok` with a NaN control in its recording. Such a scenario is now refused by
+/// name (a start beyond the simulator's range), and a `Model` built with that state directly
+/// diverges at t = 0.
 #[test]
 fn zero_step_run_from_a_huge_state_is_an_error_not_a_nan() {
     let text = std::fs::read_to_string(concat!(
@@ -324,9 +326,16 @@ fn zero_step_run_from_a_huge_state_is_an_error_not_a_nan() {
         "/fuzz/corpus/scenario_json/regress-huge-state-zero-steps.json"
     ))
     .unwrap();
-    let s = Scenario::from_json(&text).unwrap();
+    let err = Scenario::from_json(&text).unwrap_err();
+    assert!(
+        matches!(&err, Error::Scenario { path, message } if path == "followers[0].initial_state[0]" && message.contains("1e300")),
+        "{err:?}"
+    );
+    let s = Scenario::from_json(&text.replace("1e300", "1")).unwrap();
     assert_eq!(s.simulation.t_end, 0.0);
-    let err = simulate(&s, &s.simulation.options()).unwrap_err();
+    let mut model = s.model().unwrap();
+    model.initial_states[0][0] = 1e300;
+    let err = tvset::sim::Simulation::new(&model, &s.simulation.options()).and_then(|sim| sim.run()).unwrap_err();
     // (Its start, 1e300, is beyond the divergence limit: reported before the run, naming the
     // component. Before, it was caught by the NaN control at t = 0, which is now finite.)
     assert!(

@@ -33,7 +33,7 @@ arrays are accepted and converted to float64. ``docs/bad_inputs.md`` (section "P
 * :func:`recycled_buffers` -- the recording buffers kept for later runs (``clear=True``
   frees them).
 * :mod:`tvset.plot` -- the paper's figures and an animation (needs ``pip install tvset[plot]``).
-* ``python -m tvset`` -- the command line (``run``, ``validate``).
+* ``python -m tvset`` -- the command line (``run``, ``validate``, ``fit``).
 * :class:`TvsetError` and its subclasses -- every error raised on purpose.
 
 Examples

@@ -45,6 +45,9 @@ def _run(args: argparse.Namespace) -> int:
     wants_samples = args.plots is not None or args.animation is not None
     if record_every == 0 and wants_samples:
         raise ValueError("--plots and --animation need recorded samples: use --record-every >= 1")
+    # (Checked before the run, not after it.)
+    if args.animation is not None and args.fps <= 0:
+        raise ValueError(f"--fps must be > 0, got {args.fps}")
     result = simulate(
         scenario,
         t_end=args.t_end,
@@ -250,7 +253,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     -------
     int
         0 on success, 1 on bad input or a failed run (with a one-line message on stderr),
-        2 for usage errors.
+        2 for usage errors, 141 when the reader of standard output closed it (``tvset run
+        ... | head``: the rest of the output is dropped, silently).
     """
     from ._errors import TvsetError
 
@@ -258,7 +262,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = parser.parse_args(argv)
     handler: Handler = args.handler
     try:
-        return handler(args)
+        status = handler(args)
+        sys.stdout.flush()  # (a closed pipe shows here rather than at exit)
+        return status
+    except BrokenPipeError:
+        # The reader went away: drop what is left (Python would flush it again at exit).
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
     except (TvsetError, OSError, ValueError, TypeError, ImportError, MemoryError) as err:
         print(f"tvset {args.command}: error: {_one_line(err)}", file=sys.stderr)
         return 1

@@ -7,7 +7,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable, Dict, Iterable, Iterator, List, Mapping, Optional, Sequence, Union
+from typing import Any, Callable, Dict, Iterable, Iterator, List, Literal, Mapping, Optional, Sequence, Union, overload
 
 import numpy as np
 
@@ -46,6 +46,9 @@ PathLike = Union[str, "os.PathLike[str]"]
 
 # The scalars of a result (besides the arrays and the events).
 _SCALARS = ("final_formation_error", "policy", "dt", "q", "m")
+
+# The guarded policy's safety guarantee, min l >= -1e-6 (README, "What it computes"): the summary's verdict.
+_SAFETY_TOLERANCE = 1e-6
 
 
 def _path_arg(path: Any, name: str = "path") -> Path:
@@ -324,7 +327,9 @@ class SimResult:
         Parameters
         ----------
         max_events : int, optional
-            Longer event logs show their first ``max_events - 10`` and last 10 entries.
+            The most events listed (default 40). A longer log lists its first
+            ``max_events - k`` and its last ``k = min(10, max_events // 2)`` events, with a
+            line counting those left out between them; ``0`` lists none.
 
         Returns
         -------
@@ -352,11 +357,11 @@ class SimResult:
         if self.events:
             lines.append(f"  {'t':>9}  {'vehicle':<12} {'event':<15} obstacle")
             shown: List[Optional[Dict[str, Any]]] = list(self.events)
-            if len(shown) > max(max_events, 11):
-                tail = 10
-                head_n = max(max_events, 11) - tail
+            if len(shown) > max_events:
+                tail = min(10, max_events // 2)
+                head_n = max_events - tail
                 skipped = len(shown) - head_n - tail
-                shown = shown[:head_n] + [None] + shown[-tail:]
+                shown = shown[:head_n] + [None] + (shown[-tail:] if tail else [])
             for e in shown:
                 if e is None:
                     lines.append(f"  {'...':>9}  ({skipped} more events)")
@@ -378,7 +383,12 @@ class SimResult:
                 vals = "".join(f"{_level_text(x):>13}" for x in row)
                 lines.append(f"  {vehicles[v]:<12}{vals}{int(self.switches[v]):>10}{str(bool(self.blocked[v])):>9}")
             worst = float(self.min_level.min())
-            verdict = "no vehicle entered an avoidance ellipse" if worst >= -1e-6 else "AN ELLIPSE WAS ENTERED"
+            if worst >= 0.0:
+                verdict = "no vehicle entered an avoidance ellipse"
+            elif worst >= -_SAFETY_TOLERANCE:
+                verdict = "an ellipse grazed, within the safety guarantee's tolerance (l >= -1e-6)"
+            else:
+                verdict = "AN ELLIPSE WAS ENTERED"
             lines.append(f"  overall minimum {_level_text(worst)}: {verdict}")
         else:
             lines.append("  (no obstacles)")
@@ -770,6 +780,14 @@ class _StderrProgress:
         stream.flush()
 
 
+def _bool_arg(value: Any, name: str) -> bool:
+    """``value`` as a ``bool``: a Python or numpy boolean (``np.True_``, as the binding takes
+    for its bool arguments), else a ``TypeError`` naming ``name``."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise TypeError(f"{name} must be a bool, got {type(value).__name__} {value!r:.60}")
+
+
 def _progress_arg(progress: Any) -> Optional[Callable[[int, int], Any]]:
     if progress is None or progress is False:
         return None
@@ -794,6 +812,68 @@ def _record_count(scenario: Scenario, t_end: Any, dt: Any, record_every: Any) ->
         return None
 
 
+@overload
+def simulate_many(
+    scenarios: Iterable[Scenario],
+    t_end: Optional[float] = ...,
+    dt: Optional[float] = ...,
+    policy: Optional[str] = ...,
+    record_every: Optional[int] = ...,
+    threads: Optional[int] = ...,
+    return_errors: Literal[False] = ...,
+    stack: Literal[False] = ...,
+    progress: Union[bool, Callable[[int, int], Any]] = ...,
+    pair_levels: Optional[str] = ...,
+) -> List[SimResult]: ...
+
+
+@overload
+def simulate_many(
+    scenarios: Iterable[Scenario],
+    t_end: Optional[float] = ...,
+    dt: Optional[float] = ...,
+    policy: Optional[str] = ...,
+    record_every: Optional[int] = ...,
+    threads: Optional[int] = ...,
+    return_errors: Literal[False] = ...,
+    *,
+    stack: Literal[True],
+    progress: Union[bool, Callable[[int, int], Any]] = ...,
+    pair_levels: Optional[str] = ...,
+) -> "BatchResult": ...
+
+
+@overload
+def simulate_many(
+    scenarios: Iterable[Scenario],
+    t_end: Optional[float] = ...,
+    dt: Optional[float] = ...,
+    policy: Optional[str] = ...,
+    record_every: Optional[int] = ...,
+    threads: Optional[int] = ...,
+    *,
+    return_errors: Literal[True],
+    stack: Literal[False] = ...,
+    progress: Union[bool, Callable[[int, int], Any]] = ...,
+    pair_levels: Optional[str] = ...,
+) -> List[Union[SimResult, Exception]]: ...
+
+
+@overload
+def simulate_many(
+    scenarios: Iterable[Scenario],
+    t_end: Optional[float] = ...,
+    dt: Optional[float] = ...,
+    policy: Optional[str] = ...,
+    record_every: Optional[int] = ...,
+    threads: Optional[int] = ...,
+    return_errors: bool = ...,
+    stack: bool = ...,
+    progress: Union[bool, Callable[[int, int], Any]] = ...,
+    pair_levels: Optional[str] = ...,
+) -> Union[List[SimResult], List[Union[SimResult, Exception]], "BatchResult"]: ...
+
+
 def simulate_many(
     scenarios: Iterable[Scenario],
     t_end: Optional[float] = None,
@@ -805,7 +885,7 @@ def simulate_many(
     stack: bool = False,
     progress: Union[bool, Callable[[int, int], Any]] = False,
     pair_levels: Optional[str] = None,
-) -> Any:
+) -> Union[List[SimResult], List[Union[SimResult, Exception]], "BatchResult"]:
     """Simulates many scenarios at once (Monte Carlo over initial states, gains, obstacles),
     spread over ``threads`` threads with the GIL released.
 
@@ -876,16 +956,14 @@ def simulate_many(
     >>> batch.states.shape, seen[-1]
     ((4, 201, 2, 4), (4, 4))
     """
-    if not isinstance(return_errors, bool):
-        raise TypeError(f"return_errors must be a bool, got {type(return_errors).__name__} {return_errors!r:.60}")
+    return_errors = _bool_arg(return_errors, "return_errors")
     if not isinstance(scenarios, (list, tuple)):
         # Any other iterable (a generator, a map) is read once, here: the runs and the results
         # below both need the items.
         if isinstance(scenarios, (str, bytes, Scenario)) or not isinstance(scenarios, Iterable):
             raise TypeError(f"scenarios must be a sequence of tvset.Scenario, got {type(scenarios).__name__}")
         scenarios = list(scenarios)
-    if not isinstance(stack, bool):
-        raise TypeError(f"stack must be a bool, got {type(stack).__name__} {stack!r:.60}")
+    stack = _bool_arg(stack, "stack")
     callback = _progress_arg(progress)
     if stack and return_errors:
         raise InvalidParameterError(
@@ -945,13 +1023,19 @@ def simulate_many(
     return out
 
 
+# The first bytes of a zip archive (an .npz file; an empty archive starts with its end record).
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
+
+
 def load(path: PathLike) -> SimResult:
     """Reads a result written by :meth:`SimResult.save`.
 
     Parameters
     ----------
     path : str or os.PathLike
-        The ``.npz`` file.
+        The ``.npz`` file. A path without the ``.npz`` suffix that names no file is read with
+        it, as :meth:`SimResult.save` appends it (``load("run")`` reads what ``save("run")``
+        wrote, ``run.npz``).
 
     Returns
     -------
@@ -974,7 +1058,16 @@ def load(path: PathLike) -> SimResult:
     True
     """
     source = _path_arg(path)
+    if source.suffix != ".npz" and not source.exists():
+        with_suffix = source.with_name(source.name + ".npz")
+        if with_suffix.exists():
+            source = with_suffix
     try:
+        with open(source, "rb") as f:
+            magic = f.read(4)
+        # (numpy reads anything else as a pickle, and its refusal suggests unpickling.)
+        if magic not in _ZIP_MAGIC:
+            raise TvsetIOError(f"i/o error on `{source}`: not a saved tvset result (not an .npz archive)")
         with np.load(source, allow_pickle=False) as npz:
             if "meta" not in npz.files:
                 raise TvsetIOError(f"i/o error on `{source}`: not a saved tvset result (no `meta` entry)")

@@ -282,8 +282,14 @@ SPEC: Dict[str, Entry] = {
     ),
     "Ellipse.enclosing": Entry(
         tvset.Ellipse.enclosing,
-        {"points": PTS, "margin": 0.1, "tolerance": 1e-9, "max_iterations": 1000},
-        {"points": "point2-batch", "margin": "real?", "tolerance": "real?", "max_iterations": "int?"},
+        {"points": PTS, "margin": 0.1, "tolerance": 1e-9, "max_iterations": 1000, "min_half_width": 0.1},
+        {
+            "points": "point2-batch",
+            "margin": "real?",
+            "tolerance": "real?",
+            "max_iterations": "int?",
+            "min_half_width": "real?",
+        },
         ("points",),
     ),
     "Ellipse.enclosing_circles": Entry(

@@ -148,6 +148,13 @@ def test_stacking_needs_the_same_shapes_and_names_the_field():
         tvset.simulate_many(two, t_end=1.0, stack=True, return_errors=True)
     with pytest.raises(TypeError, match="stack must be a bool"):
         tvset.simulate_many(two, t_end=1.0, stack=1)
+    # numpy booleans are bools here as in the binding's arguments (parallel=np.True_).
+    stacked = tvset.simulate_many(two, t_end=1.0, stack=np.bool_(True), return_errors=np.bool_(False))
+    assert isinstance(stacked, tvset.BatchResult)
+    listed = tvset.simulate_many(two, t_end=1.0, stack=np.False_, return_errors=np.True_)
+    assert isinstance(listed, list) and listed[0] == stacked[0]
+    with pytest.raises(TypeError, match="return_errors must be a bool, got str"):
+        tvset.simulate_many(two, t_end=1.0, return_errors="yes")
 
 
 def test_a_failing_run_raises_in_the_stacked_form():

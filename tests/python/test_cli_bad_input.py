@@ -146,6 +146,29 @@ def test_bad_option_values_are_one_line_errors(tmp_path):
     assert_one_line_error(run_cli("fit", pts, "--json", "--omega", "nan"), "fit", "omega")
 
 
+def test_a_bad_fps_is_refused_before_the_run(tmp_path):
+    out = run_cli("run", "--preset", "paper", "--animation", tmp_path / "x.gif", "--fps", "0")
+    assert_one_line_error(out, "run", "--fps must be > 0, got 0")
+    assert out.stdout == "" and not (tmp_path / "x.gif").exists()
+
+
+def test_a_reader_that_stops_early_ends_the_output_silently():
+    # `tvset run ... | head -1`: the reader gone (here before the summary is written, so that
+    # the write surely fails), the output is dropped with no error message and status 141.
+    env = dict(os.environ, MPLBACKEND="Agg")
+    with subprocess.Popen(
+        [sys.executable, "-m", "tvset", "run", "--preset", "paper", "--record-every", "0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env,
+    ) as p:
+        assert p.stdout is not None and p.stderr is not None
+        p.stdout.close()
+        err = p.stderr.read()
+        code = p.wait(timeout=300)
+    assert code == 141 and err == b"", (code, err)
+
+
 @pytest.mark.parametrize(
     "args",
     [

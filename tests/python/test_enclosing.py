@@ -270,6 +270,40 @@ def test_degenerate_input_is_an_invalid_parameter_error(pts, match):
     assert isinstance(info.value, ValueError) and isinstance(info.value, tvset.TvsetError)
 
 
+def test_degenerate_input_error_names_the_option_python_has():
+    line = [[0.0, 0.0], [1.0, 0.5], [2.0, 1.0], [3.0, 1.5]]
+    with pytest.raises(tvset.InvalidParameterError, match="min_half_width option") as info:
+        tvset.Ellipse.enclosing(line)
+    assert "FitOptions" not in str(info.value)
+
+
+@given(
+    st.lists(st.floats(-10.0, 10.0), min_size=1, max_size=8),
+    st.floats(-math.pi, math.pi),
+    st.floats(1e-3, 2.0),
+    st.tuples(st.floats(-50.0, 50.0), st.floats(-50.0, 50.0)),
+)
+def test_min_half_width_fits_collinear_points_by_a_thin_ellipse(ts, angle, w, center):
+    # Points on one line (a wall scanned edge-on; one point): with min_half_width every point is
+    # in the ellipse, which has the segment between the extreme points as an axis and the
+    # half-width w across it (area pi * span/2 * w), or for one point is the circle of radius w.
+    span = max(ts) - min(ts)
+    assume(span == 0.0 or span > 1e-6)
+    d = np.array([math.cos(angle), math.sin(angle)])
+    pts = np.array(center) + np.outer(ts, d)
+    e = tvset.Ellipse.enclosing(pts, min_half_width=w)
+    assert (e.level(pts) <= 1e-9).all()
+    along = span / 2 if span > 0.0 else w
+    assert sorted([e.a, e.b]) == pytest.approx(sorted([along, w]), rel=1e-6)
+    assert e.area == pytest.approx(math.pi * along * w, rel=1e-6)
+
+
+def test_min_half_width_must_be_positive():
+    for bad in (-1.0, 0.0, math.nan, math.inf):
+        with pytest.raises(tvset.InvalidParameterError, match="min_half_width"):
+            tvset.Ellipse.enclosing([[0.0, 0.0], [1.0, 0.0]], min_half_width=bad)
+
+
 def test_bad_margin_and_shape():
     corners = [[-2.0, -1.0], [2.0, -1.0], [2.0, 1.0], [-2.0, 1.0]]
     for margin in (-0.1, math.nan, math.inf):

@@ -101,14 +101,61 @@ def test_a_zero_order_hold_loop_on_the_paper_preset_stays_out_and_holds_the_form
     assert lowest >= -50 * dt**3, lowest
     ctrl.control(x)
     assert np.max(np.abs(x - ctrl.targets[:, :4])) < 1e-5
-    simulated = tvset.simulate(s, dt=dt, record_every=0).events
+    run = tvset.simulate(s, dt=dt, record_every=0)
+    simulated = run.events
     key = [(e["vehicle"], e["kind"], e["obstacle"]) for e in events]
     assert key == [(e["vehicle"], e["kind"], e["obstacle"]) for e in simulated]
     # Detections and cycles reached at the same times as in the simulator (to a step).
     for a, b in zip(events, simulated):
         if a["kind"] in ("detected", "reached_cycle"):
             assert abs(a["t"] - b["t"]) <= dt + 1e-9, (a, b)
-    assert ctrl.switches.tolist() == [4, 8] and not ctrl.blocked.any()
+    # The switches and blocked flags, leader first as in a SimResult (and as modes): the same.
+    assert ctrl.switches.shape == ctrl.blocked.shape == ctrl.modes.shape == (3,)
+    assert ctrl.switches.tolist() == run.switches.tolist() and ctrl.switches[1:].tolist() == [4, 8]
+    assert ctrl.blocked.tolist() == run.blocked.tolist() == [False, False, False]
+
+
+def test_the_leaders_switches_and_blocked_flag_are_the_simulators():
+    # The paper's rules leave the leader orbiting obstacle 2: flagged blocked at t = 83.03, by
+    # Onboard at the same call as in the simulator (the virtual leader does not depend on the
+    # followers' states, here fed as their own targets).
+    s = tvset.Scenario.paper()
+    ctrl = tvset.Onboard(s, policy="paper")
+    run = tvset.simulate(s, t_end=90.0, policy="paper", record_every=0)
+    (flagged,) = [e["t"] for e in run.events if e["vehicle"] == "leader" and e["kind"] == "blocked"]
+    x = s.initial_states.copy()
+    blocked_at = None
+    for _ in range(9000):
+        t = ctrl.t
+        ctrl.control(x)
+        x = ctrl.targets[:, :4].copy()
+        if blocked_at is None and ctrl.blocked[0]:
+            blocked_at = t
+    assert blocked_at == pytest.approx(flagged, abs=1e-9) and run.blocked[0]
+    assert ctrl.switches[0] == run.switches[0] > 0
+
+
+@pytest.mark.parametrize("off", [0.0, 1e-300, 1e-12, 0.5])
+def test_a_follower_measured_inside_an_ellipse_later_on_is_detected_even_at_its_centre(off):
+    # After the first call (which refuses a start inside), a follower measured inside obstacle
+    # 0 detects it and plans onto its cycle -- also at the very centre, where the level's
+    # gradient vanishes (it was taken for "not approaching" there, and the vehicle went on as
+    # if nothing were there); the control there is the limit of the controls beside it.
+    s = tvset.Scenario.paper()
+    c = tvset.Onboard(s)
+    x = s.initial_states.copy()
+    c.control(x)
+    centre = s.ellipses[0].center
+    x[0, :2] = centre + off
+    u = c.control(x)
+    assert [(e["vehicle"], e["kind"], e["obstacle"]) for e in c.events] == [(0, "detected", 0)]
+    assert tvset.MODE_NAMES[c.modes[1]] != "nominal" and np.isfinite(u).all()
+    if off == 0.0:
+        beside = tvset.Onboard(s)
+        beside.control(s.initial_states)
+        y = s.initial_states.copy()
+        y[0, :2] = centre + 1e-12
+        np.testing.assert_allclose(u, beside.control(y), rtol=1e-9)
 
 
 def test_the_sampled_law_held_lags_a_short_transition():
@@ -136,6 +183,7 @@ def test_attributes_before_and_after_a_call():
     np.testing.assert_array_equal(c.leader, s.leader_path(0.0))
     assert c.targets.shape == (2, 6) and not c.targets.any()
     assert c.switches.dtype == np.uint32 and c.blocked.dtype == np.bool_
+    assert c.switches.tolist() == [0, 0, 0] and c.blocked.tolist() == [False, False, False]
     assert c.events == []
     u = c.control(s.initial_states)
     assert u.shape == (2, 2) and u.dtype == np.float64

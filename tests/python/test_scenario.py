@@ -157,6 +157,27 @@ def test_non_finite_numbers_in_a_dict_are_named_by_path_and_value(value, path, w
             tvset.Scenario.from_dict(d)
 
 
+@pytest.mark.parametrize("value, digits", [(10**400, 401), (-(10**309), 310)])
+@pytest.mark.parametrize(
+    "path, where",
+    [
+        (("obstacles", 0, "a"), "obstacles[0].a"),
+        (("followers", 1, "offset", 0), "followers[1].offset[0]"),
+        (("simulation", "record_every"), "simulation.record_every"),
+    ],
+)
+def test_an_integer_beyond_float64_in_a_dict_is_named_by_path(value, digits, path, where):
+    # (It was reported at `<root>` with the line and column of the JSON text written
+    # internally.) An integer within the range is a number as before.
+    with pytest.raises(tvset.ScenarioError) as info:
+        tvset.Scenario.from_dict(mutate(path, value))
+    assert str(info.value) == (
+        f"scenario error at `{where}`: number out of range: an integer of {digits} digits, "
+        "beyond float64 (about 1.8e308)"
+    )
+    assert tvset.Scenario.from_dict(mutate(("obstacles", 0, "a"), 3)).obstacles[0]["a"] == 3.0
+
+
 def _rust_float(v: float) -> str:
     return "NaN" if v != v else ("inf" if v > 0 else "-inf")
 
@@ -220,6 +241,25 @@ def test_leader_starting_inside_is_rejected():
 def test_scenario_cannot_be_constructed_directly():
     with pytest.raises(TypeError):
         tvset.Scenario()  # type: ignore[call-arg]
+
+
+def test_a_scenarios_arrays_are_read_only_and_its_dicts_copies():
+    # Writing into what a property returns would change nothing: the arrays refuse it, the
+    # dicts and lists are new each time (a changed scenario goes through to_dict/from_dict).
+    s = tvset.Scenario.paper()
+    for name in ("offsets", "initial_states"):
+        a = getattr(s, name)
+        assert not a.flags.writeable
+        with pytest.raises(ValueError, match="read-only"):
+            a[0, 0] = 3.0
+        b = a.copy()
+        b[0, 0] = 3.0  # a copy is the user's to change
+        assert getattr(s, name)[0, 0] == tvset.Scenario.paper().to_dict()["followers"][0][
+            "offset" if name == "offsets" else "initial_state"
+        ][0]
+    s.controller["gamma"] = 0.9
+    s.obstacles[0]["a"] = 3.0
+    assert s.controller["gamma"] == 0.2 and s.obstacles[0]["a"] != 3.0 and s == tvset.Scenario.paper()
 
 
 def test_scenarios_are_independent_values():

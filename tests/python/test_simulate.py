@@ -4,6 +4,7 @@ errors, save/load, and the recorded run checked against independent numpy comput
 from __future__ import annotations
 
 import pickle
+import re
 import threading
 
 import numpy as np
@@ -332,13 +333,36 @@ def test_wrong_scenario_type():
 
 
 def test_divergence_is_a_simulation_error(paper):
+    # 9e99 is within the simulator's range; a gain of 1e4 takes the velocity past it at once.
     d = paper.to_dict()
-    d["followers"][0]["initial_state"] = [-20.0, -2.0, 1e200, 0.0]
+    d["followers"][0]["initial_state"] = [-20.0, -2.0, 9e99, 0.0]
+    d["controller"] = {"gamma": 1.0, "c0": 1e4}
     s = tvset.Scenario.from_dict(d)
-    with pytest.raises(tvset.SimulationError, match="diverged") as info:
+    with pytest.raises(tvset.SimulationError, match="diverged at t = 0.01: follower 0 has state") as info:
         tvset.simulate(s, t_end=1.0)
     assert isinstance(info.value, RuntimeError)
-    assert "follower 0" in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "field, value, path, says",
+    [
+        (("followers", 0, "initial_state"), [-20.0, -2.0, 1e200, 0.0], "followers[0].initial_state[2]", "1e200"),
+        (("followers", 0, "offset"), [1e101, 0.0], "followers[0].offset[0]", "1e101"),
+        (("leader", "path", "amplitude"), 1e101, "leader.path", "velocity[1] at t = 0 is 3e100"),
+        (("leader", "path", "speed"), 1e101, "leader.path", "velocity[0] at t = 0 is 1e101"),
+    ],
+)
+def test_a_start_beyond_the_simulators_range_is_a_scenario_error(paper, field, value, path, says):
+    # A scenario, not a run: refused at construction (a ValueError naming the field), never a
+    # SimulationError (a RuntimeError) from a constructor.
+    d = paper.to_dict()
+    at = d
+    for key in field[:-1]:
+        at = at[key]
+    at[field[-1]] = value
+    with pytest.raises(tvset.ScenarioError, match=re.escape(f"scenario error at `{path}`")) as info:
+        tvset.Scenario.from_dict(d)
+    assert isinstance(info.value, ValueError) and says in str(info.value) and "1e100" in str(info.value)
 
 
 def test_summary(guarded, literal):
@@ -353,6 +377,38 @@ def test_summary(guarded, literal):
     # A long event log is shortened.
     assert len(long.splitlines()) < 80 and "more events" in long
     assert repr(guarded).startswith("SimResult(n=8001, q=2, m=3, policy='guarded'")
+
+
+def test_summary_verdict_tells_a_graze_within_the_tolerance_from_a_clean_run(paper):
+    # At dt = 0.1 the leader grazes an ellipse by less than the guarantee's 1e-6: the verdict
+    # says so rather than "no vehicle entered" (nor "entered").
+    r = tvset.simulate(paper, dt=0.1, record_every=0)
+    worst = float(r.min_level.min())
+    assert -1e-6 <= worst < 0.0, worst
+    line = [x for x in r.summary().splitlines() if "overall minimum" in x][0]
+    assert line.endswith("an ellipse grazed, within the safety guarantee's tolerance (l >= -1e-6)"), line
+
+
+@pytest.mark.parametrize("max_events", [0, 1, 2, 5, 11, 40, 356, 357, 1000])
+def test_summary_lists_at_most_max_events(literal, max_events):
+    n = len(literal.events)
+    assert n == 357
+    lines = literal.summary(max_events=max_events).splitlines()
+    start = lines.index(f"events ({n}):")
+    block = lines[start + 1 : lines.index("", start)]
+    rows = [x for x in block[1:] if "more events" not in x]
+    skipped = [x for x in block if "more events" in x]
+    assert len(rows) == min(n, max_events), block[:3]
+    if max_events < n:
+        tail = min(10, max_events // 2)
+        assert skipped == [f"  {'...':>9}  ({n - max_events} more events)"]
+        # The first rows are the log's first events, the last its last.
+        first = [f"{e['t']:9.2f}" for e in literal.events[: max_events - tail]]
+        assert [x[2:11] for x in rows[: max_events - tail]] == first
+        if tail:
+            assert [x[2:11] for x in rows[-tail:]] == [f"{e['t']:9.2f}" for e in literal.events[-tail:]]
+    else:
+        assert skipped == []
 
 
 def test_mode_names(guarded):
@@ -392,6 +448,25 @@ def test_saved_file_needs_no_pickle(guarded, tmp_path):
     with np.load(path, allow_pickle=False) as npz:
         assert "meta" in npz.files and npz["meta"].shape == ()
         np.testing.assert_array_equal(npz["states"], guarded.states)
+
+
+def test_load_finds_the_file_save_named(guarded, tmp_path):
+    # save("run") writes run.npz (as numpy does); load("run") reads it.
+    assert guarded.save(tmp_path / "run").name == "run.npz"
+    assert tvset.load(tmp_path / "run") == guarded and tvset.load(str(tmp_path / "run")) == guarded
+    # A file of that very name is read as it is (and refused when it is no archive).
+    (tmp_path / "run").write_text("{}")
+    with pytest.raises(tvset.TvsetIOError, match="not an .npz archive"):
+        tvset.load(tmp_path / "run")
+
+
+def test_load_of_another_kind_of_file_does_not_suggest_unpickling(tmp_path):
+    for name, data in [("r.json", b'{"a": 1}'), ("r.npz", b"not a zip file"), ("empty.npz", b"")]:
+        (tmp_path / name).write_bytes(data)
+        with pytest.raises(tvset.TvsetIOError, match="not a saved tvset result") as info:
+            tvset.load(tmp_path / name)
+        assert name in str(info.value) and "not an .npz archive" in str(info.value)
+        assert "pickle" not in str(info.value)
 
 
 def test_load_errors(tmp_path):

@@ -566,14 +566,14 @@ fn fit_point_set(name: &str, points: &[Vector2<f64>], opts: &FitOptions) -> Resu
                         name,
                         format!("{} point(s), {k} distinct", points.len()),
                         "at least 3 distinct points not all on one line \
-                         (or FitOptions::min_half_width for a thin-ellipse fallback)",
+                         (or the min_half_width option for a thin-ellipse fallback)",
                     ),
                     Degenerate::Collinear(rw) => Error::invalid(
                         name,
                         format!("{} points on one line (relative width {rw:.3e})", points.len()),
                         format!(
                             "points not all on one line (relative width >= {COLLINEAR_RELATIVE_WIDTH:e}; \
-                             or FitOptions::min_half_width for a thin-ellipse fallback)"
+                             or the min_half_width option for a thin-ellipse fallback)"
                         ),
                     ),
                 });

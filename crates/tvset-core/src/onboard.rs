@@ -486,6 +486,20 @@ impl Onboard {
         self.last_leader_step().stages[0]
     }
 
+    /// The leader's mode switches so far (through the last call; 0 before the first).
+    pub fn leader_switches(&self) -> u32 {
+        if self.n == 0 {
+            0
+        } else {
+            self.last_leader_step().switches
+        }
+    }
+
+    /// Whether the leader has been reported blocked (by the last call).
+    pub fn leader_blocked(&self) -> bool {
+        self.n > 0 && self.last_leader_step().blocked
+    }
+
     /// Mode switches of follower `i` so far.
     pub fn follower_switches(&self, i: usize) -> u32 {
         self.followers[i].sup.switches()

@@ -92,7 +92,8 @@ impl Path for Line {
     }
 }
 
-/// The natural cubic spline through timed waypoints (C²).
+/// The natural cubic spline through timed waypoints (C²); before the first time and after the
+/// last, the straight line at the spline's velocity there (constant speed, no acceleration).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Waypoints {
     times: Vec<f64>,

@@ -40,10 +40,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::FormationController;
 use crate::ellipse::Ellipse;
-use crate::error::{Error, Result};
+use crate::error::{num, Error, Result};
 use crate::obstacle::{Obstacle, ObstacleField, Rotation};
-use crate::path::{LeaderPath, Line, Sinusoid, Waypoints};
-use crate::sim::{Model, SimOptions};
+use crate::path::{LeaderPath, Line, Path, Sinusoid, Waypoints};
+use crate::sim::{Model, SimOptions, DIVERGENCE_LIMIT};
 use crate::supervisor::AvoidanceConfig;
 
 /// A whole scenario, as read from a file.
@@ -247,6 +247,12 @@ impl SimulationSpec {
     pub fn options(&self) -> SimOptions {
         SimOptions { t_end: self.t_end, dt: self.dt, record_every: self.record_every, ..Default::default() }
     }
+}
+
+/// Whether `v` is outside the simulator's range (`|v| > DIVERGENCE_LIMIT`, or NaN: an overflow
+/// times zero).
+fn beyond_range(v: f64) -> bool {
+    v.is_nan() || v.abs() > DIVERGENCE_LIMIT
 }
 
 /// Prefixes the parameter name of a validation error with a field path.
@@ -489,6 +495,22 @@ impl Scenario {
                     .map_err(|e| at("leader.path", e))?,
             ),
         };
+        // Within the simulator's range (`DIVERGENCE_LIMIT`): a scenario whose references or
+        // states start beyond it is a bad scenario, not a run that diverges at `t = 0`.
+        let start = path.sample(0.0);
+        let kinds = [("position", start.pos), ("velocity", start.vel), ("acceleration", start.acc)];
+        for (what, v) in kinds {
+            if let Some(k) = (0..2).find(|&k| beyond_range(v[k])) {
+                return Err(Error::Scenario {
+                    path: "leader.path".into(),
+                    message: format!(
+                        "invalid value: the reference's {what}[{k}] at t = 0 is {}: expected every component \
+                         of its position, velocity and acceleration within ±1e100 (the simulator's range)",
+                        num(v[k])
+                    ),
+                });
+            }
+        }
         if self.followers.is_empty() {
             return Err(Error::Scenario {
                 path: "followers".into(),
@@ -503,6 +525,29 @@ impl Scenario {
             crate::error::finite_all("offset", &f.offset).map_err(|e| at(&format!("followers[{i}]"), e))?;
             crate::error::finite_all("initial_state", &f.initial_state)
                 .map_err(|e| at(&format!("followers[{i}]"), e))?;
+            // (The follower's reference at `t = 0` is the leader's position plus the offset.)
+            for k in 0..2 {
+                let v = f.offset[k];
+                if beyond_range(v) || beyond_range(start.pos[k] + v) {
+                    let expected = format!(
+                        "an offset that keeps the formation target within ±1e100 (the simulator's range; \
+                         the leader starts at {})",
+                        num(start.pos[k])
+                    );
+                    return Err(at(
+                        &format!("followers[{i}]"),
+                        Error::invalid(format!("offset[{k}]"), num(v), expected),
+                    ));
+                }
+            }
+            if let Some(k) = (0..4).find(|&k| beyond_range(f.initial_state[k])) {
+                let e = Error::invalid(
+                    format!("initial_state[{k}]"),
+                    num(f.initial_state[k]),
+                    "a state within ±1e100 (the simulator's range)",
+                );
+                return Err(at(&format!("followers[{i}]"), e));
+            }
             offsets.push(Vector2::from(f.offset));
             states.push(Vector4::from(f.initial_state));
         }

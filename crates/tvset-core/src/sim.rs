@@ -308,8 +308,8 @@ pub(crate) struct LeaderStep {
     pub(crate) n_events: u8,
     /// The leader's mode switches up to this step, and whether it has been reported blocked:
     /// its metrics as of this step (the supervisor itself is planned ahead, past the end).
-    switches: u32,
-    blocked: bool,
+    pub(crate) switches: u32,
+    pub(crate) blocked: bool,
 }
 
 impl LeaderStep {

@@ -496,6 +496,16 @@ pub fn f64_array<'py>(py: Python<'py>, shape: &[usize], data: Vec<f64>) -> PyRes
     Ok(arr.into_pyarray(py).into_any())
 }
 
+/// [`f64_array`], read-only (`writeable` cleared): a copy of a value that writing into would
+/// not change (a scenario's arrays), so that such a write raises instead of doing nothing.
+pub fn readonly_f64_array<'py>(py: Python<'py>, shape: &[usize], data: Vec<f64>) -> PyResult<Bound<'py, PyAny>> {
+    let arr = f64_array(py, shape, data)?;
+    let kwargs = pyo3::types::PyDict::new(py);
+    kwargs.set_item(intern!(py, "write"), false)?;
+    arr.call_method(intern!(py, "setflags"), (), Some(&kwargs))?;
+    Ok(arr)
+}
+
 /// A bool argument: a Python `bool` or a 0-d numpy bool (`np.True_`), else a `TypeError`
 /// naming `name` (an int or a str is not taken for a truth value).
 pub fn bool_arg(p: &Bound<'_, PyAny>, name: &str) -> PyResult<bool> {

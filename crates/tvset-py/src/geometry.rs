@@ -22,6 +22,7 @@ fn v2(p: [f64; 2]) -> Vector2<f64> {
 fn fit_options(
     tolerance: Option<&Bound<'_, PyAny>>,
     max_iterations: Option<&Bound<'_, PyAny>>,
+    min_half_width: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<FitOptions> {
     let tolerance = opt_real(tolerance, "tolerance")?.unwrap_or(1e-9);
     let max_iterations = match max_iterations {
@@ -33,7 +34,8 @@ fn fit_options(
         }
         _ => 10_000,
     };
-    Ok(FitOptions { tolerance, max_iterations, min_half_width: None })
+    let min_half_width = opt_real(min_half_width, "min_half_width")?;
+    Ok(FitOptions { tolerance, max_iterations, min_half_width })
 }
 
 /// An `Ellipse` argument; anything else is a `TypeError` naming `name`.
@@ -328,6 +330,12 @@ impl Ellipse {
     /// max_iterations : int, optional
     ///     Bound on the iteration steps, ``>= 1`` (default 10000). If it is reached first, the
     ///     ellipse still contains every point but may be less tight.
+    /// min_half_width : float, optional
+    ///     For points with no enclosing ellipse of positive area (fewer than 3 distinct
+    ///     points, or all on one line: a wall scanned edge-on) and ``margin == 0``: ``None``
+    ///     (the default) makes them an error; a half-width ``w > 0`` fits instead the thin
+    ///     ellipse along the segment between the extreme points with semi-minor axis ``w``
+    ///     (a circle of radius ``w`` for one point), scaled to contain every point.
     ///
     /// Returns
     /// -------
@@ -337,9 +345,10 @@ impl Ellipse {
     /// Raises
     /// ------
     /// InvalidParameterError
-    ///     With ``margin == 0``: fewer than 3 distinct points, or collinear points (no
-    ///     enclosing ellipse of positive area exists); always: a NaN or infinite coordinate, a
-    ///     negative or non-finite margin, or invalid options (also a ``ValueError``).
+    ///     With ``margin == 0`` and no ``min_half_width``: fewer than 3 distinct points, or
+    ///     collinear points (no enclosing ellipse of positive area exists); always: a NaN or
+    ///     infinite coordinate, a negative or non-finite margin, or invalid options (also a
+    ///     ``ValueError``).
     /// ValueError
     ///     For a wrong shape.
     ///
@@ -361,10 +370,13 @@ impl Ellipse {
     /// True
     /// >>> grown.area > e.area
     /// True
+    /// >>> wall = tvset.Ellipse.enclosing([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]], min_half_width=0.2)
+    /// >>> bool((wall.level([[0.0, 0.0], [3.0, 0.0]]) <= 1e-9).all()), round(min(wall.a, wall.b), 9)
+    /// (True, 0.2)
     #[staticmethod]
     #[pyo3(
-        signature = (points, margin = None, tolerance = None, max_iterations = None),
-        text_signature = "(points, margin=0.0, tolerance=1e-09, max_iterations=10000)"
+        signature = (points, margin = None, tolerance = None, max_iterations = None, min_half_width = None),
+        text_signature = "(points, margin=0.0, tolerance=1e-09, max_iterations=10000, min_half_width=None)"
     )]
     fn enclosing(
         py: Python<'_>,
@@ -372,6 +384,7 @@ impl Ellipse {
         margin: Option<&Bound<'_, PyAny>>,
         tolerance: Option<&Bound<'_, PyAny>>,
         max_iterations: Option<&Bound<'_, PyAny>>,
+        min_half_width: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let margin = opt_real(margin, "margin")?.unwrap_or(0.0);
         let pts = Rows::<2>::extract(points, "points")?;
@@ -381,7 +394,7 @@ impl Ellipse {
                 fmt_shape(&pts.shape())
             )));
         }
-        let opts = fit_options(tolerance, max_iterations)?;
+        let opts = fit_options(tolerance, max_iterations, min_half_width)?;
         let inner = py.detach(|| {
             let v: Vec<Vector2<f64>> = pts.rows.iter().map(|&p| v2(p)).collect();
             if margin == 0.0 {
@@ -464,7 +477,7 @@ impl Ellipse {
         if let Some(i) = r.data.iter().position(|&radius| radius <= 0.0) {
             return Err(PyTvsetError(CoreError::invalid(format!("radii[{i}]"), r.data[i], "a radius > 0")).into());
         }
-        let opts = fit_options(tolerance, max_iterations)?;
+        let opts = fit_options(tolerance, max_iterations, None)?;
         let inner = py.detach(|| {
             let circles: Vec<Circle> =
                 c.rows.iter().zip(&r.data).map(|(&p, &radius)| Circle::new(v2(p), radius)).collect();

@@ -279,18 +279,24 @@ impl Onboard {
         f64_array(py, &[q, 6], data)
     }
 
-    /// Each follower's mode switches so far, ``(q,)`` uint32.
+    /// The mode switches so far, ``(q + 1,)`` uint32, leader first (as ``modes`` and
+    /// ``SimResult.switches``).
     #[getter]
     fn switches<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let q = self.inner.n_followers();
-        typed_array(py, &[q], (0..q).map(|i| self.inner.follower_switches(i)).collect())
+        let mut s = vec![self.inner.leader_switches()];
+        s.extend((0..q).map(|i| self.inner.follower_switches(i)));
+        typed_array(py, &[q + 1], s)
     }
 
-    /// Whether each follower has been reported blocked, ``(q,)`` bool.
+    /// Whether each vehicle has been reported blocked, ``(q + 1,)`` bool, leader first (as
+    /// ``modes`` and ``SimResult.blocked``).
     #[getter]
     fn blocked<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let q = self.inner.n_followers();
-        bool_array(py, &[q], (0..q).map(|i| self.inner.follower_blocked(i)).collect())
+        let mut b = vec![self.inner.leader_blocked()];
+        b.extend((0..q).map(|i| self.inner.follower_blocked(i)));
+        bool_array(py, &[q + 1], b)
     }
 
     fn __repr__(&self) -> String {

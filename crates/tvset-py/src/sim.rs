@@ -25,7 +25,7 @@ use tvset_core::{Error, VehicleId};
 
 use crate::arrays::{
     bool_arg, bool_array, check_alloc, check_bytes, check_results, f64_array, integer, not_a, opt_real,
-    scalar_or_vector, short_repr, type_name, typed_array,
+    readonly_f64_array, scalar_or_vector, short_repr, type_name, typed_array,
 };
 use crate::errors::{core, PyTvsetError};
 use crate::recycle;
@@ -99,9 +99,36 @@ const EVENTS: [EventKind; 5] =
 ///       "simulation": {"t_end": 80.0, "dt": 0.01, "record_every": 1}
 ///     }
 ///
-/// ``leader.path.kind`` is ``"sinusoid"`` (``origin``, ``speed``, ``amplitude``,
-/// ``frequency``), ``"line"`` (``start``, ``velocity``) or ``"waypoints"`` (``times``,
-/// ``points``: a natural cubic spline).
+/// Only ``leader`` and ``followers`` are required; every other section and field takes the
+/// default shown (the paper's values, or for the supervisor the reference implementation's),
+/// and ``obstacles`` defaults to none. Times are in seconds, lengths in the scenario's unit.
+///
+/// * ``leader.path.kind``: ``"sinusoid"`` (``origin`` ``[0, 0]``, ``speed`` 1, ``amplitude`` 2,
+///   ``frequency`` 0.3: ``x = x0 + speed·t``, ``y = y0 + amplitude·sin(frequency·t)``),
+///   ``"line"`` (``start``, ``velocity``) or ``"waypoints"`` (``times``, ``points``: a natural
+///   cubic spline through them; after the last time the leader goes on in a straight line at
+///   the spline's final velocity, before the first it comes along the line of its initial
+///   one).
+/// * ``followers[i]``: ``offset`` ``[l_x, l_y]`` from the leader (eq 28) and
+///   ``initial_state`` ``[x, y, ẋ, ẏ]``.
+/// * ``controller``: ``gamma`` in (0, 1], the guaranteed decay rate of ``V`` (eq 32), and
+///   ``c0`` > 0, the extra damping of eq 11.
+/// * ``obstacles[i]``: ``center``, semi-axes ``a`` and ``b`` (> 0), orientation ``phi`` (rad,
+///   default 0), and the limit cycle's rotation: ``omega`` (rad/s, non-zero, > 0
+///   counter-clockwise), or a magnitude (``omega`` > 0 or a mean ``speed`` along the cycle)
+///   with ``direction`` ``"ccw"``, ``"cw"`` or ``"auto"`` (the side picked per vehicle and
+///   encounter; ``speed`` alone means ``"auto"``).
+/// * ``avoidance``: ``policy`` (``"guarded"``, the default, keeps the safety, no-chattering
+///   and liveness guarantees; ``"paper"`` the paper's literal rules); ``safety_level`` ``k``
+///   > 0 (a vehicle detects an obstacle inside its level ``l < k``, eq 14); ``transition_in``
+///   and ``transition_out``, the durations of the quintics onto the cycle and back to the
+///   formation (eq 35); ``max_revolutions``, the full turns on one obstacle's cycle after
+///   which a vehicle is reported blocked (an event and ``SimResult.blocked``);
+///   ``lookahead`` (>= ``transition_out``), how far ahead the formation target must be
+///   clear of the obstacle before a guarded exit; ``emergency_time``, within which a just-left
+///   obstacle in the velocity's way is detected again.
+/// * ``simulation``: the defaults of :func:`tvset.simulate`'s ``t_end``, ``dt`` and
+///   ``record_every`` (0 records nothing).
 ///
 /// Raises
 /// ------
@@ -344,7 +371,13 @@ impl Scenario {
         // JSON has no NaN or infinity: name the first one by its path, as TOML's validation does.
         // (`data` is a dict, so the path names at least one key.)
         if let Some((path, value)) = first_non_finite(data, String::new())? {
-            return Err(PyTvsetError(Error::Scenario { path, message: format!("non-finite value {value}") }).into());
+            let message = match value {
+                NonFinite::Float(v) => format!("non-finite value {v}"),
+                NonFinite::Int(digits) => {
+                    format!("number out of range: an integer of {digits} digits, beyond float64 (about 1.8e308)")
+                }
+            };
+            return Err(PyTvsetError(Error::Scenario { path, message }).into());
         }
         let json = py.import(intern!(py, "json"))?;
         // numpy arrays and scalars become lists and numbers; anything else is refused by name.
@@ -466,7 +499,8 @@ impl Scenario {
     /// The obstacles as dicts with keys ``center``, ``a``, ``b``, ``phi``, ``omega``,
     /// ``speed`` and ``direction`` (``None`` where the file leaves them out; see the scenario
     /// schema: ``omega`` signed, or a magnitude with ``direction`` ``"ccw"``, ``"cw"`` or
-    /// ``"auto"``, or a mean ``speed`` along the cycle).
+    /// ``"auto"``, or a mean ``speed`` along the cycle). A new list each time: editing it
+    /// changes nothing (a changed scenario is built with ``to_dict`` and ``from_dict``).
     #[getter]
     fn obstacles<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let list = PyList::empty(py);
@@ -502,18 +536,20 @@ impl Scenario {
         Ok(model.obstacles.obstacles().iter().map(|o| LimitCycle { inner: *o.cycle() }).collect())
     }
 
-    /// The formation offsets ``(l_x, l_y)`` from the leader (eq 28), shape ``(q, 2)``.
+    /// The formation offsets ``(l_x, l_y)`` from the leader (eq 28), shape ``(q, 2)``, read-only
+    /// (a scenario does not change: build a changed one with ``to_dict`` and ``from_dict``).
     #[getter]
     fn offsets<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let q = self.inner.followers.len();
-        f64_array(py, &[q, 2], self.inner.followers.iter().flat_map(|f| f.offset).collect())
+        readonly_f64_array(py, &[q, 2], self.inner.followers.iter().flat_map(|f| f.offset).collect())
     }
 
-    /// The followers' initial states ``[x, y, ẋ, ẏ]``, shape ``(q, 4)``.
+    /// The followers' initial states ``[x, y, ẋ, ẏ]``, shape ``(q, 4)``, read-only (as
+    /// ``offsets``).
     #[getter]
     fn initial_states<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let q = self.inner.followers.len();
-        f64_array(py, &[q, 4], self.inner.followers.iter().flat_map(|f| f.initial_state).collect())
+        readonly_f64_array(py, &[q, 4], self.inner.followers.iter().flat_map(|f| f.initial_state).collect())
     }
 
     /// The supervisor's policy, ``"guarded"`` or ``"paper"``.
@@ -528,7 +564,8 @@ impl Scenario {
         self.inner.avoidance.safety_level
     }
 
-    /// The controller's gains as a dict with keys ``gamma`` and ``c0``.
+    /// The controller's gains as a dict with keys ``gamma`` and ``c0`` (a new dict each time, as
+    /// ``obstacles``).
     #[getter]
     fn controller<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
@@ -537,7 +574,8 @@ impl Scenario {
         Ok(d)
     }
 
-    /// The default run options as a dict with keys ``t_end``, ``dt``, ``record_every``.
+    /// The default run options as a dict with keys ``t_end``, ``dt``, ``record_every`` (a new
+    /// dict each time, as ``obstacles``).
     #[getter]
     fn simulation<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let s = self.inner.simulation;
@@ -1173,12 +1211,22 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 }
 
 /// The path (`followers[0].initial_state[3]`, as the scenario errors spell it) and value of the
-/// first non-finite float in `obj`'s dicts, lists and tuples (numpy arrays and scalars through
-/// their `tolist`), in the order `json.dumps` writes them.
-fn first_non_finite(obj: &Bound<'_, PyAny>, path: String) -> PyResult<Option<(String, f64)>> {
+/// first non-finite float, or integer beyond the float64 range, in `obj`'s dicts, lists and
+/// tuples (numpy arrays and scalars through their `tolist`), in the order `json.dumps` writes
+/// them.
+fn first_non_finite(obj: &Bound<'_, PyAny>, path: String) -> PyResult<Option<(String, NonFinite)>> {
     if let Ok(f) = obj.cast::<pyo3::types::PyFloat>() {
         let v = f.value();
-        return Ok((!v.is_finite()).then_some((path, v)));
+        return Ok((!v.is_finite()).then_some((path, NonFinite::Float(v))));
+    }
+    if obj.is_instance_of::<pyo3::types::PyInt>() && !obj.is_instance_of::<pyo3::types::PyBool>() {
+        // (JSON would hold its digits, and the parser then calls the number out of range at a
+        // line and column of the internal text.)
+        if obj.extract::<f64>().is_err() {
+            let digits = obj.str()?.to_string().trim_start_matches('-').len();
+            return Ok(Some((path, NonFinite::Int(digits))));
+        }
+        return Ok(None);
     }
     if let Ok(d) = obj.cast::<PyDict>() {
         for (k, v) in d.iter() {
@@ -1202,6 +1250,13 @@ fn first_non_finite(obj: &Bound<'_, PyAny>, path: String) -> PyResult<Option<(St
         return first_non_finite(&obj.call_method0(intern!(obj.py(), "tolist"))?, path);
     }
     Ok(None)
+}
+
+/// What [`first_non_finite`] found: a NaN or infinite float, or an integer (its number of
+/// digits) beyond the float64 range.
+enum NonFinite {
+    Float(f64),
+    Int(usize),
 }
 
 #[cfg(test)]
