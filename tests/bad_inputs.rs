@@ -481,3 +481,21 @@ proptest::proptest! {
         }
     }
 }
+
+#[test]
+fn toml_in_a_file_not_named_toml_is_read_as_json_and_says_so() {
+    let dir = std::env::temp_dir().join(format!("tvset-bad-inputs-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let toml = Scenario::from_json(BASE).unwrap().to_toml().unwrap();
+    for (name, hint) in [("s.tml", true), ("s", true), ("s.json", false)] {
+        let path = dir.join(name);
+        std::fs::write(&path, &toml).unwrap();
+        // (The parser stops at the first `[` of `[leader.path]`, an array's first element.)
+        let msg = scenario_error_at(&Scenario::load(&path).unwrap_err(), "[0]");
+        assert_eq!(msg.contains("(read as JSON: only a file whose name ends in .toml is read as TOML)"), hint, "{msg}");
+    }
+    let path = dir.join("s.toml");
+    std::fs::write(&path, &toml).unwrap();
+    assert_eq!(Scenario::load(&path).unwrap(), Scenario::from_json(BASE).unwrap());
+    std::fs::remove_dir_all(&dir).unwrap();
+}

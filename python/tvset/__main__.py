@@ -7,7 +7,8 @@ a scenario file. ``tvset fit POINTS.csv`` prints the minimum-area ellipse enclos
 (``--margin`` grows the obstacle first, ``--json`` prints an obstacle entry). Bad input ends
 with exit status 1 and a one-line message on stderr naming the file and the field (or the
 line of a CSV file), never a traceback; usage errors (unknown options, a non-number for a
-numeric option) with status 2 (argparse).
+numeric option) with status 2 (argparse); a reader of the output that goes away (``| head
+-1``) with status 141, silently, the rest of the output dropped and the files still written.
 
 Each subcommand is one ``_add_<name>`` function registering its parser and a handler; add a
 new one to ``_COMMANDS``.
@@ -27,6 +28,28 @@ if TYPE_CHECKING:  # pragma: no cover
 PRESETS = ("paper",)
 
 Handler = Callable[[argparse.Namespace], int]
+
+# Whether standard output's reader went away (`tvset run ... | head -1`): the rest of the
+# output is dropped, the command goes on (it may still have files to write) and exits with 141.
+_stdout_closed = False
+
+
+def _say(text: str) -> None:
+    """Prints ``text`` (and flushes it) unless standard output's reader has gone; then drops
+    it and the rest of the output, silently (the command's status is then 141)."""
+    global _stdout_closed
+    if _stdout_closed:
+        return
+    try:
+        print(text)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _stdout_closed = True
+        # (Python would flush the buffered rest again at exit, and fail again.)
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
 
 
 def _scenario_from(args: argparse.Namespace) -> "Scenario":
@@ -56,7 +79,7 @@ def _run(args: argparse.Namespace) -> int:
         record_every=record_every,
         parallel=args.parallel,
     )
-    print(result.summary())
+    _say(result.summary())
     written: List[Path] = []
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -69,9 +92,9 @@ def _run(args: argparse.Namespace) -> int:
         if args.animation is not None:
             written.append(plot.animate(result, scenario, args.animation, fps=args.fps))
     if written:
-        print()
+        _say("")
         for path in written:
-            print(f"wrote {path}")
+            _say(f"wrote {path}")
     return 0
 
 
@@ -80,7 +103,7 @@ def _validate(args: argparse.Namespace) -> int:
 
     s = Scenario.load(args.file)  # errors name the file and the field
     s.validate()
-    print(f"ok: {s.n_followers} followers, {s.n_obstacles} obstacles")
+    _say(f"ok: {s.n_followers} followers, {s.n_obstacles} obstacles")
     return 0
 
 
@@ -143,19 +166,19 @@ def _fit(args: argparse.Namespace) -> int:
         raise ValueError(f"--omega must be finite and non-zero, got {args.omega!r}")
     points = _read_points(args.file)
     try:
-        e = Ellipse.enclosing(points, margin=args.margin)
+        e = Ellipse.enclosing(points, margin=args.margin, min_half_width=args.min_half_width)
     except ValueError as err:  # the points cannot be enclosed (collinear, too few): name the file
         raise type(err)(f"{args.file}: {err}") from err
     cx, cy = (float(v) for v in e.center)
     if args.json:
         entry = {"center": [cx, cy], "a": e.a, "b": e.b, "phi": e.phi, "omega": args.omega}
-        print(json.dumps(entry))
+        _say(json.dumps(entry))
     else:
-        print(f"center: [{cx!r}, {cy!r}]")
-        print(f"a:      {e.a!r}")
-        print(f"b:      {e.b!r}")
-        print(f"phi:    {e.phi!r}")
-        print(f"area:   {e.area!r}")
+        _say(f"center: [{cx!r}, {cy!r}]")
+        _say(f"a:      {e.a!r}")
+        _say(f"b:      {e.b!r}")
+        _say(f"phi:    {e.phi!r}")
+        _say(f"area:   {e.area!r}")
     return 0
 
 
@@ -207,6 +230,13 @@ def _add_fit(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None
         default=0.0,
         help="grow the obstacle by this margin first (vehicle radius plus tracking margin; default 0)",
     )
+    p.add_argument(
+        "--min-half-width",
+        type=float,
+        metavar="W",
+        help="for points all on one line (a wall seen edge-on) or fewer than 3: fit the thin ellipse "
+        "along them of half-width W instead of failing (default: fail)",
+    )
     p.add_argument("--json", action="store_true", help="print a JSON obstacle entry instead")
     p.add_argument(
         "--omega",
@@ -253,25 +283,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     -------
     int
         0 on success, 1 on bad input or a failed run (with a one-line message on stderr),
-        2 for usage errors, 141 when the reader of standard output closed it (``tvset run
-        ... | head``: the rest of the output is dropped, silently).
+        2 for usage errors, 141 when the reader of standard output went away (``tvset run
+        ... | head -1``: the rest of the output is dropped, silently, and the files asked for
+        are still written).
     """
     from ._errors import TvsetError
 
     parser = build_parser()
     args = parser.parse_args(argv)
     handler: Handler = args.handler
+    global _stdout_closed
+    _stdout_closed = False
     try:
         status = handler(args)
-        sys.stdout.flush()  # (a closed pipe shows here rather than at exit)
-        return status
-    except BrokenPipeError:
-        # The reader went away: drop what is left (Python would flush it again at exit).
-        import os
-
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        return 141
+        return 141 if _stdout_closed else status
     except (TvsetError, OSError, ValueError, TypeError, ImportError, MemoryError) as err:
         print(f"tvset {args.command}: error: {_one_line(err)}", file=sys.stderr)
         return 1

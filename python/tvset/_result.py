@@ -386,7 +386,12 @@ class SimResult:
             if worst >= 0.0:
                 verdict = "no vehicle entered an avoidance ellipse"
             elif worst >= -_SAFETY_TOLERANCE:
-                verdict = "an ellipse grazed, within the safety guarantee's tolerance (l >= -1e-6)"
+                # (The paper's literal rules have no guarantee to be within.)
+                verdict = (
+                    "an ellipse grazed, within the safety guarantee's tolerance (l >= -1e-6)"
+                    if self.policy == "guarded"
+                    else "an ellipse grazed, by less than 1e-6"
+                )
             else:
                 verdict = "AN ELLIPSE WAS ENTERED"
             lines.append(f"  overall minimum {_level_text(worst)}: {verdict}")
@@ -781,9 +786,11 @@ class _StderrProgress:
 
 
 def _bool_arg(value: Any, name: str) -> bool:
-    """``value`` as a ``bool``: a Python or numpy boolean (``np.True_``, as the binding takes
-    for its bool arguments), else a ``TypeError`` naming ``name``."""
-    if isinstance(value, (bool, np.bool_)):
+    """``value`` as a ``bool``: a Python or numpy boolean (``np.True_``, or a 0-d bool array,
+    as the binding takes for its bool arguments), else a ``TypeError`` naming ``name``."""
+    if isinstance(value, (bool, np.bool_)) or (
+        isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind == "b"
+    ):
         return bool(value)
     raise TypeError(f"{name} must be a bool, got {type(value).__name__} {value!r:.60}")
 
@@ -1058,26 +1065,27 @@ def load(path: PathLike) -> SimResult:
     True
     """
     source = _path_arg(path)
-    if source.suffix != ".npz" and not source.exists():
-        with_suffix = source.with_name(source.name + ".npz")
-        if with_suffix.exists():
-            source = with_suffix
     try:
+        if source.suffix != ".npz" and not source.exists():
+            with_suffix = source.with_name(source.name + ".npz")
+            if with_suffix.exists():
+                source = with_suffix
         with open(source, "rb") as f:
-            magic = f.read(4)
-        # (numpy reads anything else as a pickle, and its refusal suggests unpickling.)
-        if magic not in _ZIP_MAGIC:
-            raise TvsetIOError(f"i/o error on `{source}`: not a saved tvset result (not an .npz archive)")
-        with np.load(source, allow_pickle=False) as npz:
-            if "meta" not in npz.files:
-                raise TvsetIOError(f"i/o error on `{source}`: not a saved tvset result (no `meta` entry)")
-            meta = json.loads(str(npz["meta"][()]))
-            if meta.get("format") != _FORMAT:
-                raise TvsetIOError(f"i/o error on `{source}`: unsupported format {meta.get('format')!r}")
-            missing = [name for name in _ARRAYS if name not in npz.files]
-            if missing:
-                raise TvsetIOError(f"i/o error on `{source}`: missing arrays {', '.join(missing)}")
-            data: Dict[str, Any] = {name: npz[name] for name in _ARRAYS}
+            # (numpy reads anything but an archive or an .npy file as a pickle, and its refusal
+            # suggests unpickling it.)
+            if f.read(4) not in _ZIP_MAGIC:
+                raise TvsetIOError(f"i/o error on `{source}`: not a saved tvset result (not an .npz archive)")
+            f.seek(0)
+            with np.load(f, allow_pickle=False) as npz:
+                if "meta" not in npz.files:
+                    raise TvsetIOError(f"i/o error on `{source}`: not a saved tvset result (no `meta` entry)")
+                meta = json.loads(str(npz["meta"][()]))
+                if meta.get("format") != _FORMAT:
+                    raise TvsetIOError(f"i/o error on `{source}`: unsupported format {meta.get('format')!r}")
+                missing = [name for name in _ARRAYS if name not in npz.files]
+                if missing:
+                    raise TvsetIOError(f"i/o error on `{source}`: missing arrays {', '.join(missing)}")
+                data: Dict[str, Any] = {name: npz[name] for name in _ARRAYS}
         if not isinstance(meta, dict):
             raise ValueError("`meta` is not a JSON object")
         data.update({k: meta[k] for k in ("events", *_SCALARS)})

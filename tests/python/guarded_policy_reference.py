@@ -15,7 +15,7 @@ What it adds (crates/tvset-core/src/supervisor.rs, module docs **Guarded**, and 
 
 * detection: inside the safety region ``l < k`` at the step's end or on the step's cubic
   interpolant, or (the early rule) at ``p + v dt + a dt²/2`` below ``k/2``; approaching
-  (``∇l·v < 0``, or at the ellipse's centre, where ``∇l = 0``) and on its way (the velocity ray, or the parabola over 3 s in 12 chords);
+  (``∇l·v < 0``) and on its way (the velocity ray, or the parabola over 3 s in 12 chords);
   the latch on the obstacle just left (re-detected only when the ray meets it within
   ``emergency_time``); up to four detected obstacles, most urgent first;
 * the transition in (``plan_in``): quintics of ``T_in``, ``T_in/2``, … (down to two steps)
@@ -544,8 +544,7 @@ class GuardedSupervisor:
                     continue
             else:
                 g = e.gradient(now[0], now[1])
-                at_centre = g[0] == 0.0 and g[1] == 0.0  # every way out crosses the ellipse
-                if not at_centre and (g[0] * now[2] + g[1] * now[3] >= 0.0 or not on_its_way(e, now)):
+                if g[0] * now[2] + g[1] * now[3] >= 0.0 or not on_its_way(e, now):
                     continue
             if l < found[3][1]:
                 i = 3

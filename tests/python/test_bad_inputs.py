@@ -716,6 +716,24 @@ def test_scenario_load_bad_files(tmp_path):
     assert "bad.toml" in str(info.value) and "controller.gamma" in str(info.value)
 
 
+@pytest.mark.parametrize("name, hint", [("s.tml", True), ("s.txt", True), ("s", True), ("s.json", False), ("s.JSON", False)])
+def test_a_scenario_file_read_as_json_says_so_when_its_name_does_not(tmp_path, name, hint):
+    # TOML text in a file not named *.toml is read as JSON: the syntax error says why.
+    path = tmp_path / name
+    path.write_text(SC.to_toml())
+    with pytest.raises(tvset.ScenarioError, match="scenario error at `<root>`") as info:
+        tvset.Scenario.load(path)
+    said = "(read as JSON: only a file whose name ends in .toml is read as TOML)" in str(info.value)
+    assert said == hint, str(info.value)
+    # A field error of valid JSON is not a syntax error: no hint.
+    d = SC.to_dict()
+    d["controller"]["gamma"] = "x"
+    path.write_text(__import__("json").dumps(d))
+    with pytest.raises(tvset.ScenarioError, match="controller.gamma") as info:
+        tvset.Scenario.load(path)
+    assert "read as JSON" not in str(info.value)
+
+
 def test_load_bad_result_files(tmp_path):
     """tvset.load: a missing file, a non-npz file, an npz without `meta`, and an npz whose
     arrays do not fit its q and m are each a TvsetIOError naming the file."""

@@ -151,7 +151,7 @@ def test_stacking_needs_the_same_shapes_and_names_the_field():
     # numpy booleans are bools here as in the binding's arguments (parallel=np.True_).
     stacked = tvset.simulate_many(two, t_end=1.0, stack=np.bool_(True), return_errors=np.bool_(False))
     assert isinstance(stacked, tvset.BatchResult)
-    listed = tvset.simulate_many(two, t_end=1.0, stack=np.False_, return_errors=np.True_)
+    listed = tvset.simulate_many(two, t_end=1.0, stack=np.array(False), return_errors=np.True_)
     assert isinstance(listed, list) and listed[0] == stacked[0]
     with pytest.raises(TypeError, match="return_errors must be a bool, got str"):
         tvset.simulate_many(two, t_end=1.0, return_errors="yes")

@@ -152,12 +152,14 @@ def test_a_bad_fps_is_refused_before_the_run(tmp_path):
     assert out.stdout == "" and not (tmp_path / "x.gif").exists()
 
 
-def test_a_reader_that_stops_early_ends_the_output_silently():
+def test_a_reader_that_stops_early_ends_the_output_silently(tmp_path):
     # `tvset run ... | head -1`: the reader gone (here before the summary is written, so that
-    # the write surely fails), the output is dropped with no error message and status 141.
+    # the write surely fails), the output is dropped with no error message and status 141, and
+    # the file asked for is still written.
     env = dict(os.environ, MPLBACKEND="Agg")
+    out = tmp_path / "r.npz"
     with subprocess.Popen(
-        [sys.executable, "-m", "tvset", "run", "--preset", "paper", "--record-every", "0"],
+        [sys.executable, "-m", "tvset", "run", "--preset", "paper", "--record-every", "0", "--out", str(out)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         env=env,
@@ -167,6 +169,7 @@ def test_a_reader_that_stops_early_ends_the_output_silently():
         err = p.stderr.read()
         code = p.wait(timeout=300)
     assert code == 141 and err == b"", (code, err)
+    assert tvset.load(out).q == 2
 
 
 @pytest.mark.parametrize(

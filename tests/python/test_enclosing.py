@@ -522,6 +522,23 @@ def test_cli_fit_bad_input_exits_1_with_one_line(tmp_path, content, match):
     assert match in lines[0]
 
 
+def test_cli_fit_min_half_width_fits_a_wall(tmp_path):
+    # Points on one line (a wall scanned edge-on) fail without the option, which the error
+    # names, and give the thin ellipse of the Python call with it.
+    path = tmp_path / "wall.csv"
+    wall = [[0.0, 1.0], [2.0, 2.0], [4.0, 3.0]]
+    path.write_text("\n".join(f"{x},{y}" for x, y in wall) + "\n")
+    r = run_cli("fit", path)
+    assert r.returncode == 1 and "min_half_width" in r.stderr
+    r = run_cli("fit", path, "--min-half-width", "0.25")
+    assert r.returncode == 0, r.stderr
+    fields = parse_text(r.stdout)
+    got = tvset.Ellipse(fields["center"], fields["a"], fields["b"], fields["phi"])
+    assert got == tvset.Ellipse.enclosing(wall, min_half_width=0.25)
+    r = run_cli("fit", path, "--min-half-width", "-1")
+    assert r.returncode == 1 and "min_half_width" in r.stderr
+
+
 def test_cli_fit_bad_omega_and_usage(tmp_path):
     path = tmp_path / "points.csv"
     path.write_text("0,0\n1,0\n0,1\n")

@@ -157,7 +157,7 @@ def test_non_finite_numbers_in_a_dict_are_named_by_path_and_value(value, path, w
             tvset.Scenario.from_dict(d)
 
 
-@pytest.mark.parametrize("value, digits", [(10**400, 401), (-(10**309), 310)])
+@pytest.mark.parametrize("value", [10**400, -(10**309), 2**1024, 7**50000], ids=["1e400", "-1e309", "2**1024", "7**50000"])
 @pytest.mark.parametrize(
     "path, where",
     [
@@ -166,14 +166,15 @@ def test_non_finite_numbers_in_a_dict_are_named_by_path_and_value(value, path, w
         (("simulation", "record_every"), "simulation.record_every"),
     ],
 )
-def test_an_integer_beyond_float64_in_a_dict_is_named_by_path(value, digits, path, where):
+def test_an_integer_beyond_float64_in_a_dict_is_named_by_path(value, path, where):
     # (It was reported at `<root>` with the line and column of the JSON text written
-    # internally.) An integer within the range is a number as before.
+    # internally; an integer of more than 4300 digits, which Python will not print, gave a raw
+    # ValueError.) An integer within the range is a number as before.
     with pytest.raises(tvset.ScenarioError) as info:
         tvset.Scenario.from_dict(mutate(path, value))
     assert str(info.value) == (
-        f"scenario error at `{where}`: number out of range: an integer of {digits} digits, "
-        "beyond float64 (about 1.8e308)"
+        f"scenario error at `{where}`: number out of range: an integer of {value.bit_length()} bits, "
+        "beyond float64 (about 1.8e308, 1024 bits)"
     )
     assert tvset.Scenario.from_dict(mutate(("obstacles", 0, "a"), 3)).obstacles[0]["a"] == 3.0
 

@@ -58,6 +58,19 @@ def mypy(tmp_path, name: str, code: str) -> subprocess.CompletedProcess[str]:
     )
 
 
+def test_the_pure_python_modules_type_check_against_their_overloads(tmp_path):
+    # (stubtest checks the compiled module's stubs; this, the overloads of simulate_many against
+    # its body, and the rest of the pure-Python part as installed.)
+    out = subprocess.run(
+        [sys.executable, "-m", "mypy", "--strict", "--no-incremental", "-m", "tvset._result", "-m", "tvset.__main__"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
 def test_each_call_form_has_its_narrow_type(tmp_path):
     out = mypy(tmp_path, "good", GOOD)
     assert out.returncode == 0, out.stdout + out.stderr

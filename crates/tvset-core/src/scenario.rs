@@ -430,11 +430,32 @@ impl Scenario {
         let path = path.as_ref();
         let text = std::fs::read_to_string(path)
             .map_err(|e| Error::Io { path: path.display().to_string(), message: e.to_string() })?;
-        if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
-            Self::from_toml(&text)
-        } else {
-            Self::from_json(&text)
+        Self::from_file_text(path, &text)
+    }
+
+    /// Parses the text of the file at `path` as [`Scenario::load`] does: TOML when the name ends
+    /// in `.toml`, else JSON; the error of a text that is no JSON, in a file whose name ends in
+    /// neither `.json` nor `.toml`, says that it was read as JSON (a `.tml` TOML file gives
+    /// `expected value`).
+    ///
+    /// # Errors
+    /// As [`Scenario::from_json`].
+    pub fn from_file_text(path: &std::path::Path, text: &str) -> Result<Self> {
+        let is = |ext: &str| path.extension().is_some_and(|e| e.eq_ignore_ascii_case(ext));
+        if is("toml") {
+            return Self::from_toml(text);
         }
+        Self::from_json(text).map_err(|e| {
+            // (A syntax error: the text is no JSON at all, whatever field the parser was at.)
+            let not_json = || serde_json::from_str::<serde::de::IgnoredAny>(text).is_err();
+            match e {
+                Error::Scenario { path: at, message } if !is("json") && not_json() => Error::Scenario {
+                    path: at,
+                    message: format!("{message} (read as JSON: only a file whose name ends in .toml is read as TOML)"),
+                },
+                other => other,
+            }
+        })
     }
 
     /// Pretty JSON.

@@ -39,8 +39,7 @@
 //! * **Detection**: inside the safety region `l < k` (at the step's end or anywhere on its
 //!   cubic interpolant), approaching (`l̇ = ∇l·v < 0`) and *on its way*: the ray along the
 //!   vehicle's velocity, or the parabola `p + v τ + a τ²/2` over 3 s, passes through the
-//!   avoidance ellipse; or at the ellipse's very centre (`∇l = 0`: a vehicle measured there,
-//!   [`crate::onboard`]), where every way out crosses it. An obstacle the vehicle has just left is not re-detected until the
+//!   avoidance ellipse. An obstacle the vehicle has just left is not re-detected until the
 //!   vehicle has left its safety region, unless the ray meets the ellipse within
 //!   `emergency_time`. Up to four detected obstacles are considered, most urgent first.
 //!   Where the next step would cross more than half the band (the level at
@@ -749,13 +748,9 @@ impl Supervisor {
                         Some(entry) if entry <= params.cfg.emergency_time => {}
                         _ => return,
                     }
-                } else {
-                    // Not approaching (l̇ = ∇l·v ≥ 0), or passing by; at the ellipse's centre
-                    // (∇l = 0, a vehicle measured there: `Onboard`) every way out crosses it.
-                    let g = e.gradient(&now.pos);
-                    if g != Vector2::zeros() && (g.dot(&now.vel) >= 0.0 || !on_its_way(e, now)) {
-                        return;
-                    }
+                } else if e.gradient(&now.pos).dot(&now.vel) >= 0.0 || !on_its_way(e, now) {
+                    // Not approaching (l̇ = ∇l·v ≥ 0), or passing by.
+                    return;
                 }
             }
             if l < found[3].1 {

@@ -49,6 +49,9 @@ use crate::sim::{check_horizon_memory, event_dicts, opt_name, scenario_arg};
 ///     For a bad ``dt``, ``policy`` or ``hold`` (naming it).
 /// ScenarioError
 ///     When the leader's reference starts inside an avoidance ellipse.
+/// SimulationError
+///     When the leader's reference leaves the simulator's range (beyond 1e100) within the
+///     look-ahead (``avoidance.lookahead``, planned at construction), naming the time.
 ///
 /// Examples
 /// --------

@@ -99,9 +99,11 @@ const EVENTS: [EventKind; 5] =
 ///       "simulation": {"t_end": 80.0, "dt": 0.01, "record_every": 1}
 ///     }
 ///
-/// Only ``leader`` and ``followers`` are required; every other section and field takes the
-/// default shown (the paper's values, or for the supervisor the reference implementation's),
-/// and ``obstacles`` defaults to none. Times are in seconds, lengths in the scenario's unit.
+/// Only the sections ``leader`` and ``followers`` are required: ``controller``,
+/// ``avoidance`` and ``simulation`` may be left out, whole or field by field, for the defaults
+/// given below (the paper's values, or for the supervisor the reference implementation's), and
+/// ``obstacles`` for none; a path's, a follower's and an obstacle's fields are required but
+/// where a default is given. Times are in seconds, lengths in the scenario's unit.
 ///
 /// * ``leader.path.kind``: ``"sinusoid"`` (``origin`` ``[0, 0]``, ``speed`` 1, ``amplitude`` 2,
 ///   ``frequency`` 0.3: ``x = x0 + speed·t``, ``y = y0 + amplitude·sin(frequency·t)``),
@@ -329,11 +331,7 @@ impl Scenario {
             .map_err(|()| not_a(path, "path", "a str or os.PathLike"))?;
         let parsed = py.detach(|| {
             let text = read_scenario_file(&path)?;
-            if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
-                CoreScenario::from_toml(&text)
-            } else {
-                CoreScenario::from_json(&text)
-            }
+            CoreScenario::from_file_text(&path, &text)
         });
         parsed.map(|inner| Scenario { inner }).map_err(|e| in_file(py, &path, e))
     }
@@ -373,8 +371,8 @@ impl Scenario {
         if let Some((path, value)) = first_non_finite(data, String::new())? {
             let message = match value {
                 NonFinite::Float(v) => format!("non-finite value {v}"),
-                NonFinite::Int(digits) => {
-                    format!("number out of range: an integer of {digits} digits, beyond float64 (about 1.8e308)")
+                NonFinite::Int(bits) => {
+                    format!("number out of range: an integer of {bits} bits, beyond float64 (about 1.8e308, 1024 bits)")
                 }
             };
             return Err(PyTvsetError(Error::Scenario { path, message }).into());
@@ -1176,26 +1174,26 @@ fn result_dict(py: Python<'_>, r: SimResult) -> PyResult<Bound<'_, PyDict>> {
     let (n, q, m) = (r.t.len(), r.q, r.m);
     let d = PyDict::new(py);
     let events = event_dicts(py, &r.events)?;
-    d.set_item("q", q)?;
-    d.set_item("m", m)?;
-    d.set_item("dt", r.dt)?;
-    d.set_item("policy", r.policy.as_str())?;
+    d.set_item(intern!(py, "q"), q)?;
+    d.set_item(intern!(py, "m"), m)?;
+    d.set_item(intern!(py, "dt"), r.dt)?;
+    d.set_item(intern!(py, "policy"), r.policy.as_str())?;
     // The recording's buffers go back to the pool when numpy frees them (`recycle`).
-    d.set_item("t", recycle::array(py, &[n], r.t)?)?;
-    d.set_item("states", recycle::array(py, &[n, q, 4], r.states)?)?;
-    d.set_item("leader", recycle::array(py, &[n, 6], r.leader)?)?;
-    d.set_item("controls", recycle::array(py, &[n, q, 2], r.controls)?)?;
-    d.set_item("modes", recycle::array(py, &[n, q + 1], r.modes)?)?;
-    d.set_item("mode_obstacles", recycle::array(py, &[n, q + 1], r.mode_obstacles)?)?;
-    d.set_item("formation_error", recycle::array(py, &[n], r.formation_error)?)?;
-    d.set_item("events", events)?;
+    d.set_item(intern!(py, "t"), recycle::array(py, &[n], r.t)?)?;
+    d.set_item(intern!(py, "states"), recycle::array(py, &[n, q, 4], r.states)?)?;
+    d.set_item(intern!(py, "leader"), recycle::array(py, &[n, 6], r.leader)?)?;
+    d.set_item(intern!(py, "controls"), recycle::array(py, &[n, q, 2], r.controls)?)?;
+    d.set_item(intern!(py, "modes"), recycle::array(py, &[n, q + 1], r.modes)?)?;
+    d.set_item(intern!(py, "mode_obstacles"), recycle::array(py, &[n, q + 1], r.mode_obstacles)?)?;
+    d.set_item(intern!(py, "formation_error"), recycle::array(py, &[n], r.formation_error)?)?;
+    d.set_item(intern!(py, "events"), events)?;
     let mt = r.metrics;
-    d.set_item("min_level", f64_array(py, &[q + 1, mt.min_level_columns], mt.min_level)?)?;
-    d.set_item("peak_control", f64_array(py, &[q], mt.peak_control)?)?;
-    d.set_item("control_energy", f64_array(py, &[q], mt.control_energy)?)?;
-    d.set_item("switches", typed_array(py, &[q + 1], mt.switches)?)?;
-    d.set_item("blocked", bool_array(py, &[q + 1], mt.blocked)?)?;
-    d.set_item("final_formation_error", mt.final_formation_error)?;
+    d.set_item(intern!(py, "min_level"), f64_array(py, &[q + 1, mt.min_level_columns], mt.min_level)?)?;
+    d.set_item(intern!(py, "peak_control"), f64_array(py, &[q], mt.peak_control)?)?;
+    d.set_item(intern!(py, "control_energy"), f64_array(py, &[q], mt.control_energy)?)?;
+    d.set_item(intern!(py, "switches"), typed_array(py, &[q + 1], mt.switches)?)?;
+    d.set_item(intern!(py, "blocked"), bool_array(py, &[q + 1], mt.blocked)?)?;
+    d.set_item(intern!(py, "final_formation_error"), mt.final_formation_error)?;
     Ok(d)
 }
 
@@ -1223,8 +1221,9 @@ fn first_non_finite(obj: &Bound<'_, PyAny>, path: String) -> PyResult<Option<(St
         // (JSON would hold its digits, and the parser then calls the number out of range at a
         // line and column of the internal text.)
         if obj.extract::<f64>().is_err() {
-            let digits = obj.str()?.to_string().trim_start_matches('-').len();
-            return Ok(Some((path, NonFinite::Int(digits))));
+            // (Its bits, not its digits: `str` of an integer of more than 4300 digits raises.)
+            let bits: u64 = obj.call_method0(intern!(obj.py(), "bit_length"))?.extract()?;
+            return Ok(Some((path, NonFinite::Int(bits))));
         }
         return Ok(None);
     }
@@ -1253,10 +1252,10 @@ fn first_non_finite(obj: &Bound<'_, PyAny>, path: String) -> PyResult<Option<(St
 }
 
 /// What [`first_non_finite`] found: a NaN or infinite float, or an integer (its number of
-/// digits) beyond the float64 range.
+/// bits) beyond the float64 range.
 enum NonFinite {
     Float(f64),
-    Int(usize),
+    Int(u64),
 }
 
 #[cfg(test)]
