@@ -499,3 +499,133 @@ fn toml_in_a_file_not_named_toml_is_read_as_json_and_says_so() {
     assert_eq!(Scenario::load(&path).unwrap(), Scenario::from_json(BASE).unwrap());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_step_after_a_divergence_returns_it_again_recording_nothing() {
+    // (A retry recorded the failed step's row again, each time: 1,000 retries left 1,066 rows
+    // in a run sized for 501, reallocating inside `step`, and a debug build's assertion fired.)
+    let mut s = Scenario::paper();
+    s.controller.c0 = 300.0;
+    let opts = SimOptions { t_end: 5.0, ..Default::default() };
+    for record_every in [1, 0] {
+        let opts = SimOptions { record_every, ..opts };
+        let mut sim = tvset::sim::Simulation::new(&s.model().unwrap(), &opts).unwrap();
+        let first = loop {
+            if let Err(e) = sim.step() {
+                break e;
+            }
+            assert!(!sim.finished(), "the run was meant to diverge");
+        };
+        assert!(matches!(first, Error::Diverged { .. }), "{first:?}");
+        let (rows, events, n) = (sim.result_so_far().t.len(), sim.result_so_far().events.len(), sim.steps_taken());
+        for _ in 0..1000 {
+            assert_eq!(sim.step().unwrap_err(), first);
+        }
+        assert_eq!(sim.step_to_end().unwrap_err(), first);
+        let r = sim.result_so_far();
+        assert_eq!((r.t.len(), r.events.len(), sim.steps_taken()), (rows, events, n));
+        assert!(r.t.capacity() <= 501, "{}", r.t.capacity());
+        assert_eq!(sim.finish().unwrap_err(), first);
+    }
+    // The same through `step_to_end` (blocks), then `step`.
+    let mut sim = tvset::sim::Simulation::new(&s.model().unwrap(), &opts).unwrap();
+    let first = sim.step_to_end().unwrap_err();
+    assert_eq!(sim.step().unwrap_err(), first);
+    assert_eq!(sim.finish().unwrap_err(), first);
+}
+
+#[test]
+fn an_obstacle_field_built_for_another_safety_level_is_refused_by_name() {
+    // The field's broad phase covers the safety regions of its own k: with another in the
+    // supervisor, detection silently came late (t = 20.60 against 19.91 for k = 3).
+    let mut model = Scenario::paper().model().unwrap();
+    model.avoidance.safety_level = 3.0;
+    let opts = SimOptions { t_end: 1.0, ..Default::default() };
+    let err = tvset::sim::Simulation::new(&model, &opts).unwrap_err();
+    assert!(matches!(&err, Error::InvalidParameter { name, .. } if name == "avoidance.safety_level"), "{err:?}");
+    assert_mentions(&err.to_string(), &["`avoidance.safety_level` = 3", "built with, 1"]);
+    let err = tvset::onboard::Onboard::new(&model, &tvset::onboard::OnboardOptions::default()).unwrap_err();
+    assert!(matches!(&err, Error::InvalidParameter { name, .. } if name == "avoidance.safety_level"), "{err:?}");
+    // A field built for that level runs as the scenario with it does.
+    let mut s = Scenario::paper();
+    s.avoidance.safety_level = 3.0;
+    let obstacles = model.obstacles.obstacles().to_vec();
+    model.obstacles = tvset::obstacle::ObstacleField::new(obstacles, 3.0).unwrap();
+    let a = tvset::sim::Simulation::new(&model, &opts).unwrap().run().unwrap();
+    assert_eq!(a, simulate(&s, &opts).unwrap());
+}
+
+#[test]
+fn per_follower_accessors_panic_past_the_last_follower() {
+    // The packs hold padding lanes past the last follower: they read as zeros, not as an error.
+    let sim = tvset::sim::Simulation::new(&Scenario::paper().model().unwrap(), &SimOptions::default()).unwrap();
+    assert_eq!(sim.state(1), Scenario::paper().model().unwrap().initial_states[1]);
+    for i in [2, 23, 24] {
+        for f in [
+            Box::new(|s: &tvset::sim::Simulation| {
+                let _ = s.state(i);
+            }) as Box<dyn Fn(&tvset::sim::Simulation)>,
+            Box::new(|s: &tvset::sim::Simulation| {
+                let _ = s.acceleration(i);
+            }),
+            Box::new(|s: &tvset::sim::Simulation| {
+                let _ = s.follower_mode(i);
+            }),
+        ] {
+            let msg = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(&sim))).unwrap_err();
+            let msg = msg.downcast_ref::<String>().cloned().unwrap_or_default();
+            assert!(msg.contains(&format!("follower index {i} out of range: the simulation has 2 followers")), "{msg}");
+        }
+    }
+}
+
+#[test]
+fn huge_and_tiny_values_are_shown_in_scientific_notation_in_every_message() {
+    // (`Error::invalid` given the f64 itself spelt out its 301 digits.)
+    let cases: Vec<(Error, &str)> = vec![
+        (tvset::control::FormationController::new(1e300, 0.2).unwrap_err(), "`gamma` = 1e300"),
+        (
+            tvset::sim::Simulation::new(
+                &Scenario::paper().model().unwrap(),
+                &SimOptions { t_end: -1e300, ..Default::default() },
+            )
+            .unwrap_err(),
+            "`t_end` = -1e300",
+        ),
+    ];
+    for (err, needle) in cases {
+        let msg = err.to_string();
+        assert!(msg.len() < 200, "{msg}");
+        assert_mentions(&msg, &[needle]);
+    }
+    let e = Error::invalid("v", 1e-300_f64, "x");
+    assert_eq!(e.to_string(), "invalid parameter `v` = 1e-300: x");
+    // Short values are as given.
+    assert_eq!(
+        Error::invalid("n", 12345678901234567890u64, "x").to_string(),
+        "invalid parameter `n` = 12345678901234567890: x"
+    );
+}
+
+#[test]
+fn a_grid_of_no_followers_is_a_scenario_error_not_a_panic() {
+    // (`grid(0, m)` with obstacles divided by zero placing them.)
+    for m in [0, 1, 5] {
+        let s = Scenario::grid(0, m);
+        assert_eq!((s.followers.len(), s.obstacles.len()), (0, m));
+        scenario_error_at(&s.validate().unwrap_err(), "followers");
+    }
+}
+
+/// `Simulation` moves between threads (and so behind a `Mutex`); `Onboard` and the result are
+/// shared too. (Checked at compile time.)
+#[test]
+fn simulations_are_send_and_results_send_and_sync() {
+    fn send<T: Send>() {}
+    fn sync<T: Send + Sync>() {}
+    send::<tvset::sim::Simulation>();
+    sync::<std::sync::Mutex<tvset::sim::Simulation>>();
+    sync::<tvset::onboard::Onboard>();
+    sync::<tvset::sim::SimResult>();
+    sync::<Error>();
+}

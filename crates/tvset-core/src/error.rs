@@ -95,9 +95,16 @@ pub enum Error {
 pub type Result<T> = std::result::Result<T, Error>;
 
 impl Error {
-    /// Shorthand for [`Error::InvalidParameter`].
+    /// Shorthand for [`Error::InvalidParameter`]. A value that prints as a long decimal number
+    /// (an `f64` of 1e300 spells out 301 digits) is shown as [`num`] shows it (`1e300`).
     pub fn invalid(name: impl Into<String>, value: impl fmt::Display, expected: impl Into<String>) -> Self {
-        Error::InvalidParameter { name: name.into(), value: value.to_string(), expected: expected.into() }
+        let mut value = value.to_string();
+        if value.len() > 24 {
+            if let Ok(v) = value.parse::<f64>() {
+                value = num(v);
+            }
+        }
+        Error::InvalidParameter { name: name.into(), value, expected: expected.into() }
     }
 }
 

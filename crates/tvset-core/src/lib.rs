@@ -12,8 +12,36 @@
 //! * [`control`]: the universal formula of eq 11 and the double-integrator formation controller
 //!   of eqs 27–33.
 //! * [`path`]: the leader's nominal path.
+//! * [`obstacle`]: the obstacles (an ellipse and its cycle's rotation each) and the shared
+//!   field with its broad phase; [`enclosing`]: minimum-area ellipses around points, circles,
+//!   polygons.
+//! * [`supervisor`]: the avoidance supervisor that switches each vehicle's target set (the
+//!   paper's literal rules and the guarded default, with its safety, no-chattering and
+//!   liveness guarantees).
+//! * [`scenario`]: scenario files (JSON, TOML) and the paper's scenario as a preset.
 //! * [`sim`]: the simulator; [`batch`]: many scenarios on all cores.
 //! * [`onboard`]: the same supervised controller for real vehicles, fed measured states.
+//!
+//! Every public signature uses [`nalgebra`]'s fixed-size types; the crate re-exports the
+//! version it is built with (`tvset_core::nalgebra`), so a dependent needs no second, matching
+//! `nalgebra` dependency.
+//!
+//! A scenario from a file, run to its end (its own `simulation` options), its events and
+//! minimum levels:
+//!
+//! ```
+//! use tvset_core::scenario::Scenario;
+//! use tvset_core::sim::simulate;
+//!
+//! let s = Scenario::paper(); // or Scenario::load("my.toml")?
+//! let r = simulate(&s, &s.simulation.options())?;
+//! assert_eq!(r.t.len(), 8001); // t = 0, 0.01, ..., 80
+//! assert!(r.metrics.min_level.iter().all(|&l| l >= -1e-6)); // the guarded policy's guarantee
+//! assert!(!r.events.is_empty());
+//! # Ok::<(), tvset_core::Error>(())
+//! ```
+//!
+//! The controller and the limit cycle on their own:
 //!
 //! ```
 //! use nalgebra::{Vector2, Vector4};
@@ -61,3 +89,5 @@ pub mod supervisor;
 mod zmm;
 
 pub use error::{Error, Result, VehicleId};
+/// The `nalgebra` every public signature uses (its fixed-size vectors and matrices).
+pub use nalgebra;

@@ -164,6 +164,8 @@ pub struct ObstacleField {
     /// Whether [`ObstacleField::far_from_cell`]'s margin holds with rounding (the padding not
     /// vanishingly small beside the largest reach, the squares normal numbers).
     far_test: bool,
+    /// The safety level `k` the field was built for.
+    safety_level: f64,
 }
 
 /// The broad phase's grid cell of one point, as [`ObstacleField::short_step_cell`] looked it
@@ -504,6 +506,7 @@ impl ObstacleField {
             grid: Grid::empty(),
             padded: Vec::new(),
             far_test: false,
+            safety_level: 0.0,
         }
     }
 
@@ -529,7 +532,15 @@ impl ObstacleField {
         // (`far_from_cell`'s margin, pad/3, against rounding errors of a few ulps of
         // `reach + pad`; its squares of distances and radii neither underflow nor overflow.)
         let far_test = pad >= 1e-9 * reach_max && pad >= 1e-100 && reach_max <= 1e100;
-        Ok(ObstacleField { obstacles, reach, pad, r_max, reach_max, grid, padded, far_test })
+        Ok(ObstacleField { obstacles, reach, pad, r_max, reach_max, grid, padded, far_test, safety_level })
+    }
+
+    /// The safety level `k` the field was built for ([`ObstacleField::new`]; 0 for
+    /// [`ObstacleField::empty`], which serves any): its broad phase covers the safety regions
+    /// `l < k`, so a simulation's supervisor must detect with the same `k`
+    /// ([`crate::sim::Model::check_safety_level`]).
+    pub fn safety_level(&self) -> f64 {
+        self.safety_level
     }
 
     /// Rejects overlapping avoidance ellipses (pairs whose bounding discs meet are tested

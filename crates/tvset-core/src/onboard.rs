@@ -185,7 +185,9 @@ impl Onboard {
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for `dt <= 0` (or a `dt` the supervisor rejects), no
-    /// followers, or an obstacle whose cycle RK4 steps of `dt` would draw inside its ellipse
+    /// followers, an obstacle field built for another safety level than `model.avoidance`'s
+    /// ([`Model::check_safety_level`]), or an obstacle whose cycle RK4 steps of `dt` would draw
+    /// inside its ellipse
     /// (`obstacles[j].omega`, [`crate::obstacle::ObstacleField::check_rk4_cycles`]);
     /// [`Error::NonFinite`] for a non-finite offset; [`Error::StartsInsideObstacle`] when the
     /// leader's reference starts inside (or on) an avoidance ellipse; [`Error::Diverged`] when
@@ -200,6 +202,7 @@ impl Onboard {
         for (i, off) in model.offsets.iter().enumerate() {
             crate::error::finite_all(&format!("followers[{i}].offset"), off.as_slice())?;
         }
+        model.check_safety_level()?;
         let mut avoidance = model.avoidance;
         if let Some(p) = policy {
             avoidance.policy = p;

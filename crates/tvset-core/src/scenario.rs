@@ -335,7 +335,7 @@ impl Scenario {
     /// assert!(s.validate().is_ok());
     /// ```
     pub fn grid(q: usize, m: usize) -> Self {
-        let side = (q as f64).sqrt().ceil() as usize;
+        let side = ((q as f64).sqrt().ceil() as usize).max(1);
         let spacing = 4.0;
         let slot = |i: usize| {
             let (r, c) = (i / side, i % side);

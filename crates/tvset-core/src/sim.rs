@@ -93,6 +93,30 @@ pub struct Model {
     pub avoidance: AvoidanceConfig,
 }
 
+impl Model {
+    /// Checks that the obstacle field was built for the supervisor's safety level (its broad
+    /// phase covers the safety regions of that `k`: with another, detection would miss or
+    /// mistime obstacles, silently).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `avoidance.safety_level` and both values.
+    pub fn check_safety_level(&self) -> Result<()> {
+        let (k, field_k) = (self.avoidance.safety_level, self.obstacles.safety_level());
+        // (A field without obstacles serves any level.)
+        if !self.obstacles.is_empty() && k.to_bits() != field_k.to_bits() {
+            return Err(Error::invalid(
+                "avoidance.safety_level",
+                crate::error::num(k),
+                format!(
+                    "the safety level the obstacle field was built with, {} (ObstacleField::new(obstacles, k))",
+                    crate::error::num(field_k)
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Run options.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimOptions {
@@ -255,7 +279,12 @@ pub struct Metrics {
 impl Metrics {
     /// The minimum level of vehicle row `v` (0 the leader, `i + 1` follower `i`) over every
     /// obstacle and step (`+∞` without obstacles).
+    ///
+    /// # Panics
+    /// If `v > q` (no such vehicle).
     pub fn vehicle_min_level(&self, v: usize) -> f64 {
+        let rows = self.switches.len();
+        assert!(v < rows, "vehicle row {v} out of range: {rows} vehicles (the leader and {} followers)", rows - 1);
         let c = self.min_level_columns;
         self.min_level[v * c..(v + 1) * c].iter().fold(f64::INFINITY, |a, &l| a.min(l))
     }
@@ -2607,6 +2636,10 @@ pub(crate) fn diverged(t: f64, vehicle: VehicleId, quantity: &str, k: &Kinematic
 
 /// A simulation in progress. Build it with [`Simulation::new`], advance it with
 /// [`Simulation::step`] (allocation-free) or run it to the end with [`Simulation::run`].
+///
+/// It is `Send` (move it to another thread, or share it behind a `Mutex`) but not `Sync`: the
+/// plans it integrates ahead are cached in cells, so `&Simulation` is not shared across
+/// threads (an `RwLock` of one does not compile).
 #[derive(Debug, Clone)]
 pub struct Simulation {
     params: SupervisorParams,
@@ -2631,6 +2664,10 @@ pub struct Simulation {
     /// The parallel step's, one per thread.
     #[cfg(feature = "parallel")]
     threads: ThreadScratch,
+    /// The divergence that stopped the run, if one did: every later [`Simulation::step`],
+    /// [`Simulation::step_to_end`] and [`Simulation::finish`] returns it again, recording
+    /// nothing more (a retry recorded the failed step's row again, and grew the recording).
+    failed: Option<Error>,
 }
 
 /// The scratch of parallel stepping's leaves ([`run_parallel`], [`run_block_parallel`]), kept
@@ -2676,12 +2713,18 @@ impl Clone for ThreadScratch {
 impl Simulation {
     /// Builds a simulation of `model` with `options`.
     ///
+    /// The run options are `options`, not the scenario's own `simulation` section: pass
+    /// [`crate::scenario::Scenario`]`::simulation.options()` for those.
+    ///
     /// # Errors
-    /// [`Error::InvalidParameter`] for `dt <= 0`, `t_end < 0`, no followers, non-finite
-    /// values, or an obstacle turning so fast for this `dt` that RK4 would draw its cycle's
-    /// solutions inside its ellipse (`obstacles[j].omega`,
-    /// [`ObstacleField::check_rk4_cycles`]); [`Error::StartsInsideObstacle`] for a vehicle
-    /// that starts inside (or on) an avoidance ellipse.
+    /// [`Error::NonFinite`] for a non-finite `dt` or `t_end`; [`Error::InvalidParameter`] for
+    /// `dt <= 0`, `t_end < 0`, no followers, an obstacle field built for another safety level
+    /// than `model.avoidance`'s ([`Model::check_safety_level`]), or an obstacle turning so fast
+    /// for this `dt` that RK4 would draw its cycle's solutions inside its ellipse
+    /// (`obstacles[j].omega`, [`ObstacleField::check_rk4_cycles`]);
+    /// [`Error::StartsInsideObstacle`] for a vehicle that starts inside (or on) an avoidance
+    /// ellipse; [`Error::Diverged`] at `t = 0` for a start beyond the simulator's range
+    /// ([`DIVERGENCE_LIMIT`]: the leader's reference, a follower's state or formation target).
     pub fn new(model: &Model, options: &SimOptions) -> Result<Self> {
         Self::with_buffers(model, options, RecordBuffers::default())
     }
@@ -2702,6 +2745,7 @@ impl Simulation {
         if q == 0 {
             return Err(Error::invalid("followers", "[] (0 followers)", "at least one follower"));
         }
+        model.check_safety_level()?;
         if model.initial_states.len() != q {
             return Err(Error::invalid(
                 "initial_states",
@@ -2845,6 +2889,7 @@ impl Simulation {
             } else {
                 ThreadScratch::default()
             },
+            failed: None,
         };
         // Start rayon's pool now, and wait until every worker runs, rather than in the first
         // step (which must not allocate).
@@ -2930,19 +2975,38 @@ impl Simulation {
         self.n >= self.n_steps
     }
     /// Follower `i`'s current state.
+    ///
+    /// # Panics
+    /// If `i` is not a follower's index (`i >= q`), as every per-follower accessor.
     pub fn state(&self, i: usize) -> Vector4<f64> {
+        self.follower_index(i);
         self.packs[i / W].lane(i % W).x
     }
     /// Follower `i`'s acceleration estimate at the current time: the control of the last
     /// step's fourth RK4 stage (at its end), or at `t = 0` the control its nominal target asks
     /// for. The supervisor's detection reads it ([`crate::onboard::Onboard::control`] takes the
     /// same estimate from a vehicle).
+    ///
+    /// # Panics
+    /// If `i >= q`.
     pub fn acceleration(&self, i: usize) -> Vector2<f64> {
+        self.follower_index(i);
         self.packs[i / W].lane(i % W).acc
     }
     /// Follower `i`'s current mode.
+    ///
+    /// # Panics
+    /// If `i >= q`.
     pub fn follower_mode(&self, i: usize) -> ModeKind {
+        self.follower_index(i);
         self.cold[i].sup.mode()
+    }
+    /// Panics unless `i` is a follower's index (the packs hold padding lanes past the last
+    /// follower, which must not read as followers).
+    #[track_caller]
+    fn follower_index(&self, i: usize) {
+        let q = self.result.q;
+        assert!(i < q, "follower index {i} out of range: the simulation has {q} followers");
     }
     /// The leader's mode at the current step.
     pub fn leader_mode(&self) -> ModeKind {
@@ -2984,12 +3048,24 @@ impl Simulation {
     /// # Errors
     /// [`Error::Diverged`] naming the time, the vehicle and the value when a state or control
     /// becomes non-finite or exceeds [`DIVERGENCE_LIMIT`]; the simulation then stays at the last
-    /// good state.
+    /// good state, and every later call returns the same error, recording nothing.
     pub fn step(&mut self) -> Result<()> {
+        if let Some(e) = &self.failed {
+            return Err(e.clone());
+        }
         if self.finished() {
             return Ok(());
         }
-        self.advance(true, self.any_busy())
+        let r = self.advance(true, self.any_busy());
+        self.keep_failure(r)
+    }
+
+    /// Keeps the error of a step that failed ([`Simulation::failed`]).
+    fn keep_failure(&mut self, r: Result<()>) -> Result<()> {
+        if let Err(e) = &r {
+            self.failed = Some(e.clone());
+        }
+        r
     }
 
     /// Whether some follower runs its switching rules at the current step (its busy bit).
@@ -3176,11 +3252,16 @@ impl Simulation {
     /// # Errors
     /// As [`Simulation::step`].
     pub fn step_to_end(&mut self) -> Result<()> {
+        if let Some(e) = &self.failed {
+            return Err(e.clone());
+        }
         #[cfg(feature = "parallel")]
         if self.parallel && self.result.q >= PARALLEL_MIN_FOLLOWERS && rayon::current_thread_index().is_none() {
-            return rayon::scope(|_| self.step_loop());
+            let r = rayon::scope(|_| self.step_loop());
+            return self.keep_failure(r);
         }
-        self.step_loop()
+        let r = self.step_loop();
+        self.keep_failure(r)
     }
 
     fn step_loop(&mut self) -> Result<()> {
@@ -3360,13 +3441,17 @@ impl Simulation {
     }
 
     /// Closes the run at the current time (records the final state) and returns the result.
-    /// After an error from [`Simulation::step_to_end`], followers other than the diverged one
-    /// may be up to `BLOCK_STEPS − 1` steps past it (see there), and the final record and the
-    /// metrics are theirs as they stand.
     ///
     /// # Errors
-    /// As [`Simulation::step`].
+    /// After a divergence, that error again (with every recording: before, it returned the
+    /// partial result when the run recorded nothing, and else recorded the failed step's row a
+    /// second time); [`Simulation::result_so_far`] holds what the run recorded up to it, where
+    /// after an error from [`Simulation::step_to_end`] followers other than the diverged one
+    /// may be up to `BLOCK_STEPS − 1` steps past it (see there).
     pub fn finish(mut self) -> Result<SimResult> {
+        if let Some(e) = self.failed.take() {
+            return Err(e);
+        }
         if self.record_every != 0 {
             // Record the final time (also when finishing early).
             self.n_steps = self.n;
@@ -3811,7 +3896,9 @@ fn prefetch(pack: &Pack) {
     let _ = pack;
 }
 
-/// Builds and runs a simulation of a scenario.
+/// Builds and runs a simulation of a scenario with `options`, which are the run's options
+/// whatever the scenario's own `simulation` section says: `simulate(&s, &s.simulation.options())`
+/// runs it as its file asks (as the Python `tvset.simulate` does by default).
 ///
 /// # Errors
 /// Validation errors of the scenario and of [`Simulation::new`]; [`Error::Diverged`].
