@@ -546,6 +546,13 @@ fn an_obstacle_field_built_for_another_safety_level_is_refused_by_name() {
     assert_mentions(&err.to_string(), &["`avoidance.safety_level` = 3", "built with, 1"]);
     let err = tvset::onboard::Onboard::new(&model, &tvset::onboard::OnboardOptions::default()).unwrap_err();
     assert!(matches!(&err, Error::InvalidParameter { name, .. } if name == "avoidance.safety_level"), "{err:?}");
+    // A level that is no level is named as such, not as a mismatch.
+    for bad in [f64::NAN, 0.0, -1.0] {
+        let mut m = Scenario::paper().model().unwrap();
+        m.avoidance.safety_level = bad;
+        let msg = tvset::sim::Simulation::new(&m, &opts).unwrap_err().to_string();
+        assert!(msg.contains("avoidance.safety_level") && !msg.contains("built with"), "{msg}");
+    }
     // A field built for that level runs as the scenario with it does.
     let mut s = Scenario::paper();
     s.avoidance.safety_level = 3.0;
@@ -598,6 +605,10 @@ fn huge_and_tiny_values_are_shown_in_scientific_notation_in_every_message() {
         assert!(msg.len() < 200, "{msg}");
         assert_mentions(&msg, &[needle]);
     }
+    let e = Error::Diverged { t: 5e24, vehicle: VehicleId::Follower(0), quantity: "state[0] (x)".into(), value: 1e101 };
+    assert_eq!(e.to_string(), "simulation diverged at t = 5e24: follower 0 has state[0] (x) = 1e101");
+    let e = Error::StartsInsideObstacle { vehicle: VehicleId::Leader, obstacle: 2, level: -2.220446049250313e-16 };
+    assert_mentions(&e.to_string(), &["(level l = -2.220446049250313e-16)"]);
     let e = Error::invalid("v", 1e-300_f64, "x");
     assert_eq!(e.to_string(), "invalid parameter `v` = 1e-300: x");
     // Short values are as given.

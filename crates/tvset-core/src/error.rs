@@ -52,7 +52,7 @@ pub enum Error {
         second: usize,
     },
     /// A vehicle's initial position lies inside (or on) an avoidance ellipse.
-    #[error("{vehicle} starts inside the avoidance ellipse of obstacle {obstacle} (level l = {level})")]
+    #[error("{vehicle} starts inside the avoidance ellipse of obstacle {obstacle} (level l = {})", num(*level))]
     StartsInsideObstacle {
         /// The vehicle.
         vehicle: VehicleId,
@@ -62,7 +62,7 @@ pub enum Error {
         level: f64,
     },
     /// The simulation produced a non-finite or exploding state.
-    #[error("simulation diverged at t = {t}: {vehicle} has {quantity} = {value:e}")]
+    #[error("simulation diverged at t = {}: {vehicle} has {quantity} = {value:e}", num(*t))]
     Diverged {
         /// Simulation time of the step that failed.
         t: f64,

@@ -21,6 +21,8 @@
 //! * [`scenario`]: scenario files (JSON, TOML) and the paper's scenario as a preset.
 //! * [`sim`]: the simulator; [`batch`]: many scenarios on all cores.
 //! * [`onboard`]: the same supervised controller for real vehicles, fed measured states.
+//! * [`error`]: the one error type, [`Error`]; [`kinematics`]: a point's position, velocity
+//!   and acceleration; [`lanes`]: the instruction set the vector paths use.
 //!
 //! Every public signature uses [`nalgebra`]'s fixed-size types; the crate re-exports the
 //! version it is built with (`tvset_core::nalgebra`), so a dependent needs no second, matching

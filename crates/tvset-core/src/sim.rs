@@ -94,14 +94,17 @@ pub struct Model {
 }
 
 impl Model {
-    /// Checks that the obstacle field was built for the supervisor's safety level (its broad
-    /// phase covers the safety regions of that `k`: with another, detection would miss or
-    /// mistime obstacles, silently).
+    /// Checks that the obstacle field was built for the supervisor's safety level, exactly (its
+    /// broad phase covers the safety regions of that `k`: with a smaller one, detection would
+    /// miss or mistime obstacles, silently; a larger one is refused too: its reaches are those of
+    /// its own level, and no run is checked to come out the same with another).
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] naming `avoidance.safety_level` and both values.
     pub fn check_safety_level(&self) -> Result<()> {
         let (k, field_k) = (self.avoidance.safety_level, self.obstacles.safety_level());
+        // (A level that is no level at all is named as such first.)
+        crate::error::positive("avoidance.safety_level", k)?;
         // (A field without obstacles serves any level.)
         if !self.obstacles.is_empty() && k.to_bits() != field_k.to_bits() {
             return Err(Error::invalid(
@@ -282,9 +285,14 @@ impl Metrics {
     ///
     /// # Panics
     /// If `v > q` (no such vehicle).
+    #[track_caller]
     pub fn vehicle_min_level(&self, v: usize) -> f64 {
         let rows = self.switches.len();
-        assert!(v < rows, "vehicle row {v} out of range: {rows} vehicles (the leader and {} followers)", rows - 1);
+        assert!(
+            v < rows,
+            "vehicle row {v} out of range: {rows} vehicles (the leader and {} followers)",
+            rows.saturating_sub(1)
+        );
         let c = self.min_level_columns;
         self.min_level[v * c..(v + 1) * c].iter().fold(f64::INFINITY, |a, &l| a.min(l))
     }
@@ -2978,6 +2986,7 @@ impl Simulation {
     ///
     /// # Panics
     /// If `i` is not a follower's index (`i >= q`), as every per-follower accessor.
+    #[track_caller]
     pub fn state(&self, i: usize) -> Vector4<f64> {
         self.follower_index(i);
         self.packs[i / W].lane(i % W).x
@@ -2989,6 +2998,7 @@ impl Simulation {
     ///
     /// # Panics
     /// If `i >= q`.
+    #[track_caller]
     pub fn acceleration(&self, i: usize) -> Vector2<f64> {
         self.follower_index(i);
         self.packs[i / W].lane(i % W).acc
@@ -2997,6 +3007,7 @@ impl Simulation {
     ///
     /// # Panics
     /// If `i >= q`.
+    #[track_caller]
     pub fn follower_mode(&self, i: usize) -> ModeKind {
         self.follower_index(i);
         self.cold[i].sup.mode()
