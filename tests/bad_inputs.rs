@@ -640,3 +640,32 @@ fn simulations_are_send_and_results_send_and_sync() {
     sync::<tvset::sim::SimResult>();
     sync::<Error>();
 }
+
+#[test]
+fn the_small_enums_print_and_parse_their_names_and_modes_decode_their_codes() {
+    use tvset::onboard::Hold;
+    use tvset::supervisor::{EventKind, ModeKind, Policy};
+    for m in ModeKind::ALL {
+        assert_eq!(m.to_string(), m.as_str());
+        assert_eq!(m.as_str().parse::<ModeKind>(), Ok(m));
+        assert_eq!(ModeKind::try_from(m as u8), Ok(m));
+    }
+    assert_eq!(ModeKind::ALL.map(|m| m as u8), [0, 1, 2, 3]);
+    for k in EventKind::ALL {
+        assert_eq!((k.to_string(), k.as_str().parse::<EventKind>()), (k.as_str().to_string(), Ok(k)));
+    }
+    for p in [Policy::Paper, Policy::Guarded] {
+        assert_eq!((p.to_string().parse::<Policy>(), p.to_string()), (Ok(p), p.as_str().to_string()));
+    }
+    for h in [Hold::Mean, Hold::Sample] {
+        assert_eq!((h.to_string().parse::<Hold>(), h.to_string()), (Ok(h), h.as_str().to_string()));
+    }
+    // A recorded run's modes decode; anything else is named.
+    let r = simulate(&Scenario::paper(), &SimOptions { t_end: 20.0, ..Default::default() }).unwrap();
+    assert!(r.modes.iter().all(|&c| ModeKind::try_from(c).is_ok()));
+    assert_mentions(&ModeKind::try_from(4).unwrap_err().to_string(), &["`mode` = 4", "0..=3"]);
+    assert_mentions(&"spiral".parse::<ModeKind>().unwrap_err().to_string(), &["`mode` = \"spiral\""]);
+    assert_mentions(&"nope".parse::<EventKind>().unwrap_err().to_string(), &["\"nope\"", "\"blocked\""]);
+    assert_mentions(&"x".parse::<Policy>().unwrap_err().to_string(), &["`policy` = \"x\""]);
+    assert_mentions(&"x".parse::<Hold>().unwrap_err().to_string(), &["`hold` = \"x\""]);
+}

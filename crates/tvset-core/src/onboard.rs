@@ -108,6 +108,21 @@ impl Hold {
     }
 }
 
+/// [`Hold::as_str`].
+impl std::fmt::Display for Hold {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// [`Hold::parse`].
+impl std::str::FromStr for Hold {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Hold::parse(s)
+    }
+}
+
 /// The options of [`Onboard::new`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OnboardOptions {

@@ -182,6 +182,21 @@ impl Policy {
     }
 }
 
+/// [`Policy::as_str`].
+impl std::fmt::Display for Policy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// [`Policy::parse`].
+impl std::str::FromStr for Policy {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Policy::parse(s)
+    }
+}
+
 /// The supervisor's parameters. The paper gives none of these values; the defaults are the
 /// ones SPEC §6's reference implementation used (`k = 1`, 1 s in, 2 s out).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -263,6 +278,10 @@ pub enum ModeKind {
 }
 
 impl ModeKind {
+    /// Every mode, in the order of their codes.
+    pub const ALL: [ModeKind; 4] =
+        [ModeKind::Nominal, ModeKind::TransitionIn, ModeKind::OnCycle, ModeKind::TransitionOut];
+
     /// `"nominal"`, `"transition_in"`, `"on_cycle"` or `"transition_out"`.
     pub fn as_str(&self) -> &'static str {
         match self {
@@ -271,6 +290,35 @@ impl ModeKind {
             ModeKind::OnCycle => "on_cycle",
             ModeKind::TransitionOut => "transition_out",
         }
+    }
+}
+
+/// [`ModeKind::as_str`].
+impl std::fmt::Display for ModeKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// The mode of [`ModeKind::as_str`]'s name.
+impl std::str::FromStr for ModeKind {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        ModeKind::ALL.into_iter().find(|m| m.as_str() == s).ok_or_else(|| {
+            Error::invalid(
+                "mode",
+                format!("{s:?}"),
+                "\"nominal\", \"transition_in\", \"on_cycle\" or \"transition_out\"",
+            )
+        })
+    }
+}
+
+/// The mode of a recorded code ([`crate::sim::SimResult::modes`]: `mode as u8`).
+impl TryFrom<u8> for ModeKind {
+    type Error = Error;
+    fn try_from(code: u8) -> Result<Self> {
+        ModeKind::ALL.get(usize::from(code)).copied().ok_or_else(|| Error::invalid("mode", code, "a mode code 0..=3"))
     }
 }
 
@@ -292,6 +340,10 @@ pub enum EventKind {
 }
 
 impl EventKind {
+    /// Every kind of event.
+    pub const ALL: [EventKind; 5] =
+        [EventKind::Detected, EventKind::ReachedCycle, EventKind::Leaving, EventKind::Rejoined, EventKind::Blocked];
+
     /// `"detected"`, `"reached_cycle"`, `"leaving"`, `"rejoined"` or `"blocked"`.
     pub fn as_str(&self) -> &'static str {
         match self {
@@ -301,6 +353,27 @@ impl EventKind {
             EventKind::Rejoined => "rejoined",
             EventKind::Blocked => "blocked",
         }
+    }
+}
+
+/// [`EventKind::as_str`].
+impl std::fmt::Display for EventKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// The kind of [`EventKind::as_str`]'s name.
+impl std::str::FromStr for EventKind {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        EventKind::ALL.into_iter().find(|k| k.as_str() == s).ok_or_else(|| {
+            Error::invalid(
+                "event kind",
+                format!("{s:?}"),
+                "\"detected\", \"reached_cycle\", \"leaving\", \"rejoined\" or \"blocked\"",
+            )
+        })
     }
 }
 
