@@ -340,7 +340,7 @@ pub enum EventKind {
 }
 
 impl EventKind {
-    /// Every kind of event.
+    /// Every kind of event, in the order a vehicle meets them.
     pub const ALL: [EventKind; 5] =
         [EventKind::Detected, EventKind::ReachedCycle, EventKind::Leaving, EventKind::Rejoined, EventKind::Blocked];
 
@@ -2191,7 +2191,7 @@ mod tests {
         let field = ObstacleField::new(vec![Obstacle::new(e, 0.5).unwrap()], 1.0).unwrap();
         let k = |x: f64| Kinematics::new(Vector2::new(x, 0.0), Vector2::zeros(), Vector2::zeros());
         let q = Quintic::new(0.0, 1.0, &k(3.0), &k(2.0)).unwrap();
-        for kind in [ModeKind::Nominal, ModeKind::TransitionIn, ModeKind::OnCycle, ModeKind::TransitionOut] {
+        for kind in ModeKind::ALL {
             for quintic in [None, Some(q)] {
                 let sup = Supervisor { kind, quintic, obstacle: 0, ..Supervisor::new() };
                 let own = !matches!(sup.reference(&field), Reference::Nominal);

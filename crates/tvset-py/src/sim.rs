@@ -72,13 +72,6 @@ fn read_scenario_file(path: &Path) -> Result<String, Error> {
 }
 use crate::geometry::{Ellipse, LimitCycle};
 
-/// The four modes, in the order of their `u8` codes (`SimResult.modes`).
-const MODES: [ModeKind; 4] = [ModeKind::Nominal, ModeKind::TransitionIn, ModeKind::OnCycle, ModeKind::TransitionOut];
-
-/// The event kinds of `SimResult.events`, in the order a vehicle meets them.
-const EVENTS: [EventKind; 5] =
-    [EventKind::Detected, EventKind::ReachedCycle, EventKind::Leaving, EventKind::Rejoined, EventKind::Blocked];
-
 /// A complete scenario: the leader's path, the followers, the controller, the obstacles, the
 /// avoidance supervisor's settings and the default run options.
 ///
@@ -1203,8 +1196,10 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate_arrays, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_many_arrays, m)?)?;
     m.add_function(wrap_pyfunction!(record_count, m)?)?;
-    m.add("MODE_NAMES", PyTuple::new(m.py(), MODES.map(|k| k.as_str()))?)?;
-    m.add("EVENT_KINDS", PyTuple::new(m.py(), EVENTS.map(|k| k.as_str()))?)?;
+    // (In the order of the modes' `u8` codes, `SimResult.modes`; the kinds in the order a
+    // vehicle meets them.)
+    m.add("MODE_NAMES", PyTuple::new(m.py(), ModeKind::ALL.map(|k| k.as_str()))?)?;
+    m.add("EVENT_KINDS", PyTuple::new(m.py(), EventKind::ALL.map(|k| k.as_str()))?)?;
     Ok(())
 }
 
@@ -1256,16 +1251,4 @@ fn first_non_finite(obj: &Bound<'_, PyAny>, path: String) -> PyResult<Option<(St
 enum NonFinite {
     Float(f64),
     Int(u64),
-}
-
-#[cfg(test)]
-mod tests {
-    use super::MODES;
-
-    #[test]
-    fn mode_names_are_indexed_by_their_codes() {
-        for (i, k) in MODES.iter().enumerate() {
-            assert_eq!(*k as usize, i);
-        }
-    }
 }
